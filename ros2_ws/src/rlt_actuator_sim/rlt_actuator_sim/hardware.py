@@ -1,0 +1,145 @@
+"""The one hardware interface of the actuator side, and its simulated backend.
+
+The restart-loading node never talks to hardware directly: it streams :class:`~rlt_common.stream.Setpoints`
+blocks, and whatever implements :class:`HardwareInterface` plays them and returns
+:class:`~rlt_common.stream.Measurements`. A backend is chosen by the ``hardware`` parameter; a bridge to a
+real controller registers itself in :data:`BACKENDS` and nothing else changes (as in ros2_control, where one
+hardware interface is simulated or real by configuration).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from typing import Callable, Mapping
+
+import numpy as np
+
+from rlt_actuator_sim.actuator import SecondOrderActuator
+from rlt_actuator_sim.specimen import ViscousDamper
+from rlt_common.errors import ConfigError, SafetyError
+from rlt_common.stream import Measurements, Setpoints
+
+
+class HardwareInterface(ABC):
+    """An actuator loading a specimen, sample by sample.
+
+    Lifecycle: ``activate()`` (at rest at the initial position, ready to move) -> ``apply()`` any number of
+    times -> ``deactivate()`` (leave the specimen at rest). ``apply`` must be called with contiguous blocks.
+    """
+
+    @abstractmethod
+    def activate(self) -> None:
+        """Become ready to move, at rest at the initial position."""
+
+    @abstractmethod
+    def apply(self, block: Setpoints) -> Measurements:
+        """Play ``block`` and return what was measured at each of its samples.
+
+        Raises:
+            SafetyError: If a command is not finite or outside the stroke; nothing is applied then.
+        """
+
+    @abstractmethod
+    def deactivate(self) -> None:
+        """Stop; the specimen is left at rest."""
+
+    @property
+    @abstractmethod
+    def samples_played(self) -> int:
+        """Samples applied since activation."""
+
+
+class SimulatedHardware(HardwareInterface):
+    """The paper's loading system in software: a second-order actuator driving a viscous damper.
+
+    The damper's velocity is the actuator's velocity state (not a derivative of measured displacement).
+    Optional Gaussian noise on the measured displacement and force emulates transducers.
+
+    Args:
+        actuator: The actuator model.
+        damper: The specimen model.
+        stroke_limit: Largest |command| accepted (m).
+        displacement_noise: Standard deviation of displacement measurement noise (m).
+        force_noise: Standard deviation of force measurement noise (N).
+        noise_seed: Seed of the noise generator (runs are repeatable).
+    """
+
+    def __init__(self, actuator: SecondOrderActuator, damper: ViscousDamper, stroke_limit: float,
+                 displacement_noise: float = 0.0, force_noise: float = 0.0, noise_seed: int = 0) -> None:
+        self.actuator = actuator
+        self.damper = damper
+        self.stroke_limit = stroke_limit
+        self.displacement_noise = displacement_noise
+        self.force_noise = force_noise
+        self._rng = np.random.default_rng(noise_seed)
+        self._next_sample = 0
+        self._active = False
+        self._initial = float(actuator.state[0])
+
+    def activate(self) -> None:
+        self.actuator.reset(self._initial)
+        self._next_sample = 0
+        self._active = True
+
+    def deactivate(self) -> None:
+        self._active = False
+
+    @property
+    def samples_played(self) -> int:
+        return self._next_sample
+
+    def apply(self, block: Setpoints) -> Measurements:
+        if not self._active:
+            raise SafetyError('actuator is not active')
+        if block.sample_index != self._next_sample:
+            raise SafetyError(f'setpoint stream gap: expected sample {self._next_sample}, got {block.sample_index}')
+        cmd = np.asarray(block.command, dtype=float)
+        if not np.all(np.isfinite(cmd)):
+            raise SafetyError(f'non-finite command in cycle {block.cycle} near sample {block.sample_index}')
+        peak = float(np.max(np.abs(cmd))) if len(cmd) else 0.0
+        if peak > self.stroke_limit:
+            raise SafetyError(f'command {peak:.6g} m exceeds the stroke limit {self.stroke_limit:.6g} m '
+                              f'(cycle {block.cycle}, sample {block.sample_index})')
+        if block.held:
+            d1, v1 = self.actuator.hold(float(cmd[0]), block.count)
+            d, v = np.array([d1]), np.array([v1])
+        else:
+            d, v = self.actuator.respond(cmd)
+        f = self.damper.force(v)
+        if self.displacement_noise > 0:
+            d = d + self._rng.normal(0.0, self.displacement_noise, d.shape)
+        if self.force_noise > 0:
+            f = f + self._rng.normal(0.0, self.force_noise, f.shape)
+        self._next_sample += block.count
+        return Measurements(block, d, v, f)
+
+
+HardwareFactory = Callable[[Mapping[str, object]], HardwareInterface]
+
+
+def _simulated(p: Mapping[str, object]) -> HardwareInterface:
+    actuator = SecondOrderActuator(float(p['natural_frequency']), float(p['damping_ratio']),  # type: ignore[arg-type]
+                                   float(p['sample_period']))  # type: ignore[arg-type]
+    damper = ViscousDamper(float(p['damper_coefficient']), float(p['damper_exponent']))  # type: ignore[arg-type]
+    return SimulatedHardware(actuator, damper, float(p['stroke_limit']),  # type: ignore[arg-type]
+                             float(p['displacement_noise']), float(p['force_noise']),  # type: ignore[arg-type]
+                             int(p['noise_seed']))  # type: ignore[arg-type]
+
+
+#: Hardware backends by the name given in the ``hardware`` parameter.
+BACKENDS: dict[str, HardwareFactory] = {'simulated': _simulated}
+
+
+def create_hardware(params: Mapping[str, object]) -> HardwareInterface:
+    """Build the backend named by ``params['hardware']`` from the actuator node's parameters.
+
+    Raises:
+        ConfigError: If no such backend is registered.
+    """
+    name = str(params['hardware'])
+    if name not in BACKENDS:
+        raise ConfigError('actuator_node', 'hardware', f'unknown backend {name!r} (known: {", ".join(BACKENDS)})')
+    if not math.isfinite(float(params['stroke_limit'])):  # type: ignore[arg-type]
+        raise ConfigError('actuator_node', 'stroke_limit', 'must be finite')
+    return BACKENDS[name](params)

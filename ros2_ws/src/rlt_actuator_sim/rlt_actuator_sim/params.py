@@ -1,0 +1,26 @@
+"""Parameters of ``actuator_node``; defaults are the paper's loading system and damper."""
+
+from __future__ import annotations
+
+from rlt_common.params import ParamSpec
+
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('hardware', str, 'simulated', 'Hardware backend playing the setpoints.', choices=('simulated',)),
+    ParamSpec('sample_period', float, 0.001, 'Setpoint sample period (1 kHz).', 's', 0.0, 1.0,
+              exclusive_minimum=True),
+    ParamSpec('natural_frequency', float, 100.0, 'Actuator natural circular frequency wn of G(s).', 'rad/s',
+              0.0, 1.0e5, exclusive_minimum=True),
+    ParamSpec('damping_ratio', float, 0.8, 'Actuator damping ratio zeta of G(s).', '', 0.0, 100.0,
+              exclusive_minimum=True),
+    ParamSpec('damper_coefficient', float, 4000.0, 'Damper coefficient c in R = c sgn(v)|v|^alpha.',
+              'N*(s/m)^alpha', 0.0, 1.0e9),
+    ParamSpec('damper_exponent', float, 0.5, 'Damper velocity exponent alpha.', '', 0.0, 10.0,
+              exclusive_minimum=True),
+    ParamSpec('stroke_limit', float, 0.25, 'Largest |command| the actuator accepts.', 'm', 0.0, 10.0,
+              exclusive_minimum=True),
+    ParamSpec('displacement_noise', float, 0.0, 'Standard deviation of displacement measurement noise.', 'm',
+              0.0, 1.0),
+    ParamSpec('force_noise', float, 0.0, 'Standard deviation of force measurement noise.', 'N', 0.0, 1.0e9),
+    ParamSpec('noise_seed', int, 0, 'Seed of the measurement-noise generator.', '', 0, 2**31 - 1),
+    ParamSpec('exit_on_finish', bool, True, 'Exit once the end of the test has been played.'),
+)

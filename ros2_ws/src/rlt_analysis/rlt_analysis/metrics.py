@@ -1,0 +1,65 @@
+"""Comparison metrics between a test signal x and a reference signal y (same sampling, shape ``(n,)``).
+
+Definitions (all returned in percent):
+
+* amplitude deviation: ``| max|x| - max|y| | / max|y|``
+* normalised RMS error: ``rms(x - y) / rms(y)`` (normalised by the reference's RMS, not its peak)
+* correlation coefficient: Pearson's ``cov(x, y) / (std(x) std(y))``
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.signal import correlate
+
+
+def _check(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if x.shape != y.shape or x.ndim != 1 or len(x) < 2:
+        raise ValueError(f'signals must be 1-D of equal length >= 2, got {x.shape} and {y.shape}')
+    return x, y
+
+
+def amplitude_deviation_pct(x: np.ndarray, y: np.ndarray) -> float:
+    """``100 |max|x| - max|y|| / max|y|``; NaN if y is all zeros."""
+    x, y = _check(x, y)
+    py = float(np.max(np.abs(y)))
+    return math.nan if py == 0 else 100.0 * abs(float(np.max(np.abs(x))) - py) / py
+
+
+def nrmse_pct(x: np.ndarray, y: np.ndarray) -> float:
+    """``100 rms(x - y) / rms(y)``; NaN if y is all zeros."""
+    x, y = _check(x, y)
+    ry = math.sqrt(float(np.mean(y * y)))
+    return math.nan if ry == 0 else 100.0 * math.sqrt(float(np.mean((x - y) ** 2))) / ry
+
+
+def correlation_pct(x: np.ndarray, y: np.ndarray) -> float:
+    """``100 * Pearson correlation of x and y``; NaN if either is constant."""
+    x, y = _check(x, y)
+    xc, yc = x - x.mean(), y - y.mean()
+    den = math.sqrt(float(np.dot(xc, xc)) * float(np.dot(yc, yc)))
+    return math.nan if den == 0 else 100.0 * float(np.dot(xc, yc)) / den
+
+
+def compare(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
+    """All three metrics of x (test) against y (reference)."""
+    return {'amplitude_deviation_pct': amplitude_deviation_pct(x, y), 'nrmse_pct': nrmse_pct(x, y),
+            'correlation_pct': correlation_pct(x, y)}
+
+
+def tracking_error(command: np.ndarray, achieved: np.ndarray, sample_period: float) -> dict[str, float]:
+    """Actuator tracking: normalised RMS and peak of ``achieved - command`` (percent of the command's RMS and
+    peak) and the delay (s) that maximises their cross-correlation (positive: achieved lags)."""
+    c, a = _check(command, achieved)
+    e = a - c
+    rc = math.sqrt(float(np.mean(c * c)))
+    pc = float(np.max(np.abs(c)))
+    cc = correlate(a - a.mean(), c - c.mean(), mode='full', method='fft')
+    lag = int(np.argmax(cc)) - (len(c) - 1)
+    return {'nrmse_pct': math.nan if rc == 0 else 100.0 * math.sqrt(float(np.mean(e * e))) / rc,
+            'peak_error_pct': math.nan if pc == 0 else 100.0 * float(np.max(np.abs(e))) / pc,
+            'delay_s': lag * sample_period}

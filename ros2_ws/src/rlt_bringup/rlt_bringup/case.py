@@ -1,0 +1,234 @@
+"""Case files: one YAML per test case, holding every parameter of every node.
+
+Layout::
+
+    name: paper-simulation
+    description: ...
+    clock: accelerated            # accelerated | realtime (applies to every node)
+    methods: [rlt, rtht]          # what `--method all` runs
+    reference_velocity: implicit  # implicit | backward (pure-numerical reference)
+    nodes:                        # ROS 2 parameter-file layout, one section per node
+      numerical_node: {ros__parameters: {...}}
+      restart_node:   {ros__parameters: {...}}
+      actuator_node:  {ros__parameters: {...}}
+    method_overrides:             # per-method changes, e.g. the RTHT's computational delay
+      rtht: {numerical_node: {compute_delay: 0.0}}
+
+Every value is checked against the nodes' own :class:`~rlt_common.params.ParamSpec` tuples, and the
+cross-node invariants (same ``dt``, same sample period, the period fits the last cycle) are checked before
+any process starts, so a bad case is refused with one line naming the file and key.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from rlt_actuator_sim.params import PARAMETERS as ACTUATOR_PARAMETERS
+from rlt_common.errors import ConfigError, RltError
+from rlt_common.params import ParamSpec, validate
+from rlt_common.timebase import samples_per_step
+from rlt_numerical.ground_motion import GroundMotion, load_ground_motion
+from rlt_numerical.params import PARAMETERS as NUMERICAL_PARAMETERS
+from rlt_numerical.structure import SdofFrame
+from rlt_restart_module.cycle_builder import check_period
+from rlt_restart_module.params import PARAMETERS as RESTART_PARAMETERS
+
+NODE_SPECS: dict[str, tuple[ParamSpec, ...]] = {
+    'numerical_node': NUMERICAL_PARAMETERS,
+    'restart_node': RESTART_PARAMETERS,
+    'actuator_node': ACTUATOR_PARAMETERS,
+}
+METHODS = ('rlt', 'rtht')
+CLOCKS = ('accelerated', 'realtime')
+_TOP_KEYS = {'name', 'description', 'clock', 'methods', 'reference_velocity', 'nodes', 'method_overrides'}
+
+
+def shipped_cases_dir() -> Path:
+    """Directory of the case files installed with rlt_bringup (share/rlt_bringup/cases)."""
+    from ament_index_python.packages import get_package_share_directory
+    return Path(get_package_share_directory('rlt_bringup')) / 'cases'
+
+
+def find_case(name_or_path: str) -> Path:
+    """Resolve a case name (``paper-simulation``) or a path to a case YAML.
+
+    Raises:
+        ConfigError: If neither a file nor a shipped case of that name exists.
+    """
+    p = Path(name_or_path).expanduser()
+    if p.is_file():
+        return p.resolve()
+    if p.suffix in ('.yaml', '.yml') or '/' in name_or_path:
+        raise ConfigError(name_or_path, '', 'case file not found')
+    try:
+        shipped = shipped_cases_dir()
+    except (LookupError, ValueError) as exc:
+        raise ConfigError(name_or_path, '', f'not a file, and shipped cases are not installed ({exc})') from exc
+    cand = shipped / f'{name_or_path}.yaml'
+    if not cand.is_file():
+        known = ', '.join(sorted(q.stem for q in shipped.glob('*.yaml')))
+        raise ConfigError(name_or_path, '', f'no such case (shipped cases: {known})')
+    return cand
+
+
+@dataclass
+class RunConfig:
+    """Everything one run of one method needs: validated parameters of every node."""
+
+    case_name: str
+    case_path: str
+    method: str
+    clock: str
+    reference_velocity: str
+    params: dict[str, dict[str, Any]]
+
+    @property
+    def numerical(self) -> dict[str, Any]:
+        return self.params['numerical_node']
+
+    @property
+    def restart(self) -> dict[str, Any]:
+        return self.params['restart_node']
+
+    @property
+    def actuator(self) -> dict[str, Any]:
+        return self.params['actuator_node']
+
+    def frame(self) -> SdofFrame:
+        n = self.numerical
+        return SdofFrame(n['mass'], n['damping'], n['stiffness'])
+
+    def ground_motion(self) -> GroundMotion:
+        n = self.numerical
+        return load_ground_motion(n['ground_motion_file'], units=n['ground_motion_units'], dt=n['dt'],
+                                  target_pga=n['target_pga'], duration=n['duration'],
+                                  base_dir=Path(self.case_path).parent)
+
+    def ros_parameters(self) -> dict[str, dict[str, dict[str, Any]]]:
+        """The parameters in ROS 2 parameter-file layout (``{node: {ros__parameters: {...}}}``)."""
+        return {node: {'ros__parameters': dict(p)} for node, p in self.params.items()}
+
+
+@dataclass
+class Case:
+    """A loaded, validated case file."""
+
+    path: Path
+    name: str
+    description: str
+    clock: str
+    methods: tuple[str, ...]
+    reference_velocity: str
+    nodes: dict[str, dict[str, Any]]
+    overrides: dict[str, dict[str, dict[str, Any]]]
+
+    def run_config(self, method: str, *, duration: float | None = None, clock: str | None = None) -> RunConfig:
+        """Validated parameters for one method, with command-line overrides applied.
+
+        Raises:
+            ConfigError: naming the case file and key, on any invalid or inconsistent value.
+            GroundMotionError: If the ground-motion file cannot be used.
+        """
+        src = str(self.path)
+        if method not in METHODS:
+            raise ConfigError(src, 'method', f'unknown method {method!r} (known: {", ".join(METHODS)})')
+        clock = clock or self.clock
+        if clock not in CLOCKS:
+            raise ConfigError(src, 'clock', f'unknown clock {clock!r} (known: {", ".join(CLOCKS)})')
+        raw = copy.deepcopy(self.nodes)
+        for node, values in self.overrides.get(method, {}).items():
+            raw.setdefault(node, {}).update(values)
+        raw['numerical_node']['clock'] = clock
+        raw['restart_node']['clock'] = clock
+        raw['restart_node']['method'] = method
+        if duration is not None:
+            if not duration > 0:
+                raise ConfigError('--duration', '', f'must be > 0 s, got {duration!r}')
+            raw['numerical_node']['duration'] = float(duration)
+        params = {node: validate(specs, raw.get(node), f'{src}: nodes.{node}') for node, specs in NODE_SPECS.items()}
+        rc = RunConfig(self.name, src, method, clock, self.reference_velocity, params)
+        num, rst, act = rc.numerical, rc.restart, rc.actuator
+        if abs(num['dt'] - rst['dt']) > 1e-12:
+            raise ConfigError(src, 'nodes.restart_node.dt', f'{rst["dt"]!r} s differs from numerical_node.dt {num["dt"]!r} s')
+        if abs(rst['sample_period'] - act['sample_period']) > 1e-15:
+            raise ConfigError(src, 'nodes.actuator_node.sample_period',
+                              f'{act["sample_period"]!r} s differs from restart_node.sample_period {rst["sample_period"]!r} s')
+        samples_per_step(num['dt'], rst['sample_period'], f'{src}: nodes.numerical_node')
+        rc.frame()
+        gm = rc.ground_motion()
+        if method == 'rlt':
+            check_period(rst['cycle_period'], len(gm.acceleration), num['dt'], rst['reset_duration'],
+                         f'{src}: nodes.restart_node')
+        if rst['stroke_limit'] > act['stroke_limit']:
+            raise ConfigError(src, 'nodes.restart_node.stroke_limit',
+                              f'{rst["stroke_limit"]!r} m exceeds the actuator\'s stroke_limit {act["stroke_limit"]!r} m')
+        return rc
+
+
+def _mapping(value: Any, src: str, key: str) -> dict[str, Any]:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ConfigError(src, key, f'must be a mapping, got {type(value).__name__}')
+    return value
+
+
+def load_case(name_or_path: str) -> Case:
+    """Load and structurally validate a case file (values are checked per run by :meth:`Case.run_config`).
+
+    Raises:
+        ConfigError: On a missing file, invalid YAML, or an unknown or malformed key.
+    """
+    path = find_case(name_or_path)
+    src = str(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f'line {mark.line + 1}' if mark is not None else 'YAML'
+        raise ConfigError(src, where, f'invalid YAML ({getattr(exc, "problem", exc)})') from exc
+    except OSError as exc:
+        raise ConfigError(src, '', f'cannot read ({exc.strerror})') from exc
+    data = _mapping(data, src, '')
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        raise ConfigError(src, sorted(unknown)[0], f'unknown key (known: {", ".join(sorted(_TOP_KEYS))})')
+    nodes_raw = _mapping(data.get('nodes'), src, 'nodes')
+    nodes: dict[str, dict[str, Any]] = {}
+    for node, section in nodes_raw.items():
+        if node not in NODE_SPECS:
+            raise ConfigError(src, f'nodes.{node}', f'unknown node (known: {", ".join(NODE_SPECS)})')
+        section = _mapping(section, src, f'nodes.{node}')
+        if set(section) - {'ros__parameters'}:
+            raise ConfigError(src, f'nodes.{node}', 'expected only a ros__parameters mapping')
+        nodes[node] = dict(_mapping(section.get('ros__parameters'), src, f'nodes.{node}.ros__parameters'))
+    for node in NODE_SPECS:
+        nodes.setdefault(node, {})
+    overrides: dict[str, dict[str, dict[str, Any]]] = {}
+    for method, per_node in _mapping(data.get('method_overrides'), src, 'method_overrides').items():
+        if method not in METHODS:
+            raise ConfigError(src, f'method_overrides.{method}', f'unknown method (known: {", ".join(METHODS)})')
+        overrides[method] = {}
+        for node, values in _mapping(per_node, src, f'method_overrides.{method}').items():
+            if node not in NODE_SPECS:
+                raise ConfigError(src, f'method_overrides.{method}.{node}', 'unknown node')
+            overrides[method][node] = dict(_mapping(values, src, f'method_overrides.{method}.{node}'))
+    methods = data.get('methods', list(METHODS))
+    if not isinstance(methods, list) or not methods or any(m not in METHODS for m in methods):
+        raise ConfigError(src, 'methods', f'must be a list drawn from {", ".join(METHODS)}, got {methods!r}')
+    ref_v = data.get('reference_velocity', 'implicit')
+    if ref_v not in ('implicit', 'backward'):
+        raise ConfigError(src, 'reference_velocity', f'must be implicit or backward, got {ref_v!r}')
+    clock = data.get('clock', 'accelerated')
+    if clock not in CLOCKS:
+        raise ConfigError(src, 'clock', f'must be accelerated or realtime, got {clock!r}')
+    try:
+        return Case(path, str(data.get('name', path.stem)), str(data.get('description', '')), clock,
+                    tuple(methods), ref_v, nodes, overrides)
+    except RltError:
+        raise

@@ -1,0 +1,224 @@
+"""Multi-process runner: starts the three node executables as separate processes over DDS, monitors the
+test from an in-process node (progress, outcome, per-step histories), and stops everything cleanly.
+
+The numerical node is started with ``wait_for_start: true`` and released through its start service only
+once the monitor's subscriptions have matched every publisher, so no message of the test is missed.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+import yaml
+
+from rlt_bringup.case import RunConfig
+from rlt_bringup.results import MethodHistory
+from rlt_common.errors import RltError
+
+NODES = (('rlt_actuator_sim', 'actuator_node'), ('rlt_restart_module', 'restart_node'),
+         ('rlt_numerical', 'numerical_node'))
+
+
+def executable(package: str, name: str) -> Path:
+    """``<prefix>/lib/<package>/<name>``, as ``ros2 run`` finds it.
+
+    Raises:
+        RltError: If the package or executable is not installed.
+    """
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+    try:
+        prefix = Path(get_package_prefix(package))
+    except PackageNotFoundError as exc:
+        raise RltError(f'package {package} is not installed (run scripts/setup.sh)') from exc
+    exe = prefix / 'lib' / package / name
+    if not exe.is_file():
+        raise RltError(f'{exe}: executable not found (run scripts/setup.sh)')
+    return exe
+
+
+def pick_domain_id() -> int:
+    """The ``ROS_DOMAIN_ID`` of the environment, or one derived from the process id (isolates runs)."""
+    env = os.environ.get('ROS_DOMAIN_ID', '')
+    if env.strip().isdigit():
+        return int(env)
+    return 1 + os.getpid() % 100
+
+
+@dataclass
+class _Monitor:
+    history: MethodHistory
+    states: dict[str, tuple[int, str]] = field(default_factory=dict)
+    last_step: int = 0
+    targets: int = 0
+
+
+def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeout: float | None = None,
+              log_level: str = 'warn') -> MethodHistory:
+    """Run one method of a case through the three-process graph.
+
+    Args:
+        rc: Validated run configuration.
+        out_dir: Results folder; parameters go to ``params/``, node logs to ``logs/``.
+        show_progress: Print ``step i/N, cycles/s, ETA`` to stderr every 2 s.
+        timeout: Wall-clock limit (s) for the whole run; ``None`` for none.
+        log_level: ROS log level of the nodes.
+
+    Returns:
+        The per-step history, with ``info`` holding the outcome (``aborted``, ``reason``) and timings.
+    """
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rlt_msgs.msg import LoadingTarget, RestoringForce, TestStatus
+    from std_srvs.srv import Trigger
+
+    from rlt_common import qos, topics
+    from rlt_common.convert import from_time
+
+    t_wall0 = time.perf_counter()
+    gm = rc.ground_motion()
+    total = len(gm.acceleration)
+    hist = MethodHistory.empty(rc.method, total, rc.numerical['dt'])
+    mon = _Monitor(hist)
+
+    params = rc.ros_parameters()
+    params['numerical_node']['ros__parameters']['wait_for_start'] = True
+    pdir = out_dir / 'params'
+    ldir = out_dir / 'logs'
+    pdir.mkdir(parents=True, exist_ok=True)
+    ldir.mkdir(parents=True, exist_ok=True)
+    pfile = pdir / f'{rc.method}.yaml'
+    pfile.write_text(yaml.safe_dump(params, sort_keys=False))
+
+    domain = pick_domain_id()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env['PYTHONUNBUFFERED'] = '1'
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('rlt_monitor', context=ctx)
+    executor = EventsExecutor(context=ctx)
+    executor.add_node(node)
+
+    def on_target(msg: LoadingTarget) -> None:
+        hist.target[msg.step] = msg.displacement
+        mon.targets = max(mon.targets, msg.step)
+
+    def on_force(msg: RestoringForce) -> None:
+        hist.record(msg.step, msg.force, msg.displacement, msg.velocity, msg.attempts, msg.repeatability_error,
+                    msg.flagged, from_time(msg.header.stamp))
+        mon.last_step = max(mon.last_step, msg.step)
+
+    def on_status(msg: TestStatus) -> None:
+        mon.states[msg.source] = (msg.state, msg.message)
+        if msg.state == TestStatus.STATE_RUNNING and msg.source == 'restart_node':
+            hist.info['test_time_s'] = msg.test_time
+
+    subs = [node.create_subscription(LoadingTarget, topics.TARGET, on_target, qos.LOCKSTEP),
+            node.create_subscription(RestoringForce, topics.RESTORING_FORCE, on_force, qos.LOCKSTEP),
+            node.create_subscription(TestStatus, topics.STATUS, on_status, qos.STATUS)]
+    start_client = node.create_client(Trigger, topics.START)
+
+    procs: list[tuple[str, subprocess.Popen, IO[bytes]]] = []
+    try:
+        for pkg, name in NODES:
+            log = (ldir / f'{rc.method}-{name}.log').open('wb')
+            cmd = [str(executable(pkg, name)), '--ros-args', '--params-file', str(pfile), '--log-level', log_level]
+            procs.append((name, subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                                 stdin=subprocess.DEVNULL), log))
+
+        def spin_for(seconds: float) -> None:
+            executor.spin_once(timeout_sec=seconds)
+
+        def dead() -> list[str]:
+            return [name for name, p, _ in procs if p.poll() is not None and p.returncode != 0]
+
+        # Start once every node is up and the monitor has matched each publisher.
+        deadline = time.monotonic() + 60.0
+        while True:
+            spin_for(0.02)
+            ready = all(mon.states.get(n, (0, ''))[0] >= TestStatus.STATE_READY for _, n in NODES)
+            matched = all(s.get_publisher_count() > 0 for s in subs[:2]) and start_client.service_is_ready()
+            if ready and matched:
+                break
+            if dead():
+                break
+            if time.monotonic() > deadline:
+                raise RltError('the nodes did not come up within 60 s (see ' + str(ldir) + ')')
+        if not dead():
+            fut = start_client.call_async(Trigger.Request())
+            executor.spin_until_future_complete(fut, timeout_sec=10.0)
+            if not fut.done() or not fut.result().success:
+                raise RltError('numerical_node did not accept the start request')
+        t_run0 = time.perf_counter()
+        t_print = time.monotonic()
+        last_steps, last_t = 0, t_run0
+        t_all_ended: float | None = None
+        while any(p.poll() is None for _, p, _ in procs):
+            spin_for(0.05)
+            ended = all(mon.states.get(n, (0, ''))[0] >= TestStatus.STATE_FINISHED for _, n in NODES)
+            if ended and t_all_ended is None:
+                t_all_ended = time.monotonic()
+            if t_all_ended is not None and time.monotonic() - t_all_ended > 10.0:
+                break  # every node reported its end; the finally clause stops a process that hangs on exit
+            if timeout is not None and time.perf_counter() - t_wall0 > timeout:
+                raise RltError(f'run exceeded its {timeout:.0f} s time limit at step {mon.last_step}/{total}')
+            if dead():
+                time.sleep(0.2)
+                spin_for(0.05)
+                break
+            if show_progress and time.monotonic() - t_print >= 2.0:
+                now = time.perf_counter()
+                rate = (mon.last_step - last_steps) / max(now - last_t, 1e-9)
+                eta = (total - mon.last_step) / rate if rate > 0 else float('inf')
+                print(f'rlt: {rc.method} step {mon.last_step}/{total}  {rate:7.1f} cycles/s  ETA {eta:5.0f} s',
+                      file=sys.stderr, flush=True)
+                t_print, last_steps, last_t = time.monotonic(), mon.last_step, now
+        # Drain what is still in flight to the monitor.
+        t_end = time.monotonic() + 2.0
+        while mon.last_step < total and time.monotonic() < t_end and not any(
+                s == TestStatus.STATE_ABORTED for s, _ in mon.states.values()):
+            spin_for(0.05)
+        spin_for(0.05)
+        run_wall = time.perf_counter() - t_run0
+    except KeyboardInterrupt:
+        hist.info['interrupted'] = True
+        raise
+    finally:
+        for name, p, log in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        for name, p, log in procs:
+            try:
+                p.wait(timeout=10.0)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+            log.close()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+    aborted = [(src, msg) for src, (st, msg) in mon.states.items() if st == TestStatus.STATE_ABORTED]
+    failed = [(name, p.returncode) for name, p, _ in procs if p.returncode != 0]
+    reason = ''
+    if aborted:
+        src, msg = aborted[0]
+        reason = f'{src}: {msg}'
+    elif failed:
+        name, code = failed[0]
+        tail = (ldir / f'{rc.method}-{name}.log').read_text(errors='replace').strip().splitlines()[-1:] or ['']
+        reason = f'{name} exited with code {code}: {tail[0]}'
+    elif mon.last_step < total:
+        reason = f'test stopped at step {mon.last_step}/{total}'
+    hist.info.update({'aborted': bool(reason), 'reason': reason, 'mode': 'graph', 'domain_id': domain,
+                      'wall_time_s': time.perf_counter() - t_wall0, 'run_wall_time_s': run_wall,
+                      'exit_codes': {name: p.returncode for name, p, _ in procs}})
+    return hist

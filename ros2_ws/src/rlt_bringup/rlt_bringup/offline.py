@@ -1,0 +1,90 @@
+"""Offline runner: the same cores as the graph (numerical integrator, restart-loading stream, hardware
+interface) driven in one process without ROS, for parameter studies and as the graph's check.
+
+The driver reproduces the graph's accelerated test clock exactly: a target computed from the force read at
+test time t is available at ``t + compute_delay``; blocks are cut at the same ``block_size``. The graph and
+this runner therefore give the same histories (to rounding).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+from rlt_actuator_sim.hardware import create_hardware
+from rlt_bringup.case import RunConfig
+from rlt_bringup.results import MethodHistory
+from rlt_common.errors import ProtocolError, RltError
+from rlt_numerical.structure import CentralDifference
+from rlt_restart_module.core import ForceReady, TestEnded, config_from_params, make_core
+
+Progress = Callable[[int, int], None]
+
+
+def run_offline(rc: RunConfig, progress: Progress | None = None) -> MethodHistory:
+    """Run one method of a case in-process.
+
+    Args:
+        rc: Validated run configuration (its clock is treated as accelerated).
+        progress: Called with ``(step, total_steps)`` after each accepted step.
+
+    Returns:
+        The per-step history; ``info['aborted']`` and ``info['reason']`` tell how the test ended.
+    """
+    t0 = time.perf_counter()
+    gm = rc.ground_motion()
+    num, rst = rc.numerical, rc.restart
+    cd = CentralDifference(rc.frame(), num['dt'], gm.acceleration)
+    n_steps = cd.total_steps
+    hist = MethodHistory.empty(rc.method, n_steps, num['dt'])
+    hw = create_hardware(rc.actuator)
+    hw.activate()
+    core = make_core(rc.method, config_from_params(rst), paced=False)
+    delay = num['compute_delay']
+    block = rst['block_size']
+
+    def give_target(step: int, d: float, t_avail: float) -> None:
+        hist.target[step] = d
+        try:
+            core.add_target(step, d, t_avail, n_steps)
+        except RltError as exc:
+            core.abort(str(exc))
+
+    try:
+        give_target(1, cd.start(), delay)
+    except RltError as exc:
+        core.abort(str(exc))
+    while not core.finished:
+        sp = core.next_block(block)
+        if sp is None:
+            raise ProtocolError('offline stream stalled: no block to send and no target pending')
+        try:
+            meas = hw.apply(sp)
+        except RltError as exc:
+            core.abort(str(exc))
+            continue
+        for ev in core.on_measurements(meas):
+            if isinstance(ev, ForceReady):
+                hist.record(ev.step, ev.force, ev.displacement, ev.velocity, ev.attempts, ev.repeatability_error,
+                            ev.flagged, ev.test_time)
+                if progress is not None:
+                    progress(ev.step, n_steps)
+                try:
+                    if ev.step < n_steps:
+                        give_target(ev.step + 1, cd.step(ev.force), ev.test_time + delay)
+                    else:
+                        cd.finish(ev.force)
+                except RltError as exc:
+                    core.abort(str(exc))
+            elif isinstance(ev, TestEnded):
+                break
+    hw.deactivate()
+    ended = core.ended
+    hist.info.update({
+        'aborted': bool(ended and ended.aborted), 'reason': ended.reason if ended else '',
+        'samples': core.stats.samples, 'blocks': core.stats.blocks,
+        'test_duration_s': core.stats.samples * rst['sample_period'],
+        'wait_samples': core.stats.wait_samples, 'attempts': core.stats.attempts, 'repeats': core.stats.repeats,
+        'flagged': core.stats.flagged, 'wall_time_s': time.perf_counter() - t0, 'mode': 'offline',
+    })
+    return hist

@@ -1,0 +1,77 @@
+"""Conversions between the plain stream data of :mod:`rlt_common.stream` and ``rlt_msgs`` messages.
+
+Arrays cross as ``array.array('d')`` built from raw bytes: the generated setters accept it without a
+per-element Python check, and received sequences are viewed as numpy arrays without copying.
+"""
+
+from __future__ import annotations
+
+import array
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from rlt_msgs.msg import MeasurementBlock, SetpointBlock
+
+from rlt_common.stream import Measurements, Phase, Setpoints
+
+
+def to_time(seconds: float) -> Time:
+    """A ``builtin_interfaces/Time`` for a non-negative number of seconds."""
+    ns = int(round(seconds * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def from_time(t: Time) -> float:
+    """Seconds of a ``builtin_interfaces/Time``."""
+    return t.sec + t.nanosec * 1e-9
+
+
+def _arr(values: np.ndarray) -> array.array:
+    a = array.array('d')
+    a.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    return a
+
+
+def _np(seq: array.array) -> np.ndarray:
+    return np.frombuffer(seq, dtype=np.float64) if len(seq) else np.empty(0)
+
+
+def setpoints_to_msg(sp: Setpoints, sample_period: float) -> SetpointBlock:
+    """Message for a block of setpoints, stamped with the test time of its first sample."""
+    msg = SetpointBlock()
+    msg.header.stamp = to_time(sp.sample_index * sample_period)
+    msg.cycle, msg.attempt, msg.phase = sp.cycle, sp.attempt, int(sp.phase)
+    msg.sample_index, msg.cycle_sample, msg.sample_count = sp.sample_index, sp.cycle_sample, sp.count
+    msg.held, msg.end_of_cycle, msg.end_of_test = sp.held, sp.end_of_cycle, sp.end_of_test
+    msg.sample_period = sample_period
+    msg.command = _arr(sp.command)
+    return msg
+
+
+def setpoints_from_msg(msg: SetpointBlock) -> Setpoints:
+    """Plain setpoints from a message (the command array is a read-only view of the message)."""
+    return Setpoints(msg.cycle, msg.attempt, Phase(msg.phase), msg.sample_index, msg.cycle_sample,
+                     msg.sample_count, msg.held, msg.end_of_cycle, msg.end_of_test, _np(msg.command))
+
+
+def measurements_to_msg(m: Measurements, stamp: Time) -> MeasurementBlock:
+    """Message for a block of measurements, with the setpoints' indexing."""
+    sp = m.setpoints
+    msg = MeasurementBlock()
+    msg.header.stamp = stamp
+    msg.cycle, msg.attempt, msg.phase = sp.cycle, sp.attempt, int(sp.phase)
+    msg.sample_index, msg.cycle_sample, msg.sample_count = sp.sample_index, sp.cycle_sample, sp.count
+    msg.held, msg.end_of_cycle, msg.end_of_test = sp.held, sp.end_of_cycle, sp.end_of_test
+    msg.displacement = _arr(m.displacement)
+    msg.velocity = _arr(m.velocity)
+    msg.force = _arr(m.force)
+    return msg
+
+
+def measurements_from_msg(msg: MeasurementBlock, command: np.ndarray | None = None) -> Measurements:
+    """Plain measurements from a message; ``command`` (if known) is attached to the rebuilt setpoints."""
+    cmd = command if command is not None else np.full(len(msg.force), math.nan)
+    sp = Setpoints(msg.cycle, msg.attempt, Phase(msg.phase), msg.sample_index, msg.cycle_sample, msg.sample_count,
+                   msg.held, msg.end_of_cycle, msg.end_of_test, cmd)
+    return Measurements(sp, _np(msg.displacement), _np(msg.velocity), _np(msg.force))

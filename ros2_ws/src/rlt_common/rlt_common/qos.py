@@ -1,0 +1,46 @@
+"""Named QoS profiles of the graph, in one place.
+
+Each profile says what it does when a reader is slow or late: whether it may lose messages, and whether
+it can block the writer. The stream and lock-step protocols above DDS bound the number of messages in
+flight, so the depths below are never reached by a conforming peer.
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: Messages that may be in flight on a stream topic. The restart node's credit window (parameter
+#: ``stream_window``) must stay below this so KEEP_LAST never replaces an unacknowledged block.
+STREAM_DEPTH = 256
+
+#: Targets and restoring forces: a lock-step exchange with one message in flight per step.
+#: Reliable (no loss); transient-local so a message written before the reader matched still arrives;
+#: depth 16 is never filled, so the writer never blocks and nothing is overwritten.
+LOCKSTEP = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=16,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Setpoint and measurement blocks. Reliable (no loss) with a deep history: the sender keeps at most
+#: ``stream_window`` blocks unacknowledged, so a slow reader delays the stream (flow control) but the
+#: history is never overwritten. Transient-local covers the moment between start-up and matching.
+STREAM = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Records for post-test analysis (numerical state, one per step). Reliable with a deep history: a
+#: reader stalled for more than 1000 steps would lose the oldest; the writer never blocks.
+RECORD = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+#: Test status, latched: a late joiner gets each node's latest states; older ones may be dropped for a
+#: stalled reader (status is state, the latest wins). Never blocks.
+STATUS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: ``/clock`` in test time, as ROS 2's own clock QoS: best effort, latest only. Losing a tick only
+#: delays a tool's notion of test time; it must never slow the test.
+CLOCK = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)

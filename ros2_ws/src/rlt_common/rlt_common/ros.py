@@ -1,0 +1,96 @@
+"""Thin rclpy glue shared by the nodes: typed parameter declaration and the wait-until-done loop."""
+
+from __future__ import annotations
+
+import sys
+from typing import Sequence
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.node import Node
+
+from rlt_common.params import ParamSpec, ParamValue
+
+_ROS_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+              float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+_INT64_MAX = 2**63 - 1
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """Build the ``ParameterDescriptor`` (type, description with unit, range, read-only) for ``spec``."""
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    choices = f' One of: {", ".join(spec.choices)}.' if spec.choices else ''
+    d = ParameterDescriptor(
+        name=spec.name, type=_ROS_TYPES[spec.type], description=spec.description + unit + choices,
+        read_only=True, dynamic_typing=spec.type is float)
+    if spec.type is float and (spec.minimum is not None or spec.maximum is not None):
+        d.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.minimum if spec.minimum is not None else -sys.float_info.max),
+            to_value=float(spec.maximum if spec.maximum is not None else sys.float_info.max), step=0.0)]
+    elif spec.type is int and (spec.minimum is not None or spec.maximum is not None):
+        d.integer_range = [IntegerRange(
+            from_value=int(spec.minimum if spec.minimum is not None else -_INT64_MAX),
+            to_value=int(spec.maximum if spec.maximum is not None else _INT64_MAX), step=0)]
+    return d
+
+
+def declare_parameters(node: Node, specs: Sequence[ParamSpec]) -> dict[str, ParamValue]:
+    """Declare every spec on ``node`` and return the validated values.
+
+    Floats are declared with dynamic typing so that a YAML ``1620000`` (an integer) is accepted for a
+    double parameter; :meth:`ParamSpec.check` then coerces and range-checks every value.
+
+    Raises:
+        rlt_common.errors.ConfigError: naming the node and parameter, on a bad value.
+    """
+    out: dict[str, ParamValue] = {}
+    for spec in specs:
+        value = node.declare_parameter(spec.name, spec.default, descriptor(spec)).value
+        out[spec.name] = spec.check(value, node.get_name())
+    return out
+
+
+class StatusReporter:
+    """Publishes ``rlt_msgs/TestStatus`` for one node on the shared status topic (latched QoS)."""
+
+    def __init__(self, node: Node, method: str, clock: str) -> None:
+        from rlt_msgs.msg import TestStatus
+
+        from rlt_common import qos, topics
+        self._msg_type = TestStatus
+        self._node = node
+        self._pub = node.create_publisher(TestStatus, topics.STATUS, qos.STATUS)
+        self.method = method
+        self.clock = clock
+        self.state = TestStatus.STATE_STARTING
+
+    def publish(self, state: int, *, step: int = 0, total_steps: int = 0, cycle: int = 0, attempt: int = 0,
+                samples: int = 0, test_time: float = 0.0, message: str = '') -> None:
+        from rlt_common.convert import to_time
+        msg = self._msg_type()
+        msg.header.stamp = to_time(max(0.0, test_time))
+        msg.source = self._node.get_name()
+        msg.state = state
+        msg.method = self.method
+        msg.clock = self.clock
+        msg.step, msg.total_steps, msg.cycle, msg.attempt = step, total_steps, cycle, attempt
+        msg.samples = samples
+        msg.test_time = test_time
+        msg.message = message
+        self.state = state
+        self._pub.publish(msg)
+
+
+def log_one_line_error(name: str, exc: BaseException) -> None:
+    """Print an error as one line on stderr (used before a node exists or after it is gone)."""
+    print(f'[{name}] error: {exc}', file=sys.stderr, flush=True)
+
+
+def spin_until_done(executor, future, poll: float = 0.25) -> None:
+    """Spin ``executor`` until ``future`` is done or the context shuts down.
+
+    ``EventsExecutor.spin_until_future_complete`` without a timeout busy-waits and never runs callbacks in
+    this rclpy (7.1.6), so it is called with a bounded timeout in a loop.
+    """
+    context = executor.context
+    while not future.done() and context.ok():
+        executor.spin_until_future_complete(future, timeout_sec=poll)

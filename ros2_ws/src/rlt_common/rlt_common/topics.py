@@ -1,0 +1,10 @@
+"""Topic and service names of the graph (relative names: a namespace or remapping moves them together)."""
+
+TARGET = 'rlt/target'                  # rlt_msgs/LoadingTarget, numerical -> restart
+SETPOINTS = 'rlt/setpoints'            # rlt_msgs/SetpointBlock, restart -> actuator
+MEASUREMENTS = 'rlt/measurements'      # rlt_msgs/MeasurementBlock, actuator -> restart
+RESTORING_FORCE = 'rlt/restoring_force'  # rlt_msgs/RestoringForce, restart -> numerical
+NUMERICAL_STATE = 'rlt/numerical_state'  # rlt_msgs/NumericalState, numerical
+STATUS = 'rlt/status'                  # rlt_msgs/TestStatus, every node
+CLOCK = '/clock'                       # rosgraph_msgs/Clock, test time (accelerated mode), restart node
+START = 'rlt/start'                    # std_srvs/Trigger, numerical node (when wait_for_start is true)

@@ -1,0 +1,8 @@
+# A displacement target computed by the numerical substructure for one integration step.
+std_msgs/Header header      # stamp: test time at which the target became available (s)
+uint32 step                 # integration step i, 1-based: this message carries d_i
+uint32 total_steps          # N, number of integration steps in the test
+float64 step_time           # i * dt: time of this step in the excitation record (s)
+float64 displacement        # target d_i at the interface degree of freedom (m)
+float64 compute_time        # wall-clock time the numerical model spent on this step (s)
+float64 emulated_delay      # emulated computational delay charged for this step (s); 0 if none

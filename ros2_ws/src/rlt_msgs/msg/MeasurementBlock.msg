@@ -1,0 +1,16 @@
+# Measurements for one SetpointBlock, sample by sample, with the same indexing.
+# Each entry is read at its sample's tick, before that sample's command acts (a causal controller).
+# For a held block there is one entry per array, read at the block's last sample.
+std_msgs/Header header      # stamp: test time of the first sample in the block (s)
+uint32 cycle
+uint32 attempt
+uint8 phase                 # SetpointBlock.PHASE_*
+uint64 sample_index
+uint32 cycle_sample
+uint32 sample_count
+bool held
+bool end_of_cycle
+bool end_of_test
+float64[] displacement      # measured actuator displacement (m)
+float64[] velocity          # measured actuator velocity (m/s)
+float64[] force             # measured specimen restoring force (N)

@@ -1,0 +1,10 @@
+# The restoring force of the experimental substructure at target d_i, returned to the numerical node.
+std_msgs/Header header      # stamp: test time of the sample at which the force was measured (s)
+uint32 step                 # integration step i
+float64 force               # R_i (N)
+float64 displacement        # measured displacement at that sample (m)
+float64 velocity            # measured velocity at that sample (m/s)
+float64 command             # commanded displacement at that sample, = d_i (m)
+uint32 attempts             # loading attempts needed for this step (1 = accepted at once)
+float64 repeatability_error # normalised RMS force difference vs the previous cycle (-); NaN if not judged
+bool flagged                # attempts were exhausted and the force was accepted per the policy

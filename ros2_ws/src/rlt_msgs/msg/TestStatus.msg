@@ -1,0 +1,19 @@
+# State of one node of the test; every node publishes on the same topic.
+uint8 STATE_STARTING=0      # configuring, waiting for peers
+uint8 STATE_READY=1         # configured and connected, waiting to start
+uint8 STATE_RUNNING=2
+uint8 STATE_FINISHED=3      # completed; the specimen is at rest at its initial state
+uint8 STATE_ABORTED=4       # stopped on an error (see message); the specimen is held at rest
+
+std_msgs/Header header      # stamp: test time (s)
+string source               # name of the publishing node
+uint8 state                 # STATE_*
+string method               # rlt | rtht
+string clock                # accelerated | realtime
+uint32 step                 # last completed integration step
+uint32 total_steps
+uint32 cycle
+uint32 attempt
+uint64 samples              # setpoint samples streamed or played so far
+float64 test_time           # s
+string message              # human-readable, one line

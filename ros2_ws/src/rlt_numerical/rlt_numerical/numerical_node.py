@@ -1,0 +1,182 @@
+"""``numerical_node``: the numerical substructure as a ROS 2 node.
+
+Publishes one loading target per integration step on ``rlt/target`` and waits for that step's restoring
+force on ``rlt/restoring_force`` before computing the next (lock-step). Publishes its state per step on
+``rlt/numerical_state`` and its status on ``rlt/status``.
+
+Clock: ``accelerated`` stamps targets in test time (the force's stamp plus the emulated delay) without
+sleeping; ``realtime`` spends the emulated delay as wall time.
+"""
+
+from __future__ import annotations
+
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.task import Future
+from rlt_msgs.msg import LoadingTarget, NumericalState, RestoringForce, TestStatus
+from std_srvs.srv import Trigger
+
+from rlt_common import qos, topics
+from rlt_common.convert import from_time, to_time
+from rlt_common.errors import RltError
+from rlt_common.ros import StatusReporter, declare_parameters, log_one_line_error, spin_until_done
+from rlt_numerical.ground_motion import load_ground_motion
+from rlt_numerical.params import PARAMETERS
+from rlt_numerical.structure import CentralDifference, SdofFrame
+
+NODE_NAME = 'numerical_node'
+
+
+class NumericalNode(Node):
+    """Numerical substructure node.
+
+    Raises (from the constructor):
+        RltError: On a bad parameter or ground-motion file (one-line message).
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self.p = declare_parameters(self, PARAMETERS)
+        p = self.p
+        self.gm = load_ground_motion(p['ground_motion_file'], units=p['ground_motion_units'], dt=p['dt'],
+                                     target_pga=p['target_pga'], duration=p['duration'])
+        self.cd = CentralDifference(SdofFrame(p['mass'], p['damping'], p['stiffness']), p['dt'], self.gm.acceleration)
+        self.total = self.cd.total_steps
+        self.realtime = p['clock'] == 'realtime'
+        self.done: Future = Future()
+        self.exit_code = 0
+        self._started = False
+        self._start_requested = not p['wait_for_start']
+        self._t_wall0 = time.monotonic()
+        self._t_test0 = 0.0
+
+        self.status = StatusReporter(self, '', p['clock'])
+        self.pub_target = self.create_publisher(LoadingTarget, topics.TARGET, qos.LOCKSTEP)
+        self.pub_state = self.create_publisher(NumericalState, topics.NUMERICAL_STATE, qos.RECORD)
+        self.sub_force = self.create_subscription(RestoringForce, topics.RESTORING_FORCE, self._on_force, qos.LOCKSTEP)
+        self.srv_start = self.create_service(Trigger, topics.START, self._on_start)
+        self.sub_status = self.create_subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
+        self._timer = self.create_timer(0.02, self._poll_start)
+        self.status.publish(TestStatus.STATE_STARTING, total_steps=self.total,
+                            message=f'{self.total} steps of {p["dt"]} s, PGA {self.gm.pga:.4g} m/s^2, '
+                                    f'record {self.gm.source}')
+        self.get_logger().info(f'{self.total} steps, dt {p["dt"]} s, PGA {self.gm.pga:.4g} m/s^2 from {self.gm.source}')
+
+    # -- start ------------------------------------------------------------------------------------
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self._started:
+            response.success, response.message = False, 'already started'
+        else:
+            self._start_requested = True
+            response.success, response.message = True, 'starting once the restart node is connected'
+        return response
+
+    def _poll_start(self) -> None:
+        if self._started or self.done.done():
+            self._timer.cancel()
+            return
+        connected = (self.pub_target.get_subscription_count() > 0 and self.sub_force.get_publisher_count() > 0)
+        if connected and self.status.state == TestStatus.STATE_STARTING:
+            self.status.publish(TestStatus.STATE_READY, total_steps=self.total, message='connected')
+        if connected and self._start_requested:
+            self._started = True
+            self._timer.cancel()
+            self._t_wall0 = time.monotonic()
+            self.status.publish(TestStatus.STATE_RUNNING, total_steps=self.total, message='started')
+            self._compute(lambda: self.cd.start(), t_force=0.0)
+        elif time.monotonic() - self._t_wall0 > self.p['peer_timeout']:
+            self._finish(False, f'restart node did not connect within peer_timeout = {self.p["peer_timeout"]} s')
+
+    def _on_status(self, msg: TestStatus) -> None:
+        if msg.source == 'restart_node' and msg.state == TestStatus.STATE_ABORTED and self._started:
+            self._finish(False, f'restart_node aborted: {msg.message}')
+
+    # -- lock-step --------------------------------------------------------------------------------
+    def _on_force(self, msg: RestoringForce) -> None:
+        if not self._started or self.done.done():
+            return
+        expected = self.cd.i
+        if msg.step != expected:
+            self._finish(False, f'restoring force for step {msg.step} arrived, expected step {expected}')
+            return
+        t_force = from_time(msg.header.stamp)
+        try:
+            if msg.step < self.total:
+                self._compute(lambda: self.cd.step(msg.force), t_force)
+            else:
+                self._publish_state(self.cd.finish(msg.force), t_force)
+                self._finish(True, f'all {self.total} steps computed')
+        except RltError as exc:
+            self._finish(False, str(exc))
+
+    def _compute(self, fn, t_force: float) -> None:
+        t0 = time.perf_counter()
+        try:
+            d_next = fn()
+        except RltError as exc:
+            self._finish(False, str(exc))
+            return
+        compute = time.perf_counter() - t0
+        delay = self.p['compute_delay']
+        if self.realtime and delay > compute:
+            time.sleep(delay - compute)  # the emulated slow model really takes this long
+        step = self.cd.i
+        if self.cd.last_state is not None:
+            self._publish_state(self.cd.last_state, t_force)
+        t_avail = t_force + delay if not self.realtime else time.monotonic() - self._t_wall0
+        msg = LoadingTarget()
+        msg.header.stamp = to_time(t_avail)
+        msg.step, msg.total_steps = step, self.total
+        msg.step_time = step * self.p['dt']
+        msg.displacement = d_next
+        msg.compute_time = compute
+        msg.emulated_delay = delay
+        self.pub_target.publish(msg)
+
+    def _publish_state(self, state: tuple, t: float) -> None:
+        i, d, v, a, ag, r = state
+        msg = NumericalState()
+        msg.header.stamp = to_time(t)
+        msg.step, msg.step_time = i, i * self.p['dt']
+        msg.displacement, msg.velocity, msg.acceleration = d, v, a
+        msg.ground_acceleration, msg.restoring_force = ag, r
+        self.pub_state.publish(msg)
+
+    def _finish(self, ok: bool, message: str) -> None:
+        if self.done.done():
+            return
+        state = TestStatus.STATE_FINISHED if ok else TestStatus.STATE_ABORTED
+        self.status.publish(state, step=self.cd.i, total_steps=self.total, message=message)
+        (self.get_logger().info if ok else self.get_logger().error)(message)
+        self.exit_code = 0 if ok else 1
+        if self.p['exit_on_finish']:
+            self.done.set_result(ok)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run rlt_numerical numerical_node``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = NumericalNode()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        spin_until_done(executor, node.done)
+        return node.exit_code
+    except RltError as exc:
+        log_one_line_error(NODE_NAME, exc)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 130
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,22 @@
+# Parameters of restart_node. Restart loading with the paper's 38-s period.
+# Units are SI; each value is the default declared by the node.
+restart_node:
+  ros__parameters:
+    method: rlt                                 # Loading method: rlt (restart loading) or rtht (conventional, no restarts). (rlt | rtht)
+    clock: accelerated                          # Test clock: accelerated (unpaced, flow-controlled) or realtime (1 kHz wall clock). (accelerated | realtime)
+    sample_period: 0.001                        # Setpoint sample period (1 kHz). [s] (> 0.0, <= 1.0)
+    dt: 0.01                                    # Integration step of the numerical substructure; a whole multiple of sample_period. [s] (> 0.0, <= 10.0)
+    initial_displacement: 0.0                   # Initial state d_0 the specimen starts, resets and ends at. [m] (>= -10.0, <= 10.0)
+    reset_duration: 1.0                         # Duration of the static reset to the initial state. [s] (> 0.0, <= 3600.0)
+    reset_profile: quadratic                    # Shape of the reset in time. (quadratic)
+    cycle_period: 38.0                          # Fixed restart period (load + reset + wait); 0 for none. [s] (>= 0.0, <= 1000000.0)
+    settle_time: 0.0                            # Least wait at the initial state after each reset. [s] (>= 0.0, <= 3600.0)
+    repeat_tolerance: 0.02                      # Largest normalised RMS force difference from the previous cycle over the common history for a cycle to be accepted. (>= 0.0, <= 1000.0)
+    force_floor: 1.0                            # Floor of the RMS force used to normalise the repeatability error. [N] (> 0.0, <= 1000000000.0)
+    max_attempts: 3                             # Loadings allowed per cycle before the exhausted policy applies. (>= 1, <= 1000)
+    exhausted_policy: abort                     # When attempts are exhausted: abort the test or accept the last attempt with a flag. (abort | accept)
+    stroke_limit: 0.25                          # Largest |target| accepted; a target beyond it aborts the test. [m] (> 0.0, <= 10.0)
+    block_size: 4096                            # Samples per setpoint block in accelerated mode (real time sends 1). (>= 1, <= 1000000)
+    stream_window: 16                           # Setpoint blocks in flight before waiting for their measurements. (>= 1, <= 128)
+    peer_timeout: 60.0                          # Abort if the actuator does not connect, or stops answering, for this long. [s] (> 0.0, <= 86400.0)
+    exit_on_finish: true                        # Exit once the test has finished or aborted.

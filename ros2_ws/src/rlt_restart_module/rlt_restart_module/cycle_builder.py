@@ -1,0 +1,132 @@
+"""Command generation for one restart cycle (the paper's vector A').
+
+A cycle for the newest target d_i has three stages, each at the sample period Ts (1 ms):
+
+* **load**: from the initial state through the whole history d_0 .. d_i in real time, linear within each
+  step: ``u[n (k-1) + j] = d_{k-1} + (j / n) (d_k - d_{k-1})`` for j = 0 .. n-1 with n = dt / Ts samples per
+  step, and finally ``u[n i] = d_i``: ``n i + 1`` samples, the last one at the newest target;
+* **reset**: statically back to the initial state along a :class:`ResetProfile`, ``N_r`` samples, the last
+  one exactly at d_0;
+* **wait**: hold at d_0 until the next target is there and, with a fixed cycle period P, until the period
+  has elapsed (see :func:`fixed_period_wait`).
+
+The whole load trajectory is known before the cycle starts; feed-forward compensation or a shortened
+restart window can transform it here without touching the stream or the judgment.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Protocol
+
+import numpy as np
+
+from rlt_common.errors import ConfigError
+
+
+class ResetProfile(Protocol):
+    """Shape of the reset: maps normalised time ``tau`` in (0, 1] to the fraction of the way *remaining*
+    (1 at the start, 0 at the end)."""
+
+    def __call__(self, tau: np.ndarray) -> np.ndarray: ...
+
+
+def quadratic_reset(tau: np.ndarray) -> np.ndarray:
+    """The paper's quadratic reset ``(1 - tau)^2``: it arrives at the initial state with zero velocity."""
+    return (1.0 - tau) ** 2
+
+
+RESET_PROFILES: dict[str, Callable[[np.ndarray], np.ndarray]] = {'quadratic': quadratic_reset}
+
+
+class CycleBuilder:
+    """Builds load and reset commands.
+
+    Args:
+        samples_per_step: n = dt / Ts (10 in the paper).
+        reset_samples: N_r, the reset length in samples (1000 = 1 s in the paper), >= 1.
+        initial_displacement: d_0, the initial state (m).
+        reset_profile: Name in :data:`RESET_PROFILES`.
+    """
+
+    def __init__(self, samples_per_step: int, reset_samples: int, initial_displacement: float = 0.0,
+                 reset_profile: str = 'quadratic') -> None:
+        if samples_per_step < 1:
+            raise ConfigError('restart_node', 'dt', f'gives {samples_per_step} samples per step; needs >= 1')
+        if reset_samples < 1:
+            raise ConfigError('restart_node', 'reset_duration', f'gives {reset_samples} samples; needs >= 1')
+        if reset_profile not in RESET_PROFILES:
+            raise ConfigError('restart_node', 'reset_profile', f'unknown profile {reset_profile!r}')
+        self.samples_per_step = samples_per_step
+        self.reset_samples = reset_samples
+        self.initial_displacement = initial_displacement
+        self._profile = RESET_PROFILES[reset_profile]
+        n = samples_per_step
+        self._frac = np.arange(n) / n  # j / n for j = 0 .. n-1
+        self._tau = np.arange(1, reset_samples + 1) / reset_samples
+
+    def load_length(self, step: int) -> int:
+        """Samples in the load stage of the cycle for target d_step: ``n * step + 1``."""
+        return self.samples_per_step * step + 1
+
+    def load(self, targets: np.ndarray) -> np.ndarray:
+        """Load command through ``targets`` = d_1 .. d_i (shape ``(i,)``, m) from d_0.
+
+        Returns:
+            Shape ``(n i + 1,)`` (m).
+        """
+        d = np.concatenate(([self.initial_displacement], np.asarray(targets, dtype=float)))
+        start = d[:-1, None]
+        delta = (d[1:] - d[:-1])[:, None]
+        u = np.empty(self.samples_per_step * (len(d) - 1) + 1)
+        u[:-1] = (start + delta * self._frac[None, :]).ravel()
+        u[-1] = d[-1]
+        return u
+
+    def ramp(self, d_from: float, d_to: float) -> np.ndarray:
+        """One step's ramp for conventional RTHT: samples j = 1 .. n of the linear interpolation (the last
+        one at ``d_to``); shape ``(n,)``, m."""
+        j = np.arange(1, self.samples_per_step + 1) / self.samples_per_step
+        u = d_from + (d_to - d_from) * j
+        u[-1] = d_to
+        return u
+
+    def reset(self, d_from: float) -> np.ndarray:
+        """Reset command from ``d_from`` (m) back to d_0: shape ``(N_r,)``, the last sample exactly d_0."""
+        d0 = self.initial_displacement
+        u = d0 + (d_from - d0) * self._profile(self._tau)
+        u[-1] = d0
+        return u
+
+
+def fixed_period_wait(cycle_samples_used: int, period_samples: int) -> int:
+    """Wait samples needed to fill a fixed cycle period.
+
+    Args:
+        cycle_samples_used: Samples of the cycle so far (load + reset).
+        period_samples: P in samples; 0 means no fixed period.
+
+    Returns:
+        ``max(0, P - used)``. A cycle that is already longer than P is not shortened; :func:`check_period`
+        refuses such configurations up front.
+    """
+    if period_samples <= 0:
+        return 0
+    return max(0, period_samples - cycle_samples_used)
+
+
+def check_period(period: float, total_steps: int, dt: float, reset_duration: float, source: str) -> None:
+    """Refuse a fixed cycle period shorter than the last cycle's load + reset.
+
+    The last cycle loads ``total_steps * dt`` seconds of history then resets for ``reset_duration``; its
+    span must fit in ``period`` (the paper: 3700 x 0.01 s + 1 s = 38 s).
+
+    Raises:
+        ConfigError: naming ``cycle_period`` and the durations.
+    """
+    if period <= 0:
+        return
+    need = total_steps * dt + reset_duration
+    if period + 1e-9 < need:
+        raise ConfigError(source, 'cycle_period',
+                          f'{period!r} s is shorter than the last cycle\'s load + reset '
+                          f'({total_steps} x {dt!r} s + {reset_duration!r} s = {need:.6g} s)')

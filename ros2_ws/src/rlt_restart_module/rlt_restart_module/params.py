@@ -1,0 +1,44 @@
+"""Parameters of ``restart_node``; defaults are the paper's simulation case (38-s restart period)."""
+
+from __future__ import annotations
+
+from rlt_common.params import ParamSpec
+
+#: Matches rlt_common.qos.STREAM_DEPTH; kept literal so this module stays free of rclpy.
+_STREAM_DEPTH = 256
+
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('method', str, 'rlt', 'Loading method: rlt (restart loading) or rtht (conventional, no restarts).',
+              choices=('rlt', 'rtht')),
+    ParamSpec('clock', str, 'accelerated', 'Test clock: accelerated (unpaced, flow-controlled) or realtime '
+              '(1 kHz wall clock).', choices=('accelerated', 'realtime')),
+    ParamSpec('sample_period', float, 0.001, 'Setpoint sample period (1 kHz).', 's', 0.0, 1.0,
+              exclusive_minimum=True),
+    ParamSpec('dt', float, 0.01, 'Integration step of the numerical substructure; a whole multiple of '
+              'sample_period.', 's', 0.0, 10.0, exclusive_minimum=True),
+    ParamSpec('initial_displacement', float, 0.0, 'Initial state d_0 the specimen starts, resets and ends at.', 'm',
+              -10.0, 10.0),
+    ParamSpec('reset_duration', float, 1.0, 'Duration of the static reset to the initial state.', 's', 0.0,
+              3600.0, exclusive_minimum=True),
+    ParamSpec('reset_profile', str, 'quadratic', 'Shape of the reset in time.', choices=('quadratic',)),
+    ParamSpec('cycle_period', float, 38.0, 'Fixed restart period (load + reset + wait); 0 for none.', 's', 0.0,
+              1.0e6),
+    ParamSpec('settle_time', float, 0.0, 'Least wait at the initial state after each reset.', 's', 0.0, 3600.0),
+    ParamSpec('repeat_tolerance', float, 0.02, 'Largest normalised RMS force difference from the previous cycle '
+              'over the common history for a cycle to be accepted.', '', 0.0, 1.0e3),
+    ParamSpec('force_floor', float, 1.0, 'Floor of the RMS force used to normalise the repeatability error.', 'N',
+              0.0, 1.0e9, exclusive_minimum=True),
+    ParamSpec('max_attempts', int, 3, 'Loadings allowed per cycle before the exhausted policy applies.', '', 1,
+              1000),
+    ParamSpec('exhausted_policy', str, 'abort', 'When attempts are exhausted: abort the test or accept the last '
+              'attempt with a flag.', choices=('abort', 'accept')),
+    ParamSpec('stroke_limit', float, 0.25, 'Largest |target| accepted; a target beyond it aborts the test.', 'm',
+              0.0, 10.0, exclusive_minimum=True),
+    ParamSpec('block_size', int, 4096, 'Samples per setpoint block in accelerated mode (real time sends 1).', '',
+              1, 1_000_000),
+    ParamSpec('stream_window', int, 16, 'Setpoint blocks in flight before waiting for their measurements.', '', 1,
+              _STREAM_DEPTH // 2),
+    ParamSpec('peer_timeout', float, 60.0, 'Abort if the actuator does not connect, or stops answering, for this '
+              'long.', 's', 0.0, 86400.0, exclusive_minimum=True),
+    ParamSpec('exit_on_finish', bool, True, 'Exit once the test has finished or aborted.'),
+)
