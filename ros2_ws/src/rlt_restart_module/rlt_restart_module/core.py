@@ -252,7 +252,10 @@ class StreamCore:
         raise NotImplementedError
 
     def _queue_end(self) -> None:
-        self._queue.append(_Segment(self._wait_cycle, self._wait_attempt, Phase.WAIT, -1, 1, None,
+        # Hold at the initial state for a reset duration (at least the settle time) so that the specimen
+        # is at rest, not just commanded there, when the test ends.
+        count = max(1, self.reset_samples, self.settle_samples)
+        self._queue.append(_Segment(self._wait_cycle, self._wait_attempt, Phase.WAIT, -1, count, None,
                                     self.d0, end_of_cycle=True, end_of_test=True))
         self._end_queued = True
 
@@ -368,7 +371,6 @@ class RestartLoadingCore(StreamCore):
                 self._start_attempt(self._cycle, self._attempt + 1)
                 return True
             if self._cycle == self.total_steps:
-                self._queue_wait(self.settle_samples)
                 self._queue_end()
                 self._state = 'done'
                 return True
@@ -444,8 +446,6 @@ class ConventionalCore(StreamCore):
             if self._step == self.total_steps:
                 self._queue.append(_Segment(self._step, 1, Phase.RESET, -1, self.reset_samples,
                                             self.builder.reset(self.targets[-1])))
-                if self.settle_samples > 0:
-                    self._queue.append(_Segment(self._step, 1, Phase.WAIT, -1, self.settle_samples, None, self.d0))
                 self._queue_end()
                 self._state = 'done'
                 return True
