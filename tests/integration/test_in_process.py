@@ -1,0 +1,121 @@
+"""The three real nodes in one process on one executor, against the offline run of the same cores."""
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RestoringForce, TestStatus
+
+from rlt_actuator_sim.actuator_node import ActuatorNode
+from rlt_bringup.case import load_case
+from rlt_bringup.offline import run_offline
+from rlt_common import qos, topics
+from rlt_numerical.numerical_node import NumericalNode
+from rlt_restart_module.restart_node import RestartNode
+
+CASE = Path(__file__).resolve().parents[2] / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml'
+
+
+def overrides(rc, node):
+    return [Parameter(k, value=v) for k, v in rc.params[node].items()]
+
+
+def run_in_process(rc, deadline_s=60.0, bad_target_at=None):
+    """Spin the three nodes (and a probe node) until the restart node ends; return what the probe saw."""
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    nodes = [ActuatorNode(context=ctx, parameter_overrides=overrides(rc, 'actuator_node')),
+             RestartNode(context=ctx, parameter_overrides=overrides(rc, 'restart_node'))]
+    if bad_target_at is None:
+        nodes.append(NumericalNode(context=ctx, parameter_overrides=overrides(rc, 'numerical_node')))
+    probe = rclpy.create_node('probe', context=ctx)
+    seen = {'force': [], 'meas': 0, 'samples': 0, 'status': {}}
+    probe.create_subscription(RestoringForce, topics.RESTORING_FORCE, lambda m: seen['force'].append(m), qos.LOCKSTEP)
+
+    def on_meas(m):
+        seen['meas'] += 1
+        seen['samples'] += m.sample_count
+    probe.create_subscription(MeasurementBlock, topics.MEASUREMENTS, on_meas, qos.STREAM)
+    probe.create_subscription(TestStatus, topics.STATUS, lambda m: seen['status'].__setitem__(m.source, m), qos.STATUS)
+    pub = probe.create_publisher(LoadingTarget, topics.TARGET, qos.LOCKSTEP)
+    ex = EventsExecutor(context=ctx)
+    for n in nodes + [probe]:
+        ex.add_node(n)
+    restart = nodes[1]
+    t_end = time.monotonic() + deadline_s
+    sent = 0
+    try:
+        while not restart.done.done() and time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.01)
+            if bad_target_at is not None and restart._connected:
+                # Play the numerical node: good targets, then a bad one.
+                while sent < len(seen['force']) + 1 and sent < bad_target_at:
+                    sent += 1
+                    msg = LoadingTarget(step=sent, total_steps=10, displacement=0.001 * sent)
+                    pub.publish(msg)
+                if sent == bad_target_at and len(seen['force']) == bad_target_at:
+                    pub.publish(LoadingTarget(step=sent + 1, total_steps=10, displacement=math.nan))
+                    sent += 1
+        t_stop = time.monotonic() + 2.0
+        def ended():
+            st = seen['status']
+            return len(st) >= len(nodes) and all(m.state >= TestStatus.STATE_FINISHED for m in st.values())
+        while time.monotonic() < t_stop and not ended():
+            ex.spin_once(timeout_sec=0.01)
+        ex.spin_once(timeout_sec=0.05)
+    finally:
+        ex.shutdown()
+        for n in nodes + [probe]:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    assert restart.done.done(), 'the test did not end before the deadline'
+    return seen, restart
+
+
+@pytest.mark.parametrize('method', ['rlt', 'rtht'])
+def test_graph_in_one_process_equals_offline(method):
+    case = load_case(str(CASE))
+    rc = case.run_config(method, duration=1.0)
+    rc.restart['cycle_period'] = 0.0 if method == 'rlt' else rc.restart['cycle_period']
+    rc.restart['reset_duration'] = 0.2
+    # Without the fixed period the actuator must settle before a reload: the sqrt damper turns even a
+    # 1e-8 m/s residual velocity into 0.4 N, which the judgment (rightly) sees as poor repeatability.
+    rc.restart['settle_time'] = 0.3
+    rc.restart['block_size'] = 37  # many blocks per cycle: exercises the credit window
+    seen, restart = run_in_process(rc)
+    offline = run_offline(rc)
+    forces = seen['force']
+    assert [m.step for m in forces] == list(range(1, 101))
+    f = np.array([m.force for m in forces])
+    assert np.allclose(f, offline.force[1:], rtol=1e-9, atol=1e-9 * np.max(np.abs(f)))
+    assert np.max(np.abs(f)) > 10.0  # the damper really worked
+    assert seen['samples'] == offline.info['samples'] == restart.core.stats.samples
+    assert seen['meas'] == restart.core.stats.blocks
+    assert seen['status']['restart_node'].state == TestStatus.STATE_FINISHED
+    assert seen['status']['numerical_node'].state == TestStatus.STATE_FINISHED
+    if method == 'rlt':
+        # 100 cycles of load (10 i + 1 samples) and reset (200 samples), final hold of one reset.
+        assert restart.core.stats.load_samples == sum(10 * i + 1 for i in range(1, 101))
+        assert restart.core.stats.reset_samples == 100 * 200
+        # 23 samples for the first target (0.023 s delay), 99 settles, the final hold of max(reset, settle).
+        assert restart.core.stats.wait_samples == 23 + 99 * 300 + 300
+        assert all(m.attempts == 1 for m in forces)
+
+
+def test_bad_target_aborts_and_leaves_the_specimen_at_rest():
+    rc = load_case(str(CASE)).run_config('rlt', duration=0.1)
+    rc.restart['cycle_period'] = 0.0
+    rc.restart['reset_duration'] = 0.1
+    rc.restart['settle_time'] = 0.3
+    seen, restart = run_in_process(rc, deadline_s=20.0, bad_target_at=3)
+    st = seen['status']['restart_node']
+    assert st.state == TestStatus.STATE_ABORTED
+    assert 'target d_4 is not finite' in st.message and '\n' not in st.message
+    assert [m.step for m in seen['force']] == [1, 2, 3]
+    act = seen['status']['actuator_node']
+    assert act.state == TestStatus.STATE_FINISHED  # it played the end-of-test block, at rest
