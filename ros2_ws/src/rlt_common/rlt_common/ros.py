@@ -42,9 +42,18 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Para
     Raises:
         rlt_common.errors.ConfigError: naming the node and parameter, on a bad value.
     """
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+    from rlt_common.errors import ConfigError
     out: dict[str, ParamValue] = {}
     for spec in specs:
-        value = node.declare_parameter(spec.name, spec.default, descriptor(spec)).value
+        try:
+            value = node.declare_parameter(spec.name, spec.default, descriptor(spec)).value
+        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            given = getattr(node, '_parameter_overrides', {}).get(spec.name)
+            if given is not None:
+                spec.check(given.value, node.get_name())  # raises with the spec's own wording
+            raise ConfigError(node.get_name(), spec.name, str(exc).splitlines()[0]) from exc
         out[spec.name] = spec.check(value, node.get_name())
     return out
 

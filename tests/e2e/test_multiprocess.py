@@ -1,0 +1,59 @@
+"""The node executables as separate processes over DDS, through the rlt command, against offline."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+RLT = REPO / '.venv' / 'bin' / 'rlt'
+
+
+def rlt(*args, timeout=240):
+    env = dict(os.environ)
+    return subprocess.run([str(RLT), *args], capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def test_graph_over_dds_equals_offline(tmp_path):
+    g = rlt('run', 'paper-simulation', '--duration', '0.5', '--out', str(tmp_path / 'g'), '--quiet')
+    assert g.returncode == 0, g.stderr
+    o = rlt('offline', 'paper-simulation', '--duration', '0.5', '--out', str(tmp_path / 'o'))
+    assert o.returncode == 0, o.stderr
+    for method in ('rlt', 'rtht'):
+        a = np.genfromtxt(tmp_path / 'g' / 'histories' / f'{method}.csv', delimiter=',', names=True)
+        b = np.genfromtxt(tmp_path / 'o' / 'histories' / f'{method}.csv', delimiter=',', names=True)
+        assert len(a) == 51
+        for col in ('target', 'force', 'measured_velocity'):
+            scale = np.max(np.abs(b[col]))
+            assert scale > 0 and np.max(np.abs(a[col] - b[col])) <= 1e-9 * scale, (method, col)
+    m = json.loads((tmp_path / 'g' / 'metrics.json').read_text())
+    for key in ('rlt_vs_reference', 'rlt_vs_rtht', 'rtht_vs_reference'):
+        for sig in ('displacement', 'force'):
+            assert set(m['comparisons'][key][sig]) == {'amplitude_deviation_pct', 'nrmse_pct', 'correlation_pct'}
+    assert m['wall_time_s'] > 0 and m['runs']['rlt']['exit_codes'] == {
+        'actuator_node': 0, 'restart_node': 0, 'numerical_node': 0}
+    assert 'rlt_vs_reference' in g.stdout
+
+
+def test_missing_ground_motion_is_one_line_error(tmp_path):
+    case = tmp_path / 'bad.yaml'
+    src = (REPO / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml').read_text()
+    case.write_text(src.replace('package://rlt_numerical/ground_motions/RSN6_IMPVALL.I_I-ELC180.AT2',
+                                str(tmp_path / 'missing.AT2')))
+    r = rlt('run', str(case), '--out', str(tmp_path / 'out'))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert lines == [f'rlt: error: {tmp_path / "missing.AT2"}: file not found']
+
+
+def test_node_executable_rejects_bad_parameter():
+    from rlt_bringup.graph import executable
+    exe = executable('rlt_numerical', 'numerical_node')
+    r = subprocess.run([str(exe), '--ros-args', '-p', 'mass:=-1.0'], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines()[-1] == '[numerical_node] error: numerical_node: mass: must be > 0.0 kg, got -1.0'
+    assert 'Traceback' not in r.stderr
