@@ -57,3 +57,22 @@ def test_node_executable_rejects_bad_parameter():
     assert r.returncode == 2
     assert r.stderr.strip().splitlines()[-1] == '[numerical_node] error: numerical_node: mass: must be > 0.0 kg, got -1.0'
     assert 'Traceback' not in r.stderr
+
+
+def test_realtime_restart_loading_equals_accelerated(tmp_path):
+    # Short cycles (no fixed period, 50-ms reset, 100-ms settle) so 10 real-time cycles take a few seconds.
+    src = (REPO / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml').read_text()
+    case = tmp_path / 'rt.yaml'
+    case.write_text(src.replace('cycle_period: 38.0 ', 'cycle_period: 0.0  ')
+                    .replace('reset_duration: 1.0 ', 'reset_duration: 0.05')
+                    .replace('settle_time: 0.0 ', 'settle_time: 0.1 '))
+    r = rlt('run', str(case), '--method', 'rlt', '--clock', 'realtime', '--duration', '0.1', '--quiet',
+            '--out', str(tmp_path / 'rt'))
+    assert r.returncode == 0, r.stderr
+    o = rlt('offline', str(case), '--method', 'rlt', '--duration', '0.1', '--out', str(tmp_path / 'o'))
+    assert o.returncode == 0, o.stderr
+    a = np.genfromtxt(tmp_path / 'rt' / 'histories' / 'rlt.csv', delimiter=',', names=True)
+    b = np.genfromtxt(tmp_path / 'o' / 'histories' / 'rlt.csv', delimiter=',', names=True)
+    # Each real-time cycle starts after a 100-ms settle (residual motion ~exp(-8)); forces agree to 1e-6.
+    assert np.max(np.abs(a['force'] - b['force'])) <= 1e-6 * np.max(np.abs(b['force']))
+    assert np.array_equal(a['target'], b['target']) or np.allclose(a['target'], b['target'], rtol=1e-9)
