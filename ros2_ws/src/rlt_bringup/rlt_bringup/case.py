@@ -29,7 +29,7 @@ from typing import Any
 import yaml
 
 from rlt_actuator_sim.params import PARAMETERS as ACTUATOR_PARAMETERS
-from rlt_common.errors import ConfigError, RltError
+from rlt_common.errors import ConfigError
 from rlt_common.params import ParamSpec, validate
 from rlt_common.timebase import samples_per_step
 from rlt_numerical.ground_motion import GroundMotion, load_ground_motion
@@ -227,8 +227,5 @@ def load_case(name_or_path: str) -> Case:
     clock = data.get('clock', 'accelerated')
     if clock not in CLOCKS:
         raise ConfigError(src, 'clock', f'must be accelerated or realtime, got {clock!r}')
-    try:
-        return Case(path, str(data.get('name', path.stem)), str(data.get('description', '')), clock,
-                    tuple(methods), ref_v, nodes, overrides)
-    except RltError:
-        raise
+    return Case(path, str(data.get('name', path.stem)), str(data.get('description', '')), clock,
+                tuple(methods), ref_v, nodes, overrides)
