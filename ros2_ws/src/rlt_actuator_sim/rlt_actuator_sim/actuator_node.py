@@ -8,9 +8,6 @@ held where it is, and an ABORTED status naming the problem.
 
 from __future__ import annotations
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 from rlt_msgs.msg import MeasurementBlock, SetpointBlock, TestStatus
@@ -20,7 +17,7 @@ from rlt_actuator_sim.params import PARAMETERS
 from rlt_common import qos, topics
 from rlt_common.convert import measurements_to_msg, setpoints_from_msg
 from rlt_common.errors import RltError
-from rlt_common.ros import StatusReporter, declare_parameters, log_one_line_error, spin_until_done
+from rlt_common.ros import StatusReporter, declare_parameters, run_node
 
 NODE_NAME = 'actuator_node'
 
@@ -70,23 +67,7 @@ class ActuatorNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run rlt_actuator_sim actuator_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ActuatorNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        spin_until_done(executor, node.done)
-        return node.exit_code
-    except RltError as exc:
-        log_one_line_error(NODE_NAME, exc)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 130
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(ActuatorNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':

@@ -9,7 +9,6 @@ hardware interface is simulated or real by configuration).
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from typing import Callable, Mapping
 
@@ -140,6 +139,4 @@ def create_hardware(params: Mapping[str, object]) -> HardwareInterface:
     name = str(params['hardware'])
     if name not in BACKENDS:
         raise ConfigError('actuator_node', 'hardware', f'unknown backend {name!r} (known: {", ".join(BACKENDS)})')
-    if not math.isfinite(float(params['stroke_limit'])):  # type: ignore[arg-type]
-        raise ConfigError('actuator_node', 'stroke_limit', 'must be finite')
     return BACKENDS[name](params)

@@ -17,10 +17,15 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rlt_common.errors import RltError
+
+if TYPE_CHECKING:
+    from rlt_bringup.case import RunConfig
+    from rlt_bringup.results import MethodHistory
 
 METRIC_DEFINITIONS = {
     'amplitude_deviation_pct': '100 |max|x| - max|y|| / max|y|',
@@ -47,7 +52,7 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _reference(rc) -> 'object':
+def _reference(rc: 'RunConfig') -> 'MethodHistory':
     from rlt_actuator_sim.specimen import ViscousDamper
     from rlt_analysis.reference import reference_histories
     from rlt_bringup.results import MethodHistory

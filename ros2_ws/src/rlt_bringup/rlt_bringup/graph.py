@@ -53,7 +53,6 @@ def pick_domain_id() -> int:
 
 @dataclass
 class _Monitor:
-    history: MethodHistory
     states: dict[str, tuple[int, str]] = field(default_factory=dict)
     last_step: int = 0
     targets: int = 0
@@ -85,7 +84,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
     gm = rc.ground_motion()
     total = len(gm.acceleration)
     hist = MethodHistory.empty(rc.method, total, rc.numerical['dt'])
-    mon = _Monitor(hist)
+    mon = _Monitor()
 
     params = rc.ros_parameters()
     params['numerical_node']['ros__parameters']['wait_for_start'] = True
@@ -192,10 +191,10 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
         hist.info['interrupted'] = True
         raise
     finally:
-        for name, p, log in procs:
+        for _, p, _ in procs:
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
-        for name, p, log in procs:
+        for _, p, log in procs:
             try:
                 p.wait(timeout=10.0)
             except subprocess.TimeoutExpired:

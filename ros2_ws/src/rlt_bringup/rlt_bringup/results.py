@@ -92,15 +92,6 @@ class MethodHistory:
                             int(self.attempts[i]), repr(float(self.repeatability_error[i])), int(self.flagged[i]),
                             repr(float(self.force_test_time[i]))])
 
-    @classmethod
-    def read_csv(cls, path: Path, method: str) -> 'MethodHistory':
-        rows = list(csv.DictReader(path.open()))
-        col = {c: np.array([float(r[c]) for r in rows]) for c in HISTORY_COLUMNS}
-        dt = col['step_time'][1] if len(rows) > 1 else 0.0
-        return cls(method, float(dt), col['target'], col['force'], col['measured_displacement'],
-                   col['measured_velocity'], col['attempts'].astype(int), col['repeatability_error'],
-                   col['flagged'].astype(bool), col['force_test_time'])
-
 
 def comparisons(histories: dict[str, MethodHistory]) -> dict[str, dict[str, dict[str, float]]]:
     """Metrics of every pair among rlt, rtht and reference present, for displacement and damper force.

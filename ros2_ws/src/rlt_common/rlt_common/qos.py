@@ -9,9 +9,7 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: Messages that may be in flight on a stream topic. The restart node's credit window (parameter
-#: ``stream_window``) must stay below this so KEEP_LAST never replaces an unacknowledged block.
-STREAM_DEPTH = 256
+from rlt_common.stream import STREAM_DEPTH  # re-exported: the depth the stream window is bounded by
 
 #: Targets and restoring forces: a lock-step exchange with one message in flight per step.
 #: Reliable (no loss); transient-local so a message written before the reader matched still arrives;

@@ -1,9 +1,9 @@
-"""Thin rclpy glue shared by the nodes: typed parameter declaration and the wait-until-done loop."""
+"""Thin rclpy glue shared by the nodes: typed parameter declaration, status, and the node main loop."""
 
 from __future__ import annotations
 
 import sys
-from typing import Sequence
+from typing import Callable, Sequence
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
@@ -103,3 +103,33 @@ def spin_until_done(executor, future, poll: float = 0.25) -> None:
     context = executor.context
     while not future.done() and context.ok():
         executor.spin_until_future_complete(future, timeout_sec=poll)
+
+
+def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> int:
+    """The Jazzy ``main()`` of every node: init, spin until the node is done, always clean up.
+
+    The node must expose ``done`` (a Future) and ``exit_code``. A user error (:class:`RltError`) raised while
+    the node is built is printed as one line and gives exit code 2; Ctrl-C or an external shutdown gives 130.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+
+    from rlt_common.errors import RltError
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = factory()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        spin_until_done(executor, node.done)
+        return int(node.exit_code)
+    except RltError as exc:
+        log_one_line_error(name, exc)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 130
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

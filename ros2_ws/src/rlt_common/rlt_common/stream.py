@@ -13,6 +13,10 @@ from enum import IntEnum
 
 import numpy as np
 
+#: Blocks that may be in flight on a stream topic; the QoS history depth of the stream topics
+#: (:data:`rlt_common.qos.STREAM`). The sender's credit window must stay below it.
+STREAM_DEPTH = 256
+
 
 class Phase(IntEnum):
     """Stage of a restart cycle (values match ``rlt_msgs/SetpointBlock.PHASE_*``)."""

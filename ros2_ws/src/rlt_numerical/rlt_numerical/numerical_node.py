@@ -12,9 +12,6 @@ from __future__ import annotations
 
 import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 from rlt_msgs.msg import LoadingTarget, NumericalState, RestoringForce, TestStatus
@@ -23,7 +20,7 @@ from std_srvs.srv import Trigger
 from rlt_common import qos, topics
 from rlt_common.convert import from_time, to_time
 from rlt_common.errors import RltError
-from rlt_common.ros import StatusReporter, declare_parameters, log_one_line_error, spin_until_done
+from rlt_common.ros import StatusReporter, declare_parameters, run_node
 from rlt_numerical.ground_motion import load_ground_motion
 from rlt_numerical.params import PARAMETERS
 from rlt_numerical.structure import CentralDifference, SdofFrame
@@ -159,23 +156,7 @@ class NumericalNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run rlt_numerical numerical_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = NumericalNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        spin_until_done(executor, node.done)
-        return node.exit_code
-    except RltError as exc:
-        log_one_line_error(NODE_NAME, exc)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 130
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(NumericalNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 from rlt_common.params import ParamSpec
-
-#: Matches rlt_common.qos.STREAM_DEPTH; kept literal so this module stays free of rclpy.
-_STREAM_DEPTH = 256
+from rlt_common.stream import STREAM_DEPTH
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('method', str, 'rlt', 'Loading method: rlt (restart loading) or rtht (conventional, no restarts).',
@@ -37,7 +35,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('block_size', int, 4096, 'Samples per setpoint block in accelerated mode (real time sends 1).', '',
               1, 1_000_000),
     ParamSpec('stream_window', int, 16, 'Setpoint blocks in flight before waiting for their measurements.', '', 1,
-              _STREAM_DEPTH // 2),
+              STREAM_DEPTH // 2),
     ParamSpec('peer_timeout', float, 60.0, 'Abort if the actuator does not connect, or stops answering, for this '
               'long.', 's', 0.0, 86400.0, exclusive_minimum=True),
     ParamSpec('exit_on_finish', bool, True, 'Exit once the test has finished or aborted.'),

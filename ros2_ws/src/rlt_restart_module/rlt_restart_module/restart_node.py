@@ -16,8 +16,6 @@ import time
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
@@ -26,7 +24,7 @@ from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RestoringForce, Setpoi
 from rlt_common import qos, topics
 from rlt_common.convert import from_time, measurements_from_msg, setpoints_to_msg, to_time
 from rlt_common.errors import RltError
-from rlt_common.ros import StatusReporter, declare_parameters, log_one_line_error, spin_until_done
+from rlt_common.ros import StatusReporter, declare_parameters, run_node
 from rlt_common.stream import Setpoints
 from rlt_restart_module.core import CycleJudged, ForceReady, TestEnded, config_from_params, make_core
 from rlt_restart_module.judgment import Decision
@@ -126,12 +124,14 @@ class RestartNode(Node):
     def _pump(self) -> None:
         if self.realtime or not self._connected:
             return
+        sent = False
         while len(self._in_flight) < self.p['stream_window']:
             sp = self.core.next_block(self.p['block_size'])
             if sp is None:
                 break
             self._send(sp)
-        if self.pub_clock is not None:
+            sent = True
+        if sent and self.pub_clock is not None:  # test time only moves when samples are sent
             c = Clock()
             c.clock = to_time(self.core.test_time)
             self.pub_clock.publish(c)
@@ -204,23 +204,7 @@ class RestartNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run rlt_restart_module restart_node``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = RestartNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        spin_until_done(executor, node.done)
-        return node.exit_code
-    except RltError as exc:
-        log_one_line_error(NODE_NAME, exc)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 130
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(RestartNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':
