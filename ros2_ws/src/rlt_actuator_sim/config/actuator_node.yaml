@@ -12,4 +12,5 @@ actuator_node:
     displacement_noise: 0.0                     # Standard deviation of displacement measurement noise. [m] (>= 0.0, <= 1.0)
     force_noise: 0.0                            # Standard deviation of force measurement noise. [N] (>= 0.0, <= 1000000000.0)
     noise_seed: 0                               # Seed of the measurement-noise generator. (>= 0, <= 2147483647)
+    clock: accelerated                          # Test clock of the run; selects the stream QoS (real time needs a deeper history). (accelerated | realtime)
     exit_on_finish: true                        # Exit once the end of the test has been played.

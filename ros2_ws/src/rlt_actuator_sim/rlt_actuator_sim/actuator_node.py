@@ -32,8 +32,9 @@ class ActuatorNode(Node):
         self.done: Future = Future()
         self.exit_code = 0
         self.status = StatusReporter(self, '', '')
-        self.pub_meas = self.create_publisher(MeasurementBlock, topics.MEASUREMENTS, qos.STREAM)
-        self.sub_sp = self.create_subscription(SetpointBlock, topics.SETPOINTS, self._on_setpoints, qos.STREAM)
+        self.pub_meas = self.create_publisher(MeasurementBlock, topics.MEASUREMENTS, qos.stream(self.p['clock']))
+        self.sub_sp = self.create_subscription(SetpointBlock, topics.SETPOINTS, self._on_setpoints,
+                                               qos.stream(self.p['clock']))
         self.sub_status = self.create_subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
         self.hw.activate()
         self.status.publish(TestStatus.STATE_READY, message=f'{self.p["hardware"]} hardware active, at rest')

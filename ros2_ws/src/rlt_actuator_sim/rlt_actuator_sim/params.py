@@ -22,5 +22,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               0.0, 1.0),
     ParamSpec('force_noise', float, 0.0, 'Standard deviation of force measurement noise.', 'N', 0.0, 1.0e9),
     ParamSpec('noise_seed', int, 0, 'Seed of the measurement-noise generator.', '', 0, 2**31 - 1),
+    ParamSpec('clock', str, 'accelerated', 'Test clock of the run; selects the stream QoS (real time needs a '
+              'deeper history).', choices=('accelerated', 'realtime')),
     ParamSpec('exit_on_finish', bool, True, 'Exit once the end of the test has been played.'),
 )

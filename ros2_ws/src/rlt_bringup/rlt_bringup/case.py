@@ -145,6 +145,7 @@ class Case:
             raw.setdefault(node, {}).update(values)
         raw['numerical_node']['clock'] = clock
         raw['restart_node']['clock'] = clock
+        raw['actuator_node']['clock'] = clock
         raw['restart_node']['method'] = method
         if duration is not None:
             if not duration > 0:

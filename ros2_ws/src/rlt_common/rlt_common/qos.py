@@ -18,12 +18,27 @@ LOCKSTEP = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=16,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-#: Setpoint and measurement blocks. Reliable (no loss) with a deep history: the sender keeps at most
-#: ``stream_window`` blocks unacknowledged, so a slow reader delays the stream (flow control) but the
-#: history is never overwritten. Transient-local covers the moment between start-up and matching.
+#: Setpoint and measurement blocks in accelerated mode. Reliable (no loss) with a deep history: the
+#: sender keeps at most ``stream_window`` blocks unacknowledged, so a slow reader delays the stream (flow
+#: control) but the history is never overwritten. Transient-local covers the moment between start-up and
+#: matching. Blocks are large (tens of kB), so the depth is kept to what the window needs.
 STREAM = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: The same topics in real time: one sample per message at 1 kHz and no flow control (the specimen must
+#: keep moving), so the history must absorb a stalled peer. 4096 one-sample blocks (about 4 s, under 1 MB)
+#: cover the host stalls seen here (65-560 ms); a longer stall loses samples, which the actuator detects
+#: as a gap and refuses.
+STREAM_REALTIME = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=4096,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def stream(clock: str) -> QoSProfile:
+    """The stream profile for a test clock (``accelerated`` or ``realtime``)."""
+    return STREAM_REALTIME if clock == 'realtime' else STREAM
+
 
 #: Records for post-test analysis (numerical state, one per step). Reliable with a deep history: a
 #: reader stalled for more than 1000 steps would lose the oldest; the writer never blocks.

@@ -54,12 +54,12 @@ class RestartNode(Node):
 
         self.status = StatusReporter(self, p['method'], p['clock'])
         self.pub_sp = self.create_publisher(SetpointBlock,
-                                            topics.SETPOINTS, qos.STREAM)
+                                            topics.SETPOINTS, qos.stream(p['clock']))
         self.pub_force = self.create_publisher(RestoringForce, topics.RESTORING_FORCE, qos.LOCKSTEP)
         self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos.CLOCK) if not self.realtime else None
         self.sub_target = self.create_subscription(LoadingTarget, topics.TARGET, self._on_target, qos.LOCKSTEP)
         self.sub_meas = self.create_subscription(MeasurementBlock, topics.MEASUREMENTS, self._on_measurements,
-                                                 qos.STREAM)
+                                                 qos.stream(p['clock']))
         self.sub_status = self.create_subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
         self._timer = self.create_timer(0.05, self._watchdog)
         self.status.publish(TestStatus.STATE_STARTING, message=f'{p["method"]}, {p["clock"]} clock')
