@@ -49,7 +49,8 @@ if [ "$(cat "$VENV/.rlt-requirements" 2>/dev/null)" != "$req_hash" ]; then
   py_inc="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["include"])')"
   np_inc="$("$VENV/bin/python" -c 'import numpy; print(numpy.get_include())')"
   [ -f "$py_inc/Python.h" ] || die "Python headers not found at $py_inc (Debian: apt-get install python3.11-dev)"
-  grep -rlZ --include='*.cmake' '/opt/python/cp3' "$VENV/share" 2>/dev/null \
+  # (grep finds nothing once the paths were rewritten by an earlier install: not an error)
+  { grep -rlZ --include='*.cmake' '/opt/python/cp3' "$VENV/share" 2>/dev/null || true; } \
     | xargs -0 -r sed -i -E \
         -e "s#/opt/python/cp3[0-9]+-cp3[0-9]+/include/python3\.[0-9]+#${py_inc}#g" \
         -e "s#/opt/python/cp3[0-9]+-cp3[0-9]+/lib/python3\.[0-9]+/site-packages/numpy/_core/include#${np_inc}#g"

@@ -71,6 +71,9 @@ def test_realtime_restart_loading_equals_accelerated(tmp_path):
     assert o.returncode == 0, o.stderr
     a = np.genfromtxt(tmp_path / 'rt' / 'histories' / 'rlt.csv', delimiter=',', names=True)
     b = np.genfromtxt(tmp_path / 'o' / 'histories' / 'rlt.csv', delimiter=',', names=True)
-    # Each real-time cycle starts after a 100-ms settle (residual motion ~exp(-8)); forces agree to 1e-6.
-    assert np.max(np.abs(a['force'] - b['force'])) <= 1e-6 * np.max(np.abs(b['force']))
+    # Only the wait lengths differ (targets arrive on the wall clock), so each cycle starts from a slightly
+    # different residual of the reset. After the 100-ms settle that residual has decayed to
+    # exp(-zeta wn t) = exp(-0.8 * 100 * 0.1) = 3.4e-4 of the reset's own motion: the forces agree to that.
+    residual = np.exp(-0.8 * 100.0 * 0.1)
+    assert np.max(np.abs(a['force'] - b['force'])) <= residual * np.max(np.abs(b['force']))
     assert np.array_equal(a['target'], b['target']) or np.allclose(a['target'], b['target'], rtol=1e-9)

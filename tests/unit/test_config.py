@@ -9,18 +9,21 @@ from rlt_bringup.case import NODE_SPECS, load_case
 from rlt_common.errors import ConfigError, GroundMotionError
 from rlt_common.params import defaults
 from rlt_common.timebase import samples_per_step
+from rlt_recorder.params import PARAMETERS as RECORDER_PARAMETERS
 
 SRC = Path(__file__).resolve().parents[2] / 'ros2_ws' / 'src'
 YAMLS = {'numerical_node': SRC / 'rlt_numerical/config/numerical_node.yaml',
          'restart_node': SRC / 'rlt_restart_module/config/restart_node.yaml',
-         'actuator_node': SRC / 'rlt_actuator_sim/config/actuator_node.yaml'}
+         'actuator_node': SRC / 'rlt_actuator_sim/config/actuator_node.yaml',
+         'recorder_node': SRC / 'rlt_recorder/config/recorder_node.yaml'}
+SPECS = dict(NODE_SPECS, recorder_node=RECORDER_PARAMETERS)
 
 
 @pytest.mark.parametrize('node', sorted(YAMLS))
 def test_node_yaml_matches_declared_defaults(node):
     data = yaml.safe_load(YAMLS[node].read_text())
-    assert data[node]['ros__parameters'] == defaults(NODE_SPECS[node])
-    assert all(s.description and s.type in (bool, int, float, str) for s in NODE_SPECS[node])
+    assert data[node]['ros__parameters'] == defaults(SPECS[node])
+    assert all(s.description and s.type in (bool, int, float, str) for s in SPECS[node])
 
 
 def write_case(tmp_path, mutate):

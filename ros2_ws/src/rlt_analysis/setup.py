@@ -14,10 +14,11 @@ setup(
     zip_safe=True,
     maintainer='RTHT-RLT maintainers',
     maintainer_email='maintainers@rtht-rlt.org',
-    description='Post-test analysis of RTHT-RLT runs: metrics and the pure-numerical reference.',
+    description='Post-test analysis of RTHT-RLT runs from their bags: metrics, figures, HTML report, the pure-numerical reference.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'report = rlt_analysis.report:main',
         ],
     },
 )

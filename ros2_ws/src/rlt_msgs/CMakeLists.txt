@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/RestoringForce.msg"
   "msg/NumericalState.msg"
   "msg/TestStatus.msg"
+  "msg/PublicationCount.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -17,7 +17,7 @@ from rlt_actuator_sim.params import PARAMETERS
 from rlt_common import qos, topics
 from rlt_common.convert import measurements_to_msg, setpoints_from_msg
 from rlt_common.errors import RltError
-from rlt_common.ros import StatusReporter, declare_parameters, run_node
+from rlt_common.ros import PublicationLedger, StatusReporter, declare_parameters, run_node
 
 NODE_NAME = 'actuator_node'
 
@@ -31,8 +31,9 @@ class ActuatorNode(Node):
         self.hw = create_hardware(self.p)
         self.done: Future = Future()
         self.exit_code = 0
-        self.status = StatusReporter(self, '', '')
-        self.pub_meas = self.create_publisher(MeasurementBlock, topics.MEASUREMENTS, qos.stream(self.p['clock']))
+        self.ledger = PublicationLedger(self)
+        self.status = StatusReporter(self, '', '', self.ledger)
+        self.pub_meas = self.ledger.publisher(MeasurementBlock, topics.MEASUREMENTS, qos.stream(self.p['clock']))
         self.sub_sp = self.create_subscription(SetpointBlock, topics.SETPOINTS, self._on_setpoints,
                                                qos.stream(self.p['clock']))
         self.sub_status = self.create_subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)

@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import correlate
 
 
 def _check(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -51,15 +50,42 @@ def compare(x: np.ndarray, y: np.ndarray) -> dict[str, float]:
             'correlation_pct': correlation_pct(x, y)}
 
 
-def tracking_error(command: np.ndarray, achieved: np.ndarray, sample_period: float) -> dict[str, float]:
-    """Actuator tracking: normalised RMS and peak of ``achieved - command`` (percent of the command's RMS and
-    peak) and the delay (s) that maximises their cross-correlation (positive: achieved lags)."""
+def delay_samples(command: np.ndarray, achieved: np.ndarray, max_lag: int) -> int:
+    """Lag k (samples, |k| <= max_lag) maximising the Pearson correlation of ``achieved[n]`` with
+    ``command[n - k]`` over their overlap (positive k: achieved lags).
+
+    Each lag is normalised over its own overlap: the plain cross-correlation of a record only a few periods
+    long is biased towards k = 0 by its shrinking overlap, which hides a lag of a few samples.
+    """
+    c, a = _check(command, achieved)
+    n = len(c)
+    max_lag = max(0, min(int(max_lag), n - 2))
+    best, best_r = 0, -math.inf
+    for k in range(-max_lag, max_lag + 1):
+        x = a[k:] if k >= 0 else a[:n + k]
+        y = c[:n - k] if k >= 0 else c[-k:]
+        xc, yc = x - x.mean(), y - y.mean()
+        den = math.sqrt(float(np.dot(xc, xc)) * float(np.dot(yc, yc)))
+        r = float(np.dot(xc, yc)) / den if den > 0 else -math.inf
+        if r > best_r:
+            best, best_r = k, r
+    return best
+
+
+def tracking_error(command: np.ndarray, achieved: np.ndarray, sample_period: float,
+                   max_delay: float = 0.25) -> dict[str, float]:
+    """Actuator tracking of ``achieved`` against ``command`` (same sampling, shape ``(n,)``).
+
+    Returns:
+        ``nrmse_pct``: 100 rms(achieved - command) / rms(command); ``peak_error_pct``: 100
+        max|achieved - command| / max|command|; ``delay_s``: the lag of :func:`delay_samples` (searched
+        within ``max_delay`` s) times the sample period, positive when the actuator lags.
+    """
     c, a = _check(command, achieved)
     e = a - c
     rc = math.sqrt(float(np.mean(c * c)))
     pc = float(np.max(np.abs(c)))
-    cc = correlate(a - a.mean(), c - c.mean(), mode='full', method='fft')
-    lag = int(np.argmax(cc)) - (len(c) - 1)
+    lag = delay_samples(c, a, int(round(max_delay / sample_period)))
     return {'nrmse_pct': math.nan if rc == 0 else 100.0 * math.sqrt(float(np.mean(e * e))) / rc,
             'peak_error_pct': math.nan if pc == 0 else 100.0 * float(np.max(np.abs(e))) / pc,
             'delay_s': lag * sample_period}

@@ -1,19 +1,25 @@
 """The ``rlt`` command.
 
     rlt run CASE [--method rlt|rtht|all] [--duration S] [--clock accelerated|realtime] [--out DIR]
+             [--storage mcap|sqlite3]
     rlt offline CASE [same options]
+    rlt report BAG [BAG ...] [--out DIR] [--step I]
 
 ``run`` starts the three node processes over DDS for each method; ``offline`` runs the same cores in this
 process without ROS. Both compute the pure-numerical reference and write to DIR:
 
     histories/<method>.csv   per-step d_i, R_i, measured d and v, attempts, repeatability error
     metrics.json             comparisons (percent) for displacement and damper force, run facts
-    params/, logs/           (run only) each node's parameters and log
+    params/, logs/           (run only) each node's parameters, the run configuration, each node's log
+    bags/<method>/           (run only) the rosbag2 bag of every topic
+    report/                  (run only) the report made from the bags alone: metrics.json, figures,
+                             report.html (``rlt report`` makes the same from any bags)
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
 from pathlib import Path
@@ -49,6 +55,13 @@ def _parser() -> argparse.ArgumentParser:
                        help="test clock (default: the case's)")
         p.add_argument('--out', type=Path, default=None, help='results folder (default results/CASE)')
         p.add_argument('--quiet', action='store_true', help='no progress lines')
+        if name == 'run':
+            p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                           help='rosbag2 storage of the bags (default mcap)')
+    p = sub.add_parser('report', help='metrics, figures and an HTML report from bags alone')
+    p.add_argument('bags', nargs='+', type=Path, help='bag directories')
+    p.add_argument('--out', type=Path, default=Path('report'), help='output folder (default ./report)')
+    p.add_argument('--step', type=int, default=None, help='step shown in Figs. 5-6 (default: peak displacement)')
     return ap
 
 
@@ -67,8 +80,18 @@ def _reference(rc: 'RunConfig') -> 'MethodHistory':
     return ref
 
 
+def _terminate(signum: int, _frame: object) -> None:
+    # SIGTERM stops a run as Ctrl-C does: the nodes are stopped, the bag is closed, partial results kept.
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _terminate)
+    if args.command == 'report':
+        from rlt_analysis.report import main as report_main
+        return report_main([str(b) for b in args.bags] + ['--out', str(args.out)]
+                           + ([] if args.step is None else ['--step', str(args.step)]), prog='rlt report')
     t0 = time.perf_counter()
     try:
         from rlt_bringup.case import load_case
@@ -84,8 +107,18 @@ def main(argv: list[str] | None = None) -> int:
             print(f'rlt: {args.command} {case.name} method={m} clock={rc.clock} '
                   f'({len(rc.ground_motion().acceleration)} steps) -> {out}', file=sys.stderr, flush=True)
             if args.command == 'run':
+                import shutil
+
                 from rlt_bringup.graph import run_graph
-                h = run_graph(rc, out, show_progress=not args.quiet)
+                old = out / 'bags' / m
+                if old.exists():
+                    # A rerun into the same results folder replaces that folder's results, bag included.
+                    print(f'rlt: replacing the previous bag {old}', file=sys.stderr, flush=True)
+                    shutil.rmtree(old)
+                h = run_graph(rc, out, show_progress=not args.quiet, storage=args.storage)
+                recd = h.info.get('recording')
+                print(f'rlt: {m}: bag {h.info["bag"]}: '
+                      + (recd['summary'] if recd else 'NOT CLOSED CLEANLY (see logs/)'), file=sys.stderr, flush=True)
             else:
                 from rlt_bringup.offline import run_offline
                 h = run_offline(rc)
@@ -110,6 +143,21 @@ def main(argv: list[str] | None = None) -> int:
         }
         write_json(out / 'metrics.json', metrics)
         print(summary_table(comps))
+        if args.command == 'run':
+            from rlt_analysis.report import make_report
+            bags = [Path(h.info['bag']) for m, h in histories.items() if m != 'reference' and h.info.get('bag')]
+            t_rep = time.perf_counter()
+            try:
+                rep = make_report(bags, out / 'report')
+                print(f'rlt: report {out / "report" / "report.html"} from {len(bags)} bags '
+                      f'({time.perf_counter() - t_rep:.1f} s)', file=sys.stderr, flush=True)
+                for label, run in rep['runs'].items():
+                    if run['ended'] != 'finished':
+                        print(f'rlt: {label}: {run["stop"]}', file=sys.stderr)
+            except RltError as exc:
+                print(f'rlt: report: error: {exc}', file=sys.stderr)
+                failed = failed or f'report: {exc}'
+
         print(f'rlt: results in {out} ({metrics["wall_time_s"]:.1f} s)', file=sys.stderr)
         if failed:
             print(f'rlt: error: {failed}', file=sys.stderr)

@@ -1,12 +1,15 @@
 """Multi-process runner: starts the three node executables as separate processes over DDS, monitors the
 test from an in-process node (progress, outcome, per-step histories), and stops everything cleanly.
 
-The numerical node is started with ``wait_for_start: true`` and released through its start service only
-once the monitor's subscriptions have matched every publisher, so no message of the test is missed.
+A recorder process (``rlt_recorder/recorder_node``) starts first and records every topic to a rosbag2
+bag. The numerical node is started with ``wait_for_start: true`` and released through its start service
+only once the monitor's subscriptions have matched every publisher and the recorder has subscribed to
+every topic the nodes publish, so no message of the test is missed by either.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -24,6 +27,8 @@ from rlt_common.errors import RltError
 
 NODES = (('rlt_actuator_sim', 'actuator_node'), ('rlt_restart_module', 'restart_node'),
          ('rlt_numerical', 'numerical_node'))
+RECORDER = ('rlt_recorder', 'recorder_node')
+RECORDER_NICE = int(os.environ.get('RLT_RECORDER_NICE', '10'))  # scheduling niceness of the recorder process
 
 
 def executable(package: str, name: str) -> Path:
@@ -58,8 +63,28 @@ class _Monitor:
     targets: int = 0
 
 
+def read_recording_account(bag: Path) -> dict | None:
+    """The recorder's loss account from a closed bag's ``metadata.yaml`` (``None`` if not closed cleanly)."""
+    meta = bag / 'metadata.yaml'
+    if not meta.is_file():
+        return None
+    info = yaml.safe_load(meta.read_text()).get('rosbag2_bagfile_information', {})
+    text = (info.get('custom_data') or {}).get('rlt.recording')
+    return json.loads(text) if text else None
+
+
+def _stop(proc: subprocess.Popen, grace: float) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=grace)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
 def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeout: float | None = None,
-              log_level: str = 'warn') -> MethodHistory:
+              log_level: str = 'warn', record: bool = True, storage: str = 'mcap') -> MethodHistory:
     """Run one method of a case through the three-process graph.
 
     Args:
@@ -68,6 +93,8 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
         show_progress: Print ``step i/N, cycles/s, ETA`` to stderr every 2 s.
         timeout: Wall-clock limit (s) for the whole run; ``None`` for none.
         log_level: ROS log level of the nodes.
+        record: Record every topic to ``out_dir/bags/<method>`` (a rosbag2 bag; it must not exist).
+        storage: ``mcap`` or ``sqlite3``.
 
     Returns:
         The per-step history, with ``info`` holding the outcome (``aborted``, ``reason``) and timings.
@@ -92,6 +119,17 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
     ldir = out_dir / 'logs'
     pdir.mkdir(parents=True, exist_ok=True)
     ldir.mkdir(parents=True, exist_ok=True)
+    bag = out_dir / 'bags' / rc.method
+    if record:
+        from rlt_bringup.provenance import write_run_config
+        cfg = pdir / f'{rc.method}.run_config.json'
+        write_run_config(rc, cfg)
+        if bag.exists():
+            raise RltError(f'{bag}: exists already; a bag is never overwritten')
+        bag.parent.mkdir(parents=True, exist_ok=True)
+        params['recorder_node'] = {'ros__parameters': {
+            'bag_path': str(bag), 'storage': storage, 'run_config_file': str(cfg),
+            'stop_after_nodes': ','.join(n for _, n in NODES)}}
     pfile = pdir / f'{rc.method}.yaml'
     pfile.write_text(yaml.safe_dump(params, sort_keys=False))
 
@@ -124,20 +162,51 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
             node.create_subscription(RestoringForce, topics.RESTORING_FORCE, on_force, qos.LOCKSTEP),
             node.create_subscription(TestStatus, topics.STATUS, on_status, qos.STATUS)]
     start_client = node.create_client(Trigger, topics.START)
+    from rlt_common.ros import StatusReporter
+    reporter = StatusReporter(node, rc.method, rc.clock)
 
     procs: list[tuple[str, subprocess.Popen, IO[bytes]]] = []
+    recorder: tuple[str, subprocess.Popen, IO[bytes]] | None = None
+
+    def start(pkg: str, name: str) -> tuple[str, subprocess.Popen, IO[bytes]]:
+        log = (ldir / f'{rc.method}-{name}.log').open('wb')
+        cmd = [str(executable(pkg, name)), '--ros-args', '--params-file', str(pfile), '--log-level', log_level]
+        nice = None
+        if name == RECORDER[1]:
+            cmd[-1] = 'info'  # its one-line loss account is logged at info level
+            # The recorder lives on the CPU the test leaves idle: it must not slow the test. Its reader
+            # queues absorb the lag; the loss account proves it kept up.
+            nice = (lambda: os.nice(RECORDER_NICE)) if RECORDER_NICE else None
+        return name, subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                      stdin=subprocess.DEVNULL, preexec_fn=nice), log
+
+    def spin_for(seconds: float) -> None:
+        executor.spin_once(timeout_sec=seconds)
+
+    def dead() -> list[str]:
+        everyone = procs + ([recorder] if recorder else [])
+        return [name for name, p, _ in everyone if p.poll() is not None and p.returncode != 0]
+
+    def recorder_missing() -> list[str]:
+        """Topics the graph's nodes publish that the recorder has not subscribed to yet."""
+        names = {n for _, n in NODES}
+        missing = []
+        for topic, _types in node.get_topic_names_and_types():
+            pubs = {i.node_name for i in node.get_publishers_info_by_topic(topic)}
+            if pubs & names and RECORDER[1] not in {i.node_name for i in node.get_subscriptions_info_by_topic(topic)}:
+                missing.append(topic)
+        return missing
+
     try:
+        if record:
+            recorder = start(*RECORDER)
+            deadline = time.monotonic() + 30.0
+            while mon.states.get(RECORDER[1], (0, ''))[0] < TestStatus.STATE_READY:
+                spin_for(0.02)
+                if dead() or time.monotonic() > deadline:
+                    raise RltError(f'recorder_node did not start (see {ldir / (rc.method + "-recorder_node.log")})')
         for pkg, name in NODES:
-            log = (ldir / f'{rc.method}-{name}.log').open('wb')
-            cmd = [str(executable(pkg, name)), '--ros-args', '--params-file', str(pfile), '--log-level', log_level]
-            procs.append((name, subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                                 stdin=subprocess.DEVNULL), log))
-
-        def spin_for(seconds: float) -> None:
-            executor.spin_once(timeout_sec=seconds)
-
-        def dead() -> list[str]:
-            return [name for name, p, _ in procs if p.poll() is not None and p.returncode != 0]
+            procs.append(start(pkg, name))
 
         # Start once every node is up and the monitor has matched each publisher.
         deadline = time.monotonic() + 60.0
@@ -145,7 +214,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
             spin_for(0.02)
             ready = all(mon.states.get(n, (0, ''))[0] >= TestStatus.STATE_READY for _, n in NODES)
             matched = all(s.get_publisher_count() > 0 for s in subs[:2]) and start_client.service_is_ready()
-            if ready and matched:
+            if ready and matched and not (record and recorder_missing()):
                 break
             if dead():
                 break
@@ -172,6 +241,12 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
             if dead():
                 time.sleep(0.2)
                 spin_for(0.05)
+                # Say so in the record: the other nodes stop the test on it, and the bag states why.
+                codes = {name: p.returncode for name, p, _ in procs if p.poll() is not None and p.returncode != 0}
+                reporter.publish(TestStatus.STATE_ABORTED, step=mon.last_step, total_steps=total, message='; '.join(
+                    f'{name} exited with code {code}' for name, code in codes.items()))
+                reporter.wait_acked(2.0)
+                spin_for(0.5)
                 break
             if show_progress and time.monotonic() - t_print >= 2.0:
                 now = time.perf_counter()
@@ -195,12 +270,17 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
         for _, p, log in procs:
-            try:
-                p.wait(timeout=10.0)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+            _stop(p, 10.0)
             log.close()
+        if recorder is not None:
+            # It stops by itself once every node has announced its publications (each does so before it
+            # exits); a node that crashed never does, so after a short grace the recorder is told to stop.
+            try:
+                recorder[1].wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                pass
+            _stop(recorder[1], 60.0)
+            recorder[2].close()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
@@ -217,6 +297,14 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
         reason = f'{name} exited with code {code}: {tail[0]}'
     elif mon.last_step < total:
         reason = f'test stopped at step {mon.last_step}/{total}'
+    if record:
+        acc = read_recording_account(bag)
+        hist.info['bag'] = str(bag)
+        hist.info['recording'] = None if acc is None else {
+            k: acc[k] for k in ('lossless', 'lost_messages', 'messages', 'nodes_announced', 'stopped_by')}
+        if acc is not None:
+            from rlt_recorder.recording import summary_line
+            hist.info['recording']['summary'] = summary_line(acc)
     hist.info.update({'aborted': bool(reason), 'reason': reason, 'mode': 'graph', 'domain_id': domain,
                       'wall_time_s': time.perf_counter() - t_wall0, 'run_wall_time_s': run_wall,
                       'exit_codes': {name: p.returncode for name, p, _ in procs}})

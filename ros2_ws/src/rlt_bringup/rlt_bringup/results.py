@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from rlt_analysis.jsonfile import write_json  # noqa: F401  (re-exported for the cli)
 from rlt_analysis.metrics import compare
 
 HISTORY_COLUMNS = ('step', 'step_time', 'target', 'force', 'measured_displacement', 'measured_velocity',
@@ -113,24 +114,6 @@ def comparisons(histories: dict[str, MethodHistory]) -> dict[str, dict[str, dict
             'steps_compared': n,  # type: ignore[dict-item]
         }
     return out
-
-
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        return None if not math.isfinite(float(obj)) else float(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
-
-
-def write_json(path: Path, data: dict[str, Any]) -> None:
-    """Write ``data`` as JSON, NaN and infinities as null."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_clean(data), indent=2) + '\n')
 
 
 def summary_table(metrics: dict[str, dict[str, dict[str, float]]]) -> str:

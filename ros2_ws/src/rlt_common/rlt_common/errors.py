@@ -48,3 +48,12 @@ class SafetyError(RltError):
 
 class ProtocolError(RltError):
     """A message arrived out of sequence or inconsistent with the stream (a bug or a lost message)."""
+
+
+class BagError(RltError):
+    """A bag cannot be written or read: not a bag, unreadable, or without the graph's topics."""
+
+    def __init__(self, path: str, problem: str) -> None:
+        self.path = path
+        self.problem = problem
+        super().__init__(f'{path}: {problem}')

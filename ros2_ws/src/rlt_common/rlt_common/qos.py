@@ -57,3 +57,10 @@ STATUS = QoSProfile(
 CLOCK = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,
     reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+
+#: Announcements made once per node and needed by late joiners (publication counts, the run's
+#: configuration): reliable and transient-local so a reader matched afterwards still gets them. Each
+#: writer sends one or a few messages, so depth 8 is never filled: no loss, no blocking.
+LATCHED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=8,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

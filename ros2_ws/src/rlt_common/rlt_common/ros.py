@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import sys
-from typing import Callable, Sequence
+import time
+from typing import Any, Callable, Sequence
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
@@ -58,16 +59,94 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Para
     return out
 
 
+class CountedPublisher:
+    """A publisher that counts what it publishes (see :class:`PublicationLedger`)."""
+
+    def __init__(self, publisher: Any) -> None:
+        self.publisher = publisher
+        self.count = 0
+
+    def publish(self, msg: Any) -> None:
+        self.publisher.publish(msg)
+        self.count += 1
+
+    @property
+    def topic_name(self) -> str:
+        return self.publisher.topic_name
+
+    def get_subscription_count(self) -> int:
+        return self.publisher.get_subscription_count()
+
+
+class PublicationLedger:
+    """Counts every message a node publishes, per topic, and announces the counts when the node ends.
+
+    The announcement (``rlt_msgs/PublicationCount`` on :data:`rlt_common.topics.PUBLICATION_COUNTS`) is made
+    only after every reliable reader has acknowledged the node's data, so a recorder that receives it can
+    compare the counts with what it wrote and state any loss.
+    """
+
+    def __init__(self, node: Node) -> None:
+        from rlt_msgs.msg import PublicationCount
+
+        from rlt_common import qos, topics
+        self._node = node
+        self._msg_type = PublicationCount
+        self._publishers: list[CountedPublisher] = []
+        self._announce = node.create_publisher(PublicationCount, topics.PUBLICATION_COUNTS, qos.LATCHED)
+        self.announced = False
+
+    def publisher(self, msg_type: type, topic: str, qos_profile: Any) -> CountedPublisher:
+        """``node.create_publisher`` with counting."""
+        p = CountedPublisher(self._node.create_publisher(msg_type, topic, qos_profile))
+        self._publishers.append(p)
+        return p
+
+    def counts(self) -> dict[str, int]:
+        """Messages published so far per fully qualified topic name."""
+        out: dict[str, int] = {}
+        for p in self._publishers:
+            out[p.topic_name] = out.get(p.topic_name, 0) + p.count
+        return out
+
+    def announce(self, timeout: float = 5.0) -> bool:
+        """Wait (up to ``timeout`` s in all) for every reader to acknowledge, then publish the counts once.
+
+        Returns:
+            True when every reliable reader acknowledged every message within the timeout.
+        """
+        from rclpy.duration import Duration
+        if self.announced:
+            return True
+        self.announced = True
+        deadline = time.monotonic() + timeout
+        complete = True
+        for p in self._publishers:
+            left = max(0.0, deadline - time.monotonic())
+            complete &= bool(p.publisher.wait_for_all_acked(Duration(seconds=left)))
+        msg = self._msg_type()
+        msg.header.stamp = self._node.get_clock().now().to_msg()
+        msg.node = self._node.get_fully_qualified_name()
+        counts = self.counts()
+        msg.topics = list(counts)
+        msg.counts = [int(c) for c in counts.values()]
+        msg.complete = complete
+        self._announce.publish(msg)
+        left = max(0.5, deadline - time.monotonic())
+        return bool(self._announce.wait_for_all_acked(Duration(seconds=left))) and complete
+
+
 class StatusReporter:
     """Publishes ``rlt_msgs/TestStatus`` for one node on the shared status topic (latched QoS)."""
 
-    def __init__(self, node: Node, method: str, clock: str) -> None:
+    def __init__(self, node: Node, method: str, clock: str, ledger: PublicationLedger | None = None) -> None:
         from rlt_msgs.msg import TestStatus
 
         from rlt_common import qos, topics
         self._msg_type = TestStatus
         self._node = node
-        self._pub = node.create_publisher(TestStatus, topics.STATUS, qos.STATUS)
+        self._pub = (ledger.publisher(TestStatus, topics.STATUS, qos.STATUS) if ledger is not None
+                     else node.create_publisher(TestStatus, topics.STATUS, qos.STATUS))
         self.method = method
         self.clock = clock
         self.state = TestStatus.STATE_STARTING
@@ -87,6 +166,12 @@ class StatusReporter:
         msg.message = message
         self.state = state
         self._pub.publish(msg)
+
+    def wait_acked(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s for every reader to acknowledge the statuses published so far."""
+        from rclpy.duration import Duration
+        pub = getattr(self._pub, 'publisher', self._pub)
+        return bool(pub.wait_for_all_acked(Duration(seconds=timeout)))
 
 
 def log_one_line_error(name: str, exc: BaseException) -> None:
@@ -108,7 +193,8 @@ def spin_until_done(executor, future, poll: float = 0.25) -> None:
 def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> int:
     """The Jazzy ``main()`` of every node: init, spin until the node is done, always clean up.
 
-    The node must expose ``done`` (a Future) and ``exit_code``. A user error (:class:`RltError`) raised while
+    The node must expose ``done`` (a Future) and ``exit_code``; a node with a ``ledger``
+    (:class:`PublicationLedger`) announces its publication counts before it is destroyed. A user error (:class:`RltError`) raised while
     the node is built is printed as one line and gives exit code 2; Ctrl-C or an external shutdown gives 130.
     """
     import rclpy
@@ -131,5 +217,9 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
         return 130
     finally:
         if node is not None:
+            ledger = getattr(node, 'ledger', None)
+            if ledger is not None and node.context.ok():
+                # Let the recorder receive everything, then say what was published (it checks for loss).
+                ledger.announce()
             node.destroy_node()
         rclpy.try_shutdown()

@@ -8,3 +8,5 @@ NUMERICAL_STATE = 'rlt/numerical_state'  # rlt_msgs/NumericalState, numerical
 STATUS = 'rlt/status'                  # rlt_msgs/TestStatus, every node
 CLOCK = '/clock'                       # rosgraph_msgs/Clock, test time (accelerated mode), restart node
 START = 'rlt/start'                    # std_srvs/Trigger, numerical node (when wait_for_start is true)
+PUBLICATION_COUNTS = 'rlt/publication_counts'  # rlt_msgs/PublicationCount, every node, once at its end
+RUN_CONFIG = 'rlt/run_config'          # std_msgs/String (JSON), recorder: the run's full configuration

@@ -20,7 +20,7 @@ from std_srvs.srv import Trigger
 from rlt_common import qos, topics
 from rlt_common.convert import from_time, to_time
 from rlt_common.errors import RltError
-from rlt_common.ros import StatusReporter, declare_parameters, run_node
+from rlt_common.ros import PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_numerical.ground_motion import load_ground_motion
 from rlt_numerical.params import PARAMETERS
 from rlt_numerical.structure import CentralDifference, SdofFrame
@@ -51,9 +51,10 @@ class NumericalNode(Node):
         self._t_wall0 = time.monotonic()
         self._t_test0 = 0.0
 
-        self.status = StatusReporter(self, '', p['clock'])
-        self.pub_target = self.create_publisher(LoadingTarget, topics.TARGET, qos.LOCKSTEP)
-        self.pub_state = self.create_publisher(NumericalState, topics.NUMERICAL_STATE, qos.RECORD)
+        self.ledger = PublicationLedger(self)
+        self.status = StatusReporter(self, '', p['clock'], self.ledger)
+        self.pub_target = self.ledger.publisher(LoadingTarget, topics.TARGET, qos.LOCKSTEP)
+        self.pub_state = self.ledger.publisher(NumericalState, topics.NUMERICAL_STATE, qos.RECORD)
         self.sub_force = self.create_subscription(RestoringForce, topics.RESTORING_FORCE, self._on_force, qos.LOCKSTEP)
         self.srv_start = self.create_service(Trigger, topics.START, self._on_start)
         self.sub_status = self.create_subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)

@@ -24,7 +24,7 @@ from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RestoringForce, Setpoi
 from rlt_common import qos, topics
 from rlt_common.convert import from_time, measurements_from_msg, setpoints_to_msg, to_time
 from rlt_common.errors import RltError
-from rlt_common.ros import StatusReporter, declare_parameters, run_node
+from rlt_common.ros import PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.stream import Setpoints
 from rlt_restart_module.core import CycleJudged, ForceReady, TestEnded, config_from_params, make_core
 from rlt_restart_module.judgment import Decision
@@ -52,11 +52,11 @@ class RestartNode(Node):
         self._connected = False
         self._thread: threading.Thread | None = None
 
-        self.status = StatusReporter(self, p['method'], p['clock'])
-        self.pub_sp = self.create_publisher(SetpointBlock,
-                                            topics.SETPOINTS, qos.stream(p['clock']))
-        self.pub_force = self.create_publisher(RestoringForce, topics.RESTORING_FORCE, qos.LOCKSTEP)
-        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos.CLOCK) if not self.realtime else None
+        self.ledger = PublicationLedger(self)
+        self.status = StatusReporter(self, p['method'], p['clock'], self.ledger)
+        self.pub_sp = self.ledger.publisher(SetpointBlock, topics.SETPOINTS, qos.stream(p['clock']))
+        self.pub_force = self.ledger.publisher(RestoringForce, topics.RESTORING_FORCE, qos.LOCKSTEP)
+        self.pub_clock = self.ledger.publisher(Clock, topics.CLOCK, qos.CLOCK) if not self.realtime else None
         self.sub_target = self.create_subscription(LoadingTarget, topics.TARGET, self._on_target, qos.LOCKSTEP)
         self.sub_meas = self.create_subscription(MeasurementBlock, topics.MEASUREMENTS, self._on_measurements,
                                                  qos.stream(p['clock']))

@@ -1,0 +1,305 @@
+"""A test rebuilt from its bag: per-step histories, per-cycle statistics, and the sample streams of a few
+chosen cycles (pure Python, no rclpy).
+
+The setpoint and measurement streams of a whole RLT test are tens of millions of samples, so they are not
+kept: each block pair (a setpoint block and the measurement block that answers it, matched by
+``sample_index``) is folded into per-cycle statistics as it is read, and only the cycles asked for
+(:func:`read_run`'s ``keep``) keep their samples.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from rlt_analysis.bag import BagSource
+
+LOAD, RESET, WAIT = 0, 1, 2
+PHASE_NAMES = {LOAD: 'load', RESET: 'reset', WAIT: 'wait'}
+STATE_NAMES = {0: 'starting', 1: 'ready', 2: 'running', 3: 'finished', 4: 'aborted'}
+GRAPH_NODES = ('numerical_node', 'restart_node', 'actuator_node')
+_SMALL = {'/rlt/target', '/rlt/restoring_force', '/rlt/numerical_state', '/rlt/status'}
+_STREAMS = {'/rlt/setpoints', '/rlt/measurements'}
+
+
+@dataclass
+class CycleStats:
+    """One attempt of one cycle, from its sample stream.
+
+    Attributes:
+        cycle, attempt: As in ``rlt_msgs/SetpointBlock``.
+        first_sample: Test-sample index where the attempt starts.
+        samples: Samples per phase ``{LOAD, RESET, WAIT}``.
+        err_sq, cmd_sq: Sums over the load samples of (measured - command)^2 and command^2 (m^2).
+        err_peak, cmd_peak: Largest |measured - command| and |command| over the load samples (m).
+        load_samples: Load samples with a measurement.
+    """
+
+    cycle: int
+    attempt: int
+    first_sample: int
+    samples: dict[int, int] = field(default_factory=lambda: {LOAD: 0, RESET: 0, WAIT: 0})
+    err_sq: float = 0.0
+    cmd_sq: float = 0.0
+    err_peak: float = 0.0
+    cmd_peak: float = 0.0
+    load_samples: int = 0
+
+    @property
+    def tracking_nrmse_pct(self) -> float:
+        return math.nan if self.cmd_sq == 0 else 100.0 * math.sqrt(self.err_sq / self.cmd_sq)
+
+    @property
+    def tracking_peak_pct(self) -> float:
+        return math.nan if self.cmd_peak == 0 else 100.0 * self.err_peak / self.cmd_peak
+
+
+@dataclass
+class CycleSamples:
+    """Samples of one kept attempt; held blocks expanded. Arrays of shape ``(n,)``.
+
+    Attributes:
+        sample_index: Test-sample index of each sample.
+        phase: LOAD, RESET or WAIT per sample.
+        command, displacement, velocity, force: m, m, m/s, N (NaN where a held block has no reading).
+    """
+
+    sample_index: np.ndarray
+    phase: np.ndarray
+    command: np.ndarray
+    displacement: np.ndarray
+    velocity: np.ndarray
+    force: np.ndarray
+
+
+@dataclass
+class RunRecord:
+    """Everything the report needs from one bag.
+
+    Attributes:
+        bag: The bag it came from.
+        config: The run-configuration document (``None`` if the bag has none).
+        method, clock: From the configuration or the status messages.
+        total_steps: N.
+        steps: Per-step arrays, index i = 0..N (row 0 the initial state, NaN where not reached):
+            ``target``, ``force``, ``displacement``, ``velocity``, ``attempts``, ``repeatability_error``,
+            ``flagged``, ``target_time`` (test time the target arrived, s), ``force_time`` (s),
+            ``compute_time`` (s).
+        state: Numerical-node state per step: ``d``, ``v``, ``a``, ``ag`` (N + 1,).
+        cycles: Per attempt statistics, in stream order.
+        kept: ``{(cycle, attempt): CycleSamples}`` for the kept cycles.
+        statuses: Last ``(state, message, step, test_time)`` per node.
+        aborts: ``(source, message)`` of every ABORTED status, in the order recorded.
+        sample_period: s.
+        total_samples: Samples streamed.
+        ended: ``finished``, ``aborted`` or ``truncated``.
+        stop: One sentence: where and why the test or the record stopped.
+    """
+
+    bag: BagSource
+    config: dict[str, Any] | None
+    method: str
+    clock: str
+    total_steps: int
+    steps: dict[str, np.ndarray]
+    state: dict[str, np.ndarray]
+    cycles: list[CycleStats]
+    kept: dict[tuple[int, int], CycleSamples]
+    statuses: dict[str, tuple[int, str, int, float]]
+    aborts: list[tuple[str, str]]
+    sample_period: float
+    total_samples: int
+    ended: str
+    stop: str
+
+    @property
+    def completed_steps(self) -> int:
+        done = np.flatnonzero(~np.isnan(self.steps['force']))
+        return int(done[-1]) if len(done) else 0
+
+    @property
+    def dt(self) -> float:
+        if self.config:
+            return float(self.config['parameters']['numerical_node']['dt'])
+        t = self.steps['target_time']
+        return 0.01 if len(t) < 2 else float(np.nanmedian(np.diff(self.steps.get('step_time', t))))
+
+
+def _grow(a: np.ndarray, n: int, fill: float = math.nan) -> np.ndarray:
+    if len(a) >= n:
+        return a
+    b = np.full(n, fill, dtype=a.dtype)
+    b[:len(a)] = a
+    return b
+
+
+KeepRule = Callable[[dict[str, np.ndarray]], set[int]]
+
+
+def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: bool = True) -> RunRecord:
+    """Rebuild a test from its bag.
+
+    Args:
+        path: Bag directory.
+        keep: Cycles (RLT: the step loaded) whose samples to keep, every attempt of each; or a function of
+            the per-step arrays (read first) that returns them.
+        keep_last: Also keep the last cycle that was streamed (the longest for RLT).
+
+    Raises:
+        BagError: If the path is not a bag of the graph.
+    """
+    bag = BagSource(path)
+    config = bag.run_config()
+    method = str(config['method']) if config else ''
+    clock = str(config['clock']) if config else ''
+    total = int(config['ground_motion']['steps']) if config else 0
+    names = ('target', 'force', 'displacement', 'velocity', 'command', 'attempts', 'repeatability_error',
+             'flagged', 'target_time', 'force_time', 'compute_time', 'step_time')
+    n = total + 1
+    steps = {k: np.full(n, math.nan) for k in names}
+    state = {k: np.full(n, math.nan) for k in ('d', 'v', 'a', 'ag', 'R')}
+    statuses: dict[str, tuple[int, str, int, float]] = {}
+    aborts: list[tuple[str, str]] = []
+    # Pass 1: per-step topics and status.
+    for topic, _ts, m in bag.messages(_SMALL):
+        if topic == '/rlt/status':
+            statuses[m.source] = (int(m.state), str(m.message), int(m.step), float(m.test_time))
+            if m.state == 4:
+                aborts.append((str(m.source), str(m.message)))
+            method = method or m.method
+            clock = clock or m.clock
+            continue
+        i = int(m.step)
+        if i + 1 > len(steps['target']):
+            for k in steps:
+                steps[k] = _grow(steps[k], i + 1)
+            for k in state:
+                state[k] = _grow(state[k], i + 1)
+        if topic == '/rlt/target':
+            total = max(total, int(m.total_steps))
+            steps['target'][i] = m.displacement
+            steps['target_time'][i] = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+            steps['compute_time'][i] = m.compute_time
+            steps['step_time'][i] = m.step_time
+        elif topic == '/rlt/restoring_force':
+            steps['force'][i] = m.force
+            steps['displacement'][i] = m.displacement
+            steps['velocity'][i] = m.velocity
+            steps['command'][i] = m.command
+            steps['attempts'][i] = m.attempts
+            steps['repeatability_error'][i] = m.repeatability_error
+            steps['flagged'][i] = float(m.flagged)
+            steps['force_time'][i] = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+        else:
+            for k, v in (('d', m.displacement), ('v', m.velocity), ('a', m.acceleration),
+                         ('ag', m.ground_acceleration), ('R', m.restoring_force)):
+                state[k][i] = v
+    n = max(total + 1, len(steps['target']))
+    for k in steps:
+        steps[k] = _grow(steps[k], n)
+    for k in state:
+        state[k] = _grow(state[k], n)
+    for k, v in (('target', 0.0), ('force', 0.0), ('displacement', 0.0), ('velocity', 0.0), ('target_time', 0.0),
+                 ('force_time', 0.0), ('step_time', 0.0)):
+        if math.isnan(steps[k][0]):
+            steps[k][0] = v
+
+    keep = set(keep(steps) if callable(keep) else (keep or ()))
+    if method == 'rtht':
+        # conventional RTHT streams each step once, 10 samples: keep the whole (short) stream
+        keep |= set(range(len(steps['target']) + 1))
+    # Pass 2: the streams, block pair by block pair.
+    cycles: list[CycleStats] = []
+    current: dict[tuple[int, int], CycleStats] = {}
+    pending: dict[int, Any] = {}
+    parts: dict[tuple[int, int], list[tuple[np.ndarray, ...]]] = {}
+    sample_period = float(config['parameters']['restart_node']['sample_period']) if config else math.nan
+    total_samples = 0
+    cur_cycle = -1
+
+    def fold(sp: Any, me: Any | None) -> None:
+        nonlocal total_samples, cur_cycle
+        key = (int(sp.cycle), int(sp.attempt))
+        cs = current.get(key)
+        if cs is None:
+            cs = current[key] = CycleStats(key[0], key[1], int(sp.sample_index))
+            cycles.append(cs)
+        count = int(sp.sample_count)
+        phase = int(sp.phase)
+        cs.samples[phase] = cs.samples.get(phase, 0) + count
+        total_samples = max(total_samples, int(sp.sample_index) + count)
+        cmd = np.asarray(sp.command, dtype=float)
+        if me is not None and phase == LOAD and not sp.held and len(me.displacement) == len(cmd):
+            e = np.asarray(me.displacement) - cmd
+            cs.err_sq += float(np.dot(e, e))
+            cs.cmd_sq += float(np.dot(cmd, cmd))
+            cs.err_peak = max(cs.err_peak, float(np.max(np.abs(e))) if len(e) else 0.0)
+            cs.cmd_peak = max(cs.cmd_peak, float(np.max(np.abs(cmd))) if len(cmd) else 0.0)
+            cs.load_samples += len(e)
+        if key[0] != cur_cycle:
+            # a new cycle: the previous one's samples go unless they were asked for
+            for k in [k for k in parts if k[0] == cur_cycle and cur_cycle not in keep]:
+                del parts[k]
+            cur_cycle = key[0]
+        if key[0] in keep or keep_last:
+            idx = np.arange(int(sp.sample_index), int(sp.sample_index) + count)
+            if sp.held:
+                c = np.full(count, cmd[0] if len(cmd) else math.nan)
+                nanv = np.full(count, math.nan)
+                d, v, f = nanv.copy(), nanv.copy(), nanv.copy()
+                if me is not None and len(me.displacement):
+                    d[-1], v[-1], f[-1] = me.displacement[-1], me.velocity[-1], me.force[-1]
+            else:
+                c = cmd
+                if me is not None and len(me.displacement) == count:
+                    d, v, f = (np.asarray(me.displacement, float), np.asarray(me.velocity, float),
+                               np.asarray(me.force, float))
+                else:
+                    d = v = f = np.full(count, math.nan)
+            parts.setdefault(key, []).append((idx, np.full(count, phase, dtype=np.int8), c, d, v, f))
+
+    meas_first: dict[int, Any] = {}
+    for topic, _ts, m in bag.messages(_STREAMS):
+        si = int(m.sample_index)
+        if topic == '/rlt/setpoints':
+            if math.isnan(sample_period):
+                sample_period = float(m.sample_period)
+            me = meas_first.pop(si, None)
+            if me is not None:
+                fold(m, me)
+            else:
+                pending[si] = m
+        else:
+            sp = pending.pop(si, None)
+            if sp is not None:
+                fold(sp, m)
+            else:
+                meas_first[si] = m
+    for si in sorted(pending):  # setpoints never answered: the actuator stopped, or the bag was cut
+        fold(pending[si], None)
+    kept = {}
+    for key, ps in parts.items():
+        ps.sort(key=lambda p: int(p[0][0]))
+        kept[key] = CycleSamples(*(np.concatenate([p[j] for p in ps]) for j in range(6)))
+
+    rec = RunRecord(bag, config, method, clock, total, steps, state, cycles, kept, statuses, aborts,
+                    sample_period, total_samples, '', '')
+    rec.ended, rec.stop = _ending(rec)
+    return rec
+
+
+def _ending(rec: RunRecord) -> tuple[str, str]:
+    done = rec.completed_steps
+    where = f'step {done}/{rec.total_steps}, test time {rec.total_samples * rec.sample_period:.3f} s'
+    finished = all(rec.statuses.get(n, (0,))[0] == 3 for n in GRAPH_NODES)
+    if rec.aborts:
+        src, msg = rec.aborts[0]
+        return 'aborted', f'the test was aborted at {where}: {src}: {msg}'
+    if finished and done == rec.total_steps and not rec.bag.truncated:
+        return 'finished', f'the test finished: {where}; the specimen was left at rest'
+    why = rec.bag.truncated or 'no node reported the end of the test (interrupted)'
+    return 'truncated', f'the record stops at {where}: {why}'

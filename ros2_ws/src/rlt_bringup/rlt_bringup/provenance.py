@@ -1,0 +1,91 @@
+"""The run's full configuration as one JSON document, stored in every bag.
+
+The document is enough to analyse the bag and to re-create the run without the case file or the
+ground-motion file: it holds every node's validated parameters, the processed excitation the numerical
+node integrated (after unit conversion, scaling, cutting and resampling) together with the source file's
+path and SHA-256, the software versions, the method and the clock.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import importlib.metadata
+import json
+import platform
+import socket
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from rlt_bringup.case import RunConfig
+
+FORMAT = 'rlt.run_config'
+FORMAT_VERSION = 1
+_DISTS = ('rosbags', 'numpy', 'scipy', 'ros-jazzy-rclpy')
+
+
+def _version(dist: str) -> str:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return ''
+
+
+def _git_commit() -> str:
+    here = Path(__file__).resolve()
+    for parent in here.parents:
+        if (parent / '.git').exists():
+            try:
+                out = subprocess.run(['git', '-C', str(parent), 'describe', '--always', '--dirty', '--abbrev=12'],
+                                     capture_output=True, text=True, timeout=5.0)
+            except (OSError, subprocess.SubprocessError):
+                return ''
+            return out.stdout.strip()
+    return ''
+
+
+def software() -> dict[str, str]:
+    """Versions of this platform and the libraries a result depends on."""
+    from rlt_bringup import __version__
+    out = {'rlt': __version__, 'git': _git_commit(), 'python': platform.python_version(),
+           'platform': platform.platform(), 'ros_distro': 'jazzy'}
+    out.update({d: _version(d) for d in _DISTS})
+    return out
+
+
+def run_config_document(rc: RunConfig) -> dict[str, Any]:
+    """The configuration document of one run (JSON-serialisable).
+
+    Raises:
+        GroundMotionError: If the ground-motion file cannot be read.
+    """
+    gm = rc.ground_motion()
+    case_path = Path(rc.case_path)
+    case_sha = hashlib.sha256(case_path.read_bytes()).hexdigest() if case_path.is_file() else ''
+    n = rc.numerical
+    return {
+        'format': FORMAT, 'format_version': FORMAT_VERSION,
+        'created_utc': _dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds'),
+        'host': socket.gethostname(), 'command': ' '.join(sys.argv),
+        'software': software(),
+        'case': {'name': rc.case_name, 'path': str(case_path), 'sha256': case_sha},
+        'method': rc.method, 'clock': rc.clock, 'reference_velocity': rc.reference_velocity,
+        'parameters': rc.params,
+        'ground_motion': {
+            'file': gm.source, 'sha256': gm.sha256, 'parameter': n['ground_motion_file'],
+            'units': n['ground_motion_units'], 'scale': gm.scale, 'target_pga_m_s2': n['target_pga'],
+            'duration_s': n['duration'], 'dt_s': gm.dt, 'steps': len(gm.acceleration),
+            'description': gm.description,
+            'acceleration_m_s2': [float(a) for a in gm.acceleration],
+        },
+    }
+
+
+def write_run_config(rc: RunConfig, path: Path) -> dict[str, Any]:
+    """Write :func:`run_config_document` to ``path`` (JSON) and return it."""
+    doc = run_config_document(rc)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=1))
+    return doc

@@ -1,0 +1,20 @@
+"""Parameters of ``recorder_node``."""
+
+from __future__ import annotations
+
+from rlt_common.params import ParamSpec
+
+PARAMETERS: tuple[ParamSpec, ...] = (
+    ParamSpec('bag_path', str, '', 'Bag directory to create; it must not exist (required).'),
+    ParamSpec('storage', str, 'mcap', 'rosbag2 storage plugin.', choices=('mcap', 'sqlite3')),
+    ParamSpec('run_config_file', str, '', "JSON file with the run's full configuration, stored in the bag "
+              "(custom data and the latched rlt/run_config topic); empty for none."),
+    ParamSpec('discovery_period', float, 0.1, 'How often the graph is searched for new topics.', 's', 0.0, 10.0,
+              exclusive_minimum=True),
+    ParamSpec('history_depth', int, 1000, 'Reader history per topic: messages that may queue while the '
+              'recorder is busy before the oldest is lost.', '', 1, 1000000),
+    ParamSpec('stop_after_nodes', str, '', 'Comma-separated node names: stop once each has announced its '
+              'publication counts (it has ended); empty: record until SIGINT or SIGTERM.'),
+    ParamSpec('drain_time', float, 0.3, 'Quiet time without messages before the bag is closed on a stop.', 's',
+              0.0, 60.0),
+)

@@ -1,0 +1,214 @@
+"""Bags of multi-process runs: every topic without loss, readable by independent readers, closed cleanly
+however the run stops, and a report made from the bags alone that agrees with the live run."""
+
+import html
+import json
+import os
+import re
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[2]
+RLT = REPO / '.venv' / 'bin' / 'rlt'
+CASE = REPO / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml'
+GRAPH_TOPICS = {'/rlt/target', '/rlt/setpoints', '/rlt/measurements', '/rlt/restoring_force',
+                '/rlt/numerical_state', '/rlt/status', '/rlt/publication_counts', '/rlt/run_config',
+                '/rosout', '/parameter_events'}
+
+
+def rlt(*args, timeout=240):
+    return subprocess.run([str(RLT), *args], capture_output=True, text=True, timeout=timeout, env=dict(os.environ))
+
+
+def metadata(bag):
+    return yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+
+
+def account(bag):
+    return json.loads(metadata(bag)['custom_data']['rlt.recording'])
+
+
+def flat(obj, prefix=''):
+    if isinstance(obj, dict):
+        out = {}
+        for k, v in obj.items():
+            out.update(flat(v, f'{prefix}.{k}' if prefix else k))
+        return out
+    return {prefix: obj}
+
+
+def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path):
+    out = tmp_path / 'run'
+    r = rlt('run', 'paper-simulation', '--duration', '0.5', '--out', str(out), '--quiet')
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.count('no loss on the topics announced by 4 nodes') == 2
+    for method in ('rlt', 'rtht'):
+        bag = out / 'bags' / method
+        meta = metadata(bag)
+        counts = {t['topic_metadata']['name']: t['message_count'] for t in meta['topics_with_message_count']}
+        expected = GRAPH_TOPICS | ({'/clock'} if method == 'rlt' else set())
+        assert expected <= set(counts), expected - set(counts)
+        acc = account(bag)
+        assert acc['lossless'] and acc['lost_messages'] == 0 and acc['stopped_by'] == 'test ended'
+        assert acc['nodes_announced'] == ['/actuator_node', '/numerical_node', '/recorder_node', '/restart_node']
+        for topic in ('/rlt/target', '/rlt/restoring_force', '/rlt/setpoints', '/rlt/measurements', '/rlt/status'):
+            assert acc['topics'][topic]['recorded'] == acc['topics'][topic]['published'] > 0, topic
+        assert counts['/rlt/target'] == counts['/rlt/restoring_force'] == 50
+        assert counts['/rlt/setpoints'] == counts['/rlt/measurements']
+
+        # Every message decodes in the independent mcap reader and in rosbags' AnyReader.
+        from mcap.reader import make_reader
+        from mcap_ros2.decoder import DecoderFactory
+        with (bag / f'{method}.mcap').open('rb') as f:
+            n = sum(1 for _ in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+        assert n == meta['message_count']
+        from rosbags.highlevel import AnyReader
+        with AnyReader([bag]) as rd:
+            assert sum(1 for c, _, raw in rd.messages() if rd.deserialize(raw, c.msgtype) is not None) == n
+
+        # The configuration in the bag re-creates the run: parameters, excitation, provenance.
+        cfg = json.loads(meta['custom_data']['rlt.run_config'])
+        assert cfg['method'] == method and cfg['clock'] == 'accelerated'
+        assert set(cfg['parameters']) == {'numerical_node', 'restart_node', 'actuator_node'}
+        assert cfg['ground_motion']['sha256'].startswith('8d790c83') and cfg['ground_motion']['steps'] == 50
+        assert len(cfg['ground_motion']['acceleration_m_s2']) == 50
+        assert cfg['software']['rosbags'] == '0.11.9'
+
+    # The report, from the bags alone, agrees with the live run's metrics and with its own HTML.
+    rep = out / 'report'
+    m = json.loads((rep / 'metrics.json').read_text())
+    live = json.loads((out / 'metrics.json').read_text())
+    for name, comp in live['comparisons'].items():
+        for sig in ('displacement', 'force'):
+            for k, v in comp[sig].items():
+                assert m['comparisons'][name][sig][k] == pytest.approx(v, rel=1e-12, abs=1e-12), (name, sig, k)
+    for f in m['report']['figures']:
+        data = (rep / f).read_bytes()
+        assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 5000, f
+    assert set(m['report']['figures']) == {'fig5_restart_period.png', 'fig6_command_stream.png',
+                                           'fig7_displacement.png', 'fig11_hysteresis.png', 'repeatability.png',
+                                           'tracking.png'}
+    page = (rep / 'report.html').read_text()
+    cells = re.findall(r'data-key="([^"]+)" data-value="([^"]*)"', page)
+    values = flat(m)
+    assert len(cells) > 60
+    for key, text in cells:
+        key = html.unescape(key)
+        assert key in values, key
+        want = values[key]
+        got = html.unescape(text)
+        assert got == repr(want), (key, got, want)
+    run = m['runs']['rlt']
+    assert run['ended'] == 'finished' and run['completed_steps'] == 50
+    # Actuator G(s) = wn^2/(s^2 + 2 zeta wn s + wn^2) lags a slow command by 2 zeta / wn = 16 ms; the
+    # estimate is in whole samples and a measurement is read before its sample's command acts (+1 sample).
+    assert run['tracking']['delay_s'] == pytest.approx(2 * 0.8 / 100.0 + 0.0005, abs=0.0015)
+    assert m['runs']['rtht']['tracking']['delay_s'] == pytest.approx(2 * 0.8 / 100.0 + 0.0005, abs=0.0015)
+    # Cycle i loads 10 i + 1 samples (the whole history from the initial state) and resets for 1 s; the
+    # 38-s period fixes the cycle starts, so the test lasts at least 49 periods plus the last load + reset.
+    t = run['timing']
+    assert t['load_time_s'] == pytest.approx(sum(10 * i + 1 for i in range(1, 51)) * 1e-3, abs=1e-9)
+    assert t['reset_time_s'] == pytest.approx(50 * 1.0, abs=1e-9) and t['loadings'] == 50
+    assert 49 * 38.0 + 0.501 + 1.0 <= t['test_duration_s'] <= 49 * 38.0 + 0.501 + 1.0 + 2.0
+    assert t['wait_time_s'] == pytest.approx(t['test_duration_s'] - t['load_time_s'] - t['reset_time_s'], abs=1e-9)
+    assert t['time_factor'] == pytest.approx(t['test_duration_s'] / 0.5)
+    assert run['repeatability']['judged_cycles'] == 49 and run['repeatability']['repeats'] == 0
+
+
+def test_realtime_stream_is_recorded_sample_by_sample(tmp_path):
+    src = CASE.read_text()
+    case = tmp_path / 'rt.yaml'
+    case.write_text(src.replace('cycle_period: 38.0 ', 'cycle_period: 0.0  ')
+                    .replace('reset_duration: 1.0 ', 'reset_duration: 0.05')
+                    .replace('settle_time: 0.0 ', 'settle_time: 0.1 '))
+    r = rlt('run', str(case), '--method', 'rlt', '--clock', 'realtime', '--duration', '0.05', '--quiet',
+            '--out', str(tmp_path / 'rt'))
+    assert r.returncode == 0, r.stderr
+    bag = tmp_path / 'rt' / 'bags' / 'rlt'
+    acc = account(bag)
+    assert acc['lossless']
+    sp = acc['topics']['/rlt/setpoints']
+    # One message per 1-ms sample: 5 cycles of (load i*10 + 50 reset) plus waits, all recorded.
+    assert sp['recorded'] == sp['published'] == acc['topics']['/rlt/measurements']['recorded']
+    assert sp['recorded'] >= sum(10 * i + 50 for i in range(1, 6))
+    m = json.loads((tmp_path / 'rt' / 'report' / 'metrics.json').read_text())
+    assert m['runs']['rlt']['clock'] == 'realtime' and m['runs']['rlt']['ended'] == 'finished'
+
+
+def _start_long_run(tmp_path, method='rlt'):
+    out = tmp_path / 'long'
+    p = subprocess.Popen([str(RLT), 'run', 'paper-simulation', '--method', method, '--out', str(out), '--quiet'],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                         env=dict(os.environ))
+    mcap = out / 'bags' / method / f'{method}.mcap'
+    deadline = time.monotonic() + 90
+    while not (mcap.exists() and mcap.stat().st_size > 4_000_000):
+        assert p.poll() is None, p.communicate()
+        assert time.monotonic() < deadline, 'the run did not start recording within 90 s'
+        time.sleep(0.1)
+    return p, out
+
+
+def _report_of(bag, out):
+    r = rlt('report', str(bag), '--out', str(out))
+    assert r.returncode == 0, r.stderr
+    return json.loads((out / 'metrics.json').read_text())['runs']['rlt']
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_bag_is_closed_and_reported_after_an_interrupt(tmp_path, sig):
+    p, out = _start_long_run(tmp_path)
+    os.killpg(p.pid, sig)  # as Ctrl-C (or a service manager) does: the whole process group
+    p.communicate(timeout=90)
+    bag = out / 'bags' / 'rlt'
+    acc = account(bag)  # metadata.yaml written: the bag was closed
+    assert acc['stopped_by'] == sig.name and acc['messages'] > 100
+    run = _report_of(bag, tmp_path / 'rep')
+    assert run['ended'] == 'truncated' and 0 < run['completed_steps'] < 3700
+    assert re.match(r'the record stops at step \d+/3700, test time [\d.]+ s: no node reported the end',
+                    run['stop']), run['stop']
+
+
+def test_bag_is_closed_and_reported_after_a_node_crash(tmp_path):
+    p, out = _start_long_run(tmp_path)
+    pid = subprocess.run(['pgrep', '-f', f'rlt_actuator_sim/actuator_node .*{out}'], capture_output=True,
+                         text=True).stdout.split()
+    assert len(pid) == 1
+    os.kill(int(pid[0]), signal.SIGKILL)
+    _, err = p.communicate(timeout=90)
+    assert p.returncode == 1 and 'actuator_node exited with code -9' in err
+    bag = out / 'bags' / 'rlt'
+    acc = account(bag)
+    assert acc['stopped_by'] in ('SIGINT', 'test ended') and acc['messages'] > 100
+    run = _report_of(bag, tmp_path / 'rep')
+    assert run['ended'] == 'aborted'
+    assert re.match(r'the test was aborted at step \d+/3700, .*rlt_monitor: actuator_node exited with code -9',
+                    run['stop']), run['stop']
+
+
+def test_aborted_test_leaves_a_complete_bag(tmp_path):
+    # A restart-node stroke limit of 2 mm refuses the 2.2-mm target of step 150 (El Centro at 30 gal).
+    case = tmp_path / 'abort.yaml'
+    case.write_text(CASE.read_text().replace('stroke_limit: 0.25        # m\n      block_size',
+                                             'stroke_limit: 0.002       # m\n      block_size'))
+    r = rlt('run', str(case), '--method', 'rlt', '--duration', '2.0', '--quiet', '--out', str(tmp_path / 'a'))
+    assert r.returncode == 1, r.stderr
+    bag = tmp_path / 'a' / 'bags' / 'rlt'
+    acc = account(bag)
+    assert acc['lossless'] and acc['stopped_by'] == 'test ended'
+    run = json.loads((tmp_path / 'a' / 'report' / 'metrics.json').read_text())['runs']['rlt']
+    assert run['ended'] == 'aborted' and 'outside the stroke limit' in run['stop']
+    assert 0 < run['completed_steps'] < 200
+
+
+def test_report_refuses_what_is_not_a_bag(tmp_path):
+    (tmp_path / 'nobag').mkdir()
+    r = rlt('report', str(tmp_path / 'nobag'), '--out', str(tmp_path / 'rep'))
+    assert r.returncode == 2
+    assert r.stderr.strip() == f'rlt report: error: {tmp_path / "nobag"}: not a rosbag2 bag (no metadata.yaml and no .mcap file)'
