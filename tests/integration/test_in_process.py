@@ -17,6 +17,7 @@ from rlt_bringup.offline import run_offline
 from rlt_common import qos, topics
 from rlt_numerical.numerical_node import NumericalNode
 from rlt_restart_module.restart_node import RestartNode
+from std_srvs.srv import Trigger
 
 CASE = Path(__file__).resolve().parents[2] / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml'
 
@@ -119,3 +120,55 @@ def test_bad_target_aborts_and_leaves_the_specimen_at_rest():
     assert [m.step for m in seen['force']] == [1, 2, 3]
     act = seen['status']['actuator_node']
     assert act.state == TestStatus.STATE_FINISHED  # it played the end-of-test block, at rest
+
+
+def test_recorder_in_process_records_the_graph_without_loss(tmp_path):
+    """The recorder node discovers the three nodes' topics, records them raw, and accounts for every message."""
+    from rlt_analysis.bag import BagSource
+    from rlt_recorder.recorder_node import RecorderNode
+    rc = load_case(str(CASE)).run_config('rlt', duration=0.1)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    ex = EventsExecutor(context=ctx)
+    rec = RecorderNode(context=ctx, parameter_overrides=[Parameter('bag_path', value=str(tmp_path / 'bag')),
+                                                          Parameter('discovery_period', value=0.02)])
+    ex.add_node(rec)
+    num_params = dict(rc.params['numerical_node'], wait_for_start=True)
+    nodes = [ActuatorNode(context=ctx, parameter_overrides=overrides(rc, 'actuator_node')),
+             RestartNode(context=ctx, parameter_overrides=overrides(rc, 'restart_node')),
+             NumericalNode(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in num_params.items()])]
+    for n in nodes:
+        ex.add_node(n)
+    wanted = {'/rlt/target', '/rlt/setpoints', '/rlt/measurements', '/rlt/restoring_force', '/rlt/numerical_state'}
+    try:
+        t_end = time.monotonic() + 20.0
+        while not wanted <= set(rec.recorded_topics()):  # start only once the recorder subscribed to all
+            assert time.monotonic() < t_end, set(rec.recorded_topics())
+            ex.spin_once(timeout_sec=0.01)
+        assert nodes[2]._on_start(Trigger.Request(), Trigger.Response()).success  # as the start service
+        while not nodes[1].done.done():
+            assert time.monotonic() < t_end, 'the test did not end'
+            ex.spin_once(timeout_sec=0.01)
+        while not all(n.done.done() for n in nodes):
+            assert time.monotonic() < t_end
+            ex.spin_once(timeout_sec=0.01)
+        for n in nodes:  # as run_node does before destroying a node
+            assert n.ledger.announce(timeout=2.0)
+        while not rec.stop_reason or rec.quiet_for() < 0.2:
+            assert time.monotonic() < t_end
+            if len(rec.rec.announcements) == 3:
+                rec.request_stop('test ended')
+            ex.spin_once(timeout_sec=0.01)
+        acc = rec.close()
+    finally:
+        ex.shutdown()
+        for n in nodes + [rec]:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    assert acc['lossless'], acc
+    assert acc['topics']['/rlt/target']['recorded'] == acc['topics']['/rlt/restoring_force']['recorded'] == 10
+    assert acc['topics']['/rlt/setpoints']['recorded'] == acc['topics']['/rlt/setpoints']['published'] > 10
+    src = BagSource(tmp_path / 'bag')
+    forces = [m.force for _, _, m in src.messages({'/rlt/restoring_force'})]
+    off = run_offline(rc)
+    np.testing.assert_allclose(forces, off.force[1:11], rtol=1e-12, atol=1e-12 * np.max(np.abs(off.force)))

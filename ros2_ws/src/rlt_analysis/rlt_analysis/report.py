@@ -333,9 +333,11 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, di
     # Tracking error per cycle.
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.4))
     for lb, r in zip(labels, records):
+        if r.method == 'rtht':
+            continue  # its cycles are single steps: a per-cycle ratio to the command is meaningless
         cyc = [c for c in r.cycles if c.load_samples]
-        a1.plot([c.cycle for c in cyc], [c.tracking_nrmse_pct for c in cyc], '.', ms=2, label=f'{lb} NRMS')
         a1.plot([c.cycle for c in cyc], [c.tracking_peak_pct for c in cyc], '.', ms=2, label=f'{lb} peak')
+        a1.plot([c.cycle for c in cyc], [c.tracking_nrmse_pct for c in cyc], '.', ms=2, label=f'{lb} NRMS')
     a1.set_xlabel('cycle')
     a1.set_ylabel('tracking error (%)')
     a1.legend(fontsize=7)
@@ -349,8 +351,9 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, di
         a2.set_title(f'cycle {last[0][0]}: measured - command', fontsize=9)
     a2.set_xlabel('time within the cycle (s)')
     a2.set_ylabel('tracking error (mm)')
-    save(fig, 'tracking.png', 'Actuator tracking error: per cycle (normalised RMS and peak over the load phase), '
-         'and along the longest cycle.')
+    a1.set_ylim(0, min(100.0, a1.get_ylim()[1]))
+    save(fig, 'tracking.png', 'Actuator tracking error: per restart cycle (normalised RMS and peak over its load '
+         'phase, percent of the command; short early cycles exceed the 100 % shown), and along the longest cycle.')
     return figs
 
 

@@ -28,7 +28,16 @@ from rlt_common.errors import RltError
 NODES = (('rlt_actuator_sim', 'actuator_node'), ('rlt_restart_module', 'restart_node'),
          ('rlt_numerical', 'numerical_node'))
 RECORDER = ('rlt_recorder', 'recorder_node')
-RECORDER_NICE = int(os.environ.get('RLT_RECORDER_NICE', '10'))  # scheduling niceness of the recorder process
+#: How the recorder process is scheduled: ``idle`` (Linux SCHED_IDLE: only CPU time the test leaves
+#: unused), ``nice`` (niceness 10) or ``normal``; from ``RLT_RECORDER_SCHED``.
+RECORDER_SCHED = os.environ.get('RLT_RECORDER_SCHED', 'idle')
+
+
+def _recorder_priority() -> None:
+    if RECORDER_SCHED == 'idle' and hasattr(os, 'SCHED_IDLE'):
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    elif RECORDER_SCHED in ('idle', 'nice'):
+        os.nice(10)
 
 
 def executable(package: str, name: str) -> Path:
@@ -176,7 +185,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
             cmd[-1] = 'info'  # its one-line loss account is logged at info level
             # The recorder lives on the CPU the test leaves idle: it must not slow the test. Its reader
             # queues absorb the lag; the loss account proves it kept up.
-            nice = (lambda: os.nice(RECORDER_NICE)) if RECORDER_NICE else None
+            nice = _recorder_priority if RECORDER_SCHED != 'normal' else None
         return name, subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
                                       stdin=subprocess.DEVNULL, preexec_fn=nice), log
 

@@ -11,11 +11,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from rlt_common.stream import STREAM_DEPTH  # re-exported: the depth the stream window is bounded by
 
-#: Targets and restoring forces: a lock-step exchange with one message in flight per step.
-#: Reliable (no loss); transient-local so a message written before the reader matched still arrives;
-#: depth 16 is never filled, so the writer never blocks and nothing is overwritten.
+#: Targets and restoring forces: a lock-step exchange with one message in flight per step between the
+#: peers. Reliable (no loss); transient-local so a message written before the reader matched still arrives.
+#: The depth is for the readers that do not take part in the exchange (the recorder, a monitor): one that
+#: lags by up to 1000 steps loses nothing (a recorder starved of CPU lost forces with a 16-deep history).
+#: The writer never blocks.
 LOCKSTEP = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=16,
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 #: Setpoint and measurement blocks in accelerated mode. Reliable (no loss) with a deep history: the
@@ -46,10 +48,11 @@ RECORD = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
-#: Test status, latched: a late joiner gets each node's latest states; older ones may be dropped for a
-#: stalled reader (status is state, the latest wins). Never blocks.
+#: Test status, latched: a late joiner gets each node's recent states. A node publishes a few dozen per
+#: test, so depth 100 keeps them all for the recorder; a reader stalled for longer loses the oldest
+#: (status is state, the latest wins). Never blocks.
 STATUS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10,
+    history=HistoryPolicy.KEEP_LAST, depth=100,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 #: ``/clock`` in test time, as ROS 2's own clock QoS: best effort, latest only. Losing a tick only

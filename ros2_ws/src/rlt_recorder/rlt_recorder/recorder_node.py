@@ -70,6 +70,7 @@ class RecorderNode(Node):
         self._last_msg = time.monotonic()
         self._expected = {n.strip().lstrip('/') for n in self.p['stop_after_nodes'].split(',') if n.strip()}
         self._subs: dict[str, Any] = {}
+        self._counts_topic = self.resolve_topic_name(topics.PUBLICATION_COUNTS)
         self.account: dict[str, Any] = {}
         self.rec = Recording(Path(self.p['bag_path']), self.p['storage'], find_msg_file)
         self.ledger = PublicationLedger(self)  # its own status and configuration go into the account too
@@ -131,7 +132,7 @@ class RecorderNode(Node):
             return
         self.rec.write(topic, time.time_ns(), data)
         self._last_msg = time.monotonic()
-        if self._expected and not self.stop_reason and self._expected <= {
+        if topic == self._counts_topic and self._expected and not self.stop_reason and self._expected <= {
                 n.lstrip('/') for n in self.rec.announcements}:
             self.stop_reason = 'test ended'
 
