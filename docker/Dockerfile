@@ -1,6 +1,6 @@
 # Container for the RTHT-RLT graph (Debian 12, Python 3.11, ROS 2 Jazzy from PyPI wheels).
 #   docker build -f docker/Dockerfile -t rtht-rlt .
-#   docker run --rm rtht-rlt                      # the paper's simulation case
+#   docker run --rm -v "$PWD/results:/opt/rtht-rlt/results" rtht-rlt   # the paper's case; bags + report in ./results
 #   docker run --rm rtht-rlt bash scripts/test.sh # the test suite
 # Several containers on one host form one graph with --network host and the same ROS_DOMAIN_ID
 # (set ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET to reach other hosts).

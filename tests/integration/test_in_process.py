@@ -172,3 +172,57 @@ def test_recorder_in_process_records_the_graph_without_loss(tmp_path):
     forces = [m.force for _, _, m in src.messages({'/rlt/restoring_force'})]
     off = run_offline(rc)
     np.testing.assert_allclose(forces, off.force[1:11], rtol=1e-12, atol=1e-12 * np.max(np.abs(off.force)))
+
+
+def test_restart_node_waits_for_a_slow_recorder():
+    """With record_window = 3 the stream never runs more than 3 blocks ahead of the recorder's progress."""
+    from rlt_msgs.msg import RecordProgress, SetpointBlock
+    rc = load_case(str(CASE)).run_config('rlt', duration=0.05)
+    rs = dict(rc.params['restart_node'], record_window=3, block_size=64)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    nodes = [ActuatorNode(context=ctx, parameter_overrides=overrides(rc, 'actuator_node')),
+             RestartNode(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in rs.items()]),
+             NumericalNode(context=ctx, parameter_overrides=overrides(rc, 'numerical_node'))]
+    probe = rclpy.create_node('probe', context=ctx)
+    seen = {'sp': 0, 'me': 0}
+    probe.create_subscription(SetpointBlock, topics.SETPOINTS, lambda m: seen.__setitem__('sp', seen['sp'] + 1),
+                              qos.STREAM)
+    probe.create_subscription(MeasurementBlock, topics.MEASUREMENTS,
+                              lambda m: seen.__setitem__('me', seen['me'] + 1), qos.STREAM)
+    progress = probe.create_publisher(RecordProgress, topics.RECORD_PROGRESS, qos.PROGRESS)
+    ex = EventsExecutor(context=ctx)
+    for n in nodes + [probe]:
+        ex.add_node(n)
+    restart = nodes[1]
+
+    def report(sp, me):
+        progress.publish(RecordProgress(topics=['/rlt/setpoints', '/rlt/measurements'], recorded=[sp, me]))
+
+    try:
+        t_end = time.monotonic() + 20.0
+        quiet_until = None
+        while True:  # no progress reported: the stream stops after 3 blocks
+            ex.spin_once(timeout_sec=0.01)
+            if seen['sp'] and quiet_until is None:
+                quiet_until = time.monotonic() + 0.5
+            if quiet_until is not None and time.monotonic() > quiet_until:
+                break
+            assert time.monotonic() < t_end
+        assert seen['sp'] == 3 and not restart.done.done()
+        report(1, 1)  # the recorder wrote one of each: one more block may go
+        quiet_until = time.monotonic() + 0.5
+        while time.monotonic() < quiet_until:
+            ex.spin_once(timeout_sec=0.01)
+        assert seen['sp'] == 4
+        while not restart.done.done():  # a recorder that keeps up: the test runs to its end
+            report(seen['sp'], seen['me'])
+            for _ in range(5):
+                ex.spin_once(timeout_sec=0.005)
+            assert time.monotonic() < t_end, 'the test did not end'
+    finally:
+        ex.shutdown()
+        for n in nodes + [probe]:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    assert restart.exit_code == 0 and seen['sp'] > 10

@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/NumericalState.msg"
   "msg/TestStatus.msg"
   "msg/PublicationCount.msg"
+  "msg/RecordProgress.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -28,16 +28,8 @@ from rlt_common.errors import RltError
 NODES = (('rlt_actuator_sim', 'actuator_node'), ('rlt_restart_module', 'restart_node'),
          ('rlt_numerical', 'numerical_node'))
 RECORDER = ('rlt_recorder', 'recorder_node')
-#: How the recorder process is scheduled: ``idle`` (Linux SCHED_IDLE: only CPU time the test leaves
-#: unused), ``nice`` (niceness 10) or ``normal``; from ``RLT_RECORDER_SCHED``.
-RECORDER_SCHED = os.environ.get('RLT_RECORDER_SCHED', 'idle')
-
-
-def _recorder_priority() -> None:
-    if RECORDER_SCHED == 'idle' and hasattr(os, 'SCHED_IDLE'):
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-    elif RECORDER_SCHED in ('idle', 'nice'):
-        os.nice(10)
+#: Blocks the accelerated stream may run ahead of the recorder (restart_node.record_window).
+RECORD_WINDOW = 64
 
 
 def executable(package: str, name: str) -> Path:
@@ -132,10 +124,13 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
     if record:
         from rlt_bringup.provenance import write_run_config
         cfg = pdir / f'{rc.method}.run_config.json'
-        write_run_config(rc, cfg)
         if bag.exists():
             raise RltError(f'{bag}: exists already; a bag is never overwritten')
         bag.parent.mkdir(parents=True, exist_ok=True)
+        if rc.clock == 'accelerated':
+            # Nothing is lost however slow the recorder: the stream waits for it (at most 64 blocks ahead).
+            params['restart_node']['ros__parameters']['record_window'] = RECORD_WINDOW
+        write_run_config(rc, cfg, parameters={n: dict(params[n]['ros__parameters']) for _, n in NODES})
         params['recorder_node'] = {'ros__parameters': {
             'bag_path': str(bag), 'storage': storage, 'run_config_file': str(cfg),
             'stop_after_nodes': ','.join(n for _, n in NODES)}}
@@ -180,14 +175,10 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
     def start(pkg: str, name: str) -> tuple[str, subprocess.Popen, IO[bytes]]:
         log = (ldir / f'{rc.method}-{name}.log').open('wb')
         cmd = [str(executable(pkg, name)), '--ros-args', '--params-file', str(pfile), '--log-level', log_level]
-        nice = None
         if name == RECORDER[1]:
             cmd[-1] = 'info'  # its one-line loss account is logged at info level
-            # The recorder lives on the CPU the test leaves idle: it must not slow the test. Its reader
-            # queues absorb the lag; the loss account proves it kept up.
-            nice = _recorder_priority if RECORDER_SCHED != 'normal' else None
         return name, subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                      stdin=subprocess.DEVNULL, preexec_fn=nice), log
+                                      stdin=subprocess.DEVNULL), log
 
     def spin_for(seconds: float) -> None:
         executor.spin_once(timeout_sec=seconds)

@@ -55,8 +55,13 @@ def software() -> dict[str, str]:
     return out
 
 
-def run_config_document(rc: RunConfig) -> dict[str, Any]:
+def run_config_document(rc: RunConfig, parameters: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     """The configuration document of one run (JSON-serialisable).
+
+    Args:
+        rc: The validated run configuration.
+        parameters: The parameters the nodes are actually started with, if the runner adjusted them
+            (e.g. the start gate); default ``rc.params``.
 
     Raises:
         GroundMotionError: If the ground-motion file cannot be read.
@@ -72,7 +77,7 @@ def run_config_document(rc: RunConfig) -> dict[str, Any]:
         'software': software(),
         'case': {'name': rc.case_name, 'path': str(case_path), 'sha256': case_sha},
         'method': rc.method, 'clock': rc.clock, 'reference_velocity': rc.reference_velocity,
-        'parameters': rc.params,
+        'parameters': parameters if parameters is not None else rc.params,
         'ground_motion': {
             'file': gm.source, 'sha256': gm.sha256, 'parameter': n['ground_motion_file'],
             'units': n['ground_motion_units'], 'scale': gm.scale, 'target_pga_m_s2': n['target_pga'],
@@ -83,9 +88,9 @@ def run_config_document(rc: RunConfig) -> dict[str, Any]:
     }
 
 
-def write_run_config(rc: RunConfig, path: Path) -> dict[str, Any]:
+def write_run_config(rc: RunConfig, path: Path, parameters: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     """Write :func:`run_config_document` to ``path`` (JSON) and return it."""
-    doc = run_config_document(rc)
+    doc = run_config_document(rc, parameters)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(doc, indent=1))
     return doc

@@ -67,3 +67,9 @@ CLOCK = QoSProfile(
 LATCHED = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=8,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: The recorder's progress on the paced streams: state, the latest wins. Reliable so that the restart node
+#: always gets the newest count; depth 1: an older report is worthless once a newer one exists. Never blocks.
+PROGRESS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)

@@ -10,3 +10,4 @@ CLOCK = '/clock'                       # rosgraph_msgs/Clock, test time (acceler
 START = 'rlt/start'                    # std_srvs/Trigger, numerical node (when wait_for_start is true)
 PUBLICATION_COUNTS = 'rlt/publication_counts'  # rlt_msgs/PublicationCount, every node, once at its end
 RUN_CONFIG = 'rlt/run_config'          # std_msgs/String (JSON), recorder: the run's full configuration
+RECORD_PROGRESS = 'rlt/record_progress'  # rlt_msgs/RecordProgress, recorder -> restart (flow control of the record)

@@ -8,4 +8,5 @@ recorder_node:
     discovery_period: 0.1                       # How often the graph is searched for new topics. [s] (> 0.0, <= 10.0)
     history_depth: 1000                         # Reader history per topic: messages that may queue while the recorder is busy before the oldest is lost. (>= 1, <= 1000000)
     stop_after_nodes: ''                        # Comma-separated node names: stop once each has announced its publication counts (it has ended); empty: record until SIGINT or SIGTERM.
+    pace_topics: rlt/setpoints,rlt/measurements # Comma-separated topics whose written counts are reported on rlt/record_progress (the restart node paces its stream by them); empty for none.
     drain_time: 0.3                             # Quiet time without messages before the bag is closed on a stop. [s] (>= 0.0, <= 60.0)

@@ -15,6 +15,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'recorder is busy before the oldest is lost.', '', 1, 1000000),
     ParamSpec('stop_after_nodes', str, '', 'Comma-separated node names: stop once each has announced its '
               'publication counts (it has ended); empty: record until SIGINT or SIGTERM.'),
+    ParamSpec('pace_topics', str, 'rlt/setpoints,rlt/measurements', 'Comma-separated topics whose written counts '
+              'are reported on rlt/record_progress (the restart node paces its stream by them); empty for none.'),
     ParamSpec('drain_time', float, 0.3, 'Quiet time without messages before the bag is closed on a stop.', 's',
               0.0, 60.0),
 )

@@ -23,7 +23,7 @@ from typing import Any
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rlt_msgs.msg import TestStatus
+from rlt_msgs.msg import RecordProgress, TestStatus
 from std_msgs.msg import String
 
 from rlt_common import qos, topics
@@ -33,6 +33,7 @@ from rlt_recorder.params import PARAMETERS
 from rlt_recorder.recording import Recording, summary_line
 
 NODE_NAME = 'recorder_node'
+PROGRESS_EVERY = 16  # paced messages written between two progress reports (also sent every 50 ms)
 
 
 def find_msg_file(msgtype: str) -> Path | None:
@@ -71,6 +72,8 @@ class RecorderNode(Node):
         self._expected = {n.strip().lstrip('/') for n in self.p['stop_after_nodes'].split(',') if n.strip()}
         self._subs: dict[str, Any] = {}
         self._counts_topic = self.resolve_topic_name(topics.PUBLICATION_COUNTS)
+        self._pace = [self.resolve_topic_name(t.strip()) for t in self.p['pace_topics'].split(',') if t.strip()]
+        self._pace_unreported = 0
         self.account: dict[str, Any] = {}
         self.rec = Recording(Path(self.p['bag_path']), self.p['storage'], find_msg_file)
         self.ledger = PublicationLedger(self)  # its own status and configuration go into the account too
@@ -88,8 +91,12 @@ class RecorderNode(Node):
             self.rec.set_custom('rlt.run_config', text)
             self._pub_config = self.ledger.publisher(String, topics.RUN_CONFIG, qos.LATCHED)
             self._pub_config.publish(String(data=text))
+        self._pub_progress = (self.ledger.publisher(RecordProgress, topics.RECORD_PROGRESS, qos.PROGRESS)
+                              if self._pace else None)
         self._discover()
         self._timer = self.create_timer(self.p['discovery_period'], self._discover)
+        if self._pub_progress is not None:
+            self._progress_timer = self.create_timer(0.05, self._report_progress)
         self.status.publish(TestStatus.STATE_READY, message=f'recording to {self.rec.path}')
 
     # -- discovery ---------------------------------------------------------------------------------------
@@ -124,6 +131,17 @@ class RecorderNode(Node):
             self._subs[topic] = self.create_subscription(
                 cls, topic, lambda data, t=topic: self._on_message(t, data), profile, raw=True)
 
+    def _report_progress(self) -> None:
+        """Tell the restart node how many messages of each paced stream are in the bag."""
+        if self._pub_progress is None or self.rec.closed or not self._pace_unreported:
+            return
+        self._pace_unreported = 0
+        msg = RecordProgress()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.topics = list(self._pace)
+        msg.recorded = [self.rec.accounts[t].recorded if t in self.rec.accounts else 0 for t in self._pace]
+        self._pub_progress.publish(msg)
+
     def recorded_topics(self) -> list[str]:
         return sorted(self._subs)
 
@@ -132,6 +150,10 @@ class RecorderNode(Node):
             return
         self.rec.write(topic, time.time_ns(), data)
         self._last_msg = time.monotonic()
+        if topic in self._pace:
+            self._pace_unreported += 1
+            if self._pace_unreported >= PROGRESS_EVERY:
+                self._report_progress()
         if topic == self._counts_topic and self._expected and not self.stop_reason and self._expected <= {
                 n.lstrip('/') for n in self.rec.announcements}:
             self.stop_reason = 'test ended'

@@ -18,5 +18,6 @@ restart_node:
     stroke_limit: 0.25                          # Largest |target| accepted; a target beyond it aborts the test. [m] (> 0.0, <= 10.0)
     block_size: 4096                            # Samples per setpoint block in accelerated mode (real time sends 1). (>= 1, <= 1000000)
     stream_window: 16                           # Setpoint blocks in flight before waiting for their measurements. (>= 1, <= 128)
+    record_window: 0                            # Accelerated mode: setpoint or measurement blocks the stream may run ahead of what the recorder reports written (rlt/record_progress); 0: do not wait for a recorder. (>= 0, <= 128)
     peer_timeout: 60.0                          # Abort if the actuator does not connect, or stops answering, for this long. [s] (> 0.0, <= 86400.0)
     exit_on_finish: true                        # Exit once the test has finished or aborted.

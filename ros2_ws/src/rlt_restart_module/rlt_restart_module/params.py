@@ -36,6 +36,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               1, 1_000_000),
     ParamSpec('stream_window', int, 16, 'Setpoint blocks in flight before waiting for their measurements.', '', 1,
               STREAM_DEPTH // 2),
+    ParamSpec('record_window', int, 0, 'Accelerated mode: setpoint or measurement blocks the stream may run ahead '
+              'of what the recorder reports written (rlt/record_progress); 0: do not wait for a recorder.', '', 0,
+              STREAM_DEPTH // 2),
     ParamSpec('peer_timeout', float, 60.0, 'Abort if the actuator does not connect, or stops answering, for this '
               'long.', 's', 0.0, 86400.0, exclusive_minimum=True),
     ParamSpec('exit_on_finish', bool, True, 'Exit once the test has finished or aborted.'),

@@ -19,7 +19,7 @@ import rclpy
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
-from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RestoringForce, SetpointBlock, TestStatus
+from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RecordProgress, RestoringForce, SetpointBlock, TestStatus
 
 from rlt_common import qos, topics
 from rlt_common.convert import from_time, measurements_from_msg, setpoints_to_msg, to_time
@@ -61,6 +61,15 @@ class RestartNode(Node):
         self.sub_meas = self.create_subscription(MeasurementBlock, topics.MEASUREMENTS, self._on_measurements,
                                                  qos.stream(p['clock']))
         self.sub_status = self.create_subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
+        # Pacing by the recorder (accelerated mode only: a real-time stream must never wait).
+        self._record_window = 0 if self.realtime else p['record_window']
+        self._sent_blocks = 0
+        self._answered_blocks = 0
+        self._recorded = (0, 0)  # setpoint and measurement blocks the recorder reports written
+        self._record_wait_since: float | None = None
+        if self._record_window:
+            self.sub_progress = self.create_subscription(RecordProgress, topics.RECORD_PROGRESS, self._on_progress,
+                                                         qos.PROGRESS)
         self._timer = self.create_timer(0.05, self._watchdog)
         self.status.publish(TestStatus.STATE_STARTING, message=f'{p["method"]}, {p["clock"]} clock')
 
@@ -88,6 +97,10 @@ class RestartNode(Node):
             waiting = bool(self._in_flight) or (self.realtime and not self.core.finished)
             if waiting and time.monotonic() - self._last_answer > self.p['peer_timeout']:
                 self._end(False, f'no measurements for {self.p["peer_timeout"]} s (peer_timeout); actuator lost')
+            elif (self._record_wait_since is not None
+                  and time.monotonic() - self._record_wait_since > self.p['peer_timeout']):
+                self._end(False, f'the recorder reported no progress for {self.p["peer_timeout"]} s (peer_timeout); '
+                                 'stopped with the specimen at rest rather than test without a record')
 
     def _on_status(self, msg: TestStatus) -> None:
         if msg.source == self.get_name() or msg.state != TestStatus.STATE_ABORTED:
@@ -118,14 +131,34 @@ class RestartNode(Node):
 
     # -- accelerated stream -------------------------------------------------------------------------
     def _send(self, sp: Setpoints) -> None:
+        self._sent_blocks += 1
         self._in_flight[sp.sample_index] = sp.command
         self.pub_sp.publish(setpoints_to_msg(sp, self.Ts))
+
+    def _record_allows(self) -> bool:
+        """The recorder is at most ``record_window`` blocks behind on both streams (always true without one)."""
+        if not self._record_window:
+            return True
+        sp, me = self._recorded
+        ok = (self._sent_blocks - sp < self._record_window and self._answered_blocks - me < self._record_window)
+        if ok:
+            self._record_wait_since = None
+        elif self._record_wait_since is None:
+            self._record_wait_since = time.monotonic()
+        return ok
+
+    def _on_progress(self, msg: RecordProgress) -> None:
+        got = dict(zip(msg.topics, msg.recorded))
+        with self._lock:
+            self._recorded = (int(got.get(self.pub_sp.topic_name, 0)), int(got.get(self.sub_meas.topic_name, 0)))
+            if not self.done.done():
+                self._pump()
 
     def _pump(self) -> None:
         if self.realtime or not self._connected:
             return
         sent = False
-        while len(self._in_flight) < self.p['stream_window']:
+        while len(self._in_flight) < self.p['stream_window'] and self._record_allows():
             sp = self.core.next_block(self.p['block_size'])
             if sp is None:
                 break
@@ -141,6 +174,7 @@ class RestartNode(Node):
             if self.done.done():
                 return
             self._last_answer = time.monotonic()
+            self._answered_blocks += 1
             command = self._in_flight.pop(msg.sample_index, None)
             try:
                 events = self.core.on_measurements(measurements_from_msg(msg, command))
