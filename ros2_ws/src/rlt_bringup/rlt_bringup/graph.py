@@ -29,7 +29,10 @@ NODES = (('rlt_actuator_sim', 'actuator_node'), ('rlt_restart_module', 'restart_
          ('rlt_numerical', 'numerical_node'))
 RECORDER = ('rlt_recorder', 'recorder_node')
 #: Blocks the accelerated stream may run ahead of the recorder (restart_node.record_window).
-RECORD_WINDOW = 64
+RECORD_WINDOW = 128
+#: Niceness of the recorder process (``RLT_RECORDER_NICE``): it takes the CPU the test leaves, and the
+#: stream waits for it only when it is more than RECORD_WINDOW blocks behind.
+RECORDER_NICE = int(os.environ.get('RLT_RECORDER_NICE', '10'))
 
 
 def executable(package: str, name: str) -> Path:
@@ -128,7 +131,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
             raise RltError(f'{bag}: exists already; a bag is never overwritten')
         bag.parent.mkdir(parents=True, exist_ok=True)
         if rc.clock == 'accelerated':
-            # Nothing is lost however slow the recorder: the stream waits for it (at most 64 blocks ahead).
+            # Nothing is lost however slow the recorder: the stream waits for it (at most 128 blocks ahead).
             params['restart_node']['ros__parameters']['record_window'] = RECORD_WINDOW
         write_run_config(rc, cfg, parameters={n: dict(params[n]['ros__parameters']) for _, n in NODES})
         params['recorder_node'] = {'ros__parameters': {
@@ -175,10 +178,13 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
     def start(pkg: str, name: str) -> tuple[str, subprocess.Popen, IO[bytes]]:
         log = (ldir / f'{rc.method}-{name}.log').open('wb')
         cmd = [str(executable(pkg, name)), '--ros-args', '--params-file', str(pfile), '--log-level', log_level]
+        lower = None
         if name == RECORDER[1]:
             cmd[-1] = 'info'  # its one-line loss account is logged at info level
+            if RECORDER_NICE:
+                lower = lambda: os.nice(RECORDER_NICE)  # noqa: E731
         return name, subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                      stdin=subprocess.DEVNULL), log
+                                      stdin=subprocess.DEVNULL, preexec_fn=lower), log
 
     def spin_for(seconds: float) -> None:
         executor.spin_once(timeout_sec=seconds)

@@ -68,8 +68,9 @@ LATCHED = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=8,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-#: The recorder's progress on the paced streams: state, the latest wins. Reliable so that the restart node
-#: always gets the newest count; depth 1: an older report is worthless once a newer one exists. Never blocks.
+#: The recorder's progress on the paced streams: state, the latest wins. Best effort, depth 1: a lost report
+#: is superseded by the next one, and the recorder repeats its latest every 50 ms, so a loss can only delay
+#: the stream briefly; a reliable writer cost 0.6 ms per report here. Never blocks.
 PROGRESS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+    reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)

@@ -33,7 +33,7 @@ from rlt_recorder.params import PARAMETERS
 from rlt_recorder.recording import Recording, summary_line
 
 NODE_NAME = 'recorder_node'
-PROGRESS_EVERY = 16  # paced messages written between two progress reports (also sent every 50 ms)
+PROGRESS_EVERY = 32  # paced messages written between two progress reports (the latest is repeated every 50 ms)
 
 
 def find_msg_file(msgtype: str) -> Path | None:
@@ -74,6 +74,7 @@ class RecorderNode(Node):
         self._counts_topic = self.resolve_topic_name(topics.PUBLICATION_COUNTS)
         self._pace = [self.resolve_topic_name(t.strip()) for t in self.p['pace_topics'].split(',') if t.strip()]
         self._pace_unreported = 0
+        self._progress_topic = self.resolve_topic_name(topics.RECORD_PROGRESS)
         self.account: dict[str, Any] = {}
         self.rec = Recording(Path(self.p['bag_path']), self.p['storage'], find_msg_file)
         self.ledger = PublicationLedger(self)  # its own status and configuration go into the account too
@@ -96,7 +97,7 @@ class RecorderNode(Node):
         self._discover()
         self._timer = self.create_timer(self.p['discovery_period'], self._discover)
         if self._pub_progress is not None:
-            self._progress_timer = self.create_timer(0.05, self._report_progress)
+            self._progress_timer = self.create_timer(0.05, lambda: self._report_progress(repeat=True))
         self.status.publish(TestStatus.STATE_READY, message=f'recording to {self.rec.path}')
 
     # -- discovery ---------------------------------------------------------------------------------------
@@ -131,11 +132,17 @@ class RecorderNode(Node):
             self._subs[topic] = self.create_subscription(
                 cls, topic, lambda data, t=topic: self._on_message(t, data), profile, raw=True)
 
-    def _report_progress(self) -> None:
-        """Tell the restart node how many messages of each paced stream are in the bag."""
-        if self._pub_progress is None or self.rec.closed or not self._pace_unreported:
+    def _report_progress(self, repeat: bool = False) -> None:
+        """Tell the restart node how many messages of each paced stream are in the bag.
+
+        Args:
+            repeat: Send even if nothing was written since the last report (the reports are best effort).
+        """
+        if (self._pub_progress is None or self.rec.closed or self.stop_reason
+                or not (self._pace_unreported or repeat)):
             return
         self._pace_unreported = 0
+        self._progress_topic = self.resolve_topic_name(topics.RECORD_PROGRESS)
         msg = RecordProgress()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.topics = list(self._pace)
@@ -149,7 +156,8 @@ class RecorderNode(Node):
         if self.rec.closed:
             return
         self.rec.write(topic, time.time_ns(), data)
-        self._last_msg = time.monotonic()
+        if topic != self._progress_topic:  # its own repeated reports must not keep the drain from ending
+            self._last_msg = time.monotonic()
         if topic in self._pace:
             self._pace_unreported += 1
             if self._pace_unreported >= PROGRESS_EVERY:
