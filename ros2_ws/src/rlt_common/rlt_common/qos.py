@@ -44,9 +44,11 @@ def stream(clock: str) -> QoSProfile:
 
 #: Records for post-test analysis (numerical state, one per step). Reliable with a deep history: a
 #: reader stalled for more than 1000 steps would lose the oldest; the writer never blocks.
+#: Transient-local, so a recorder that matches after the first state was written still gets it (a
+#: volatile history lost the state of step 0 once here).
 RECORD = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000,
-    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 #: Test status, latched: a late joiner gets each node's recent states. A node publishes a few dozen per
 #: test, so depth 100 keeps them all for the recorder; a reader stalled for longer loses the oldest
