@@ -10,6 +10,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -118,6 +119,15 @@ def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path
     assert t['wait_time_s'] == pytest.approx(t['test_duration_s'] - t['load_time_s'] - t['reset_time_s'], abs=1e-9)
     assert t['time_factor'] == pytest.approx(t['test_duration_s'] / 0.5)
     assert run['repeatability']['judged_cycles'] == 49 and run['repeatability']['repeats'] == 0
+    # Per-loading table: the initial wait (cycle 0, the first target's 23-ms computation), then cycles 1..50
+    # starting exactly one 38-s period apart.
+    import csv
+    rows = list(csv.DictReader((rep / 'cycles_rlt.csv').open()))
+    assert [int(r['cycle']) for r in rows] == list(range(51))
+    assert float(rows[0]['wait_s']) == pytest.approx(0.023, abs=1e-9)
+    starts = np.array([float(r['start_s']) for r in rows[1:]])
+    np.testing.assert_allclose(np.diff(starts), 38.0, atol=1e-9)
+    assert float(rows[50]['load_s']) == pytest.approx(0.501, abs=1e-9)
 
 
 def test_realtime_stream_is_recorded_sample_by_sample(tmp_path):

@@ -176,3 +176,6 @@ def test_damaged_bag_is_read_up_to_the_damage(tmp_path, ts):
     assert 200 < len(cycles) < 360 and cycles == list(range(len(cycles)))
     assert src.truncated.startswith('metadata.yaml missing: the recorder did not close the bag; '
                                     'the mcap file ends in a damaged record near byte')
+    from rlt_analysis.record import read_run
+    run = read_run(bag)
+    assert run.ended == 'truncated' and 'the recorder did not close the bag' in run.stop

@@ -6,7 +6,8 @@
 Each bag is rebuilt into a :class:`~rlt_analysis.record.RunRecord`; the pure-numerical reference is
 recomputed from the configuration recorded in the bag (frame, damper, the processed excitation), so
 neither the case file nor the ground-motion file is needed. Output in DIR (default ``report/``):
-``metrics.json``, PNG figures, and ``report.html`` embedding them with a table of the metrics.
+``metrics.json``, PNG figures, ``cycles_<run>.csv`` (one row per loading: timing, tracking, judgment), and
+``report.html`` embedding the figures with a table of the metrics.
 """
 
 from __future__ import annotations
@@ -357,6 +358,35 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, di
     return figs
 
 
+# -- per-cycle table ----------------------------------------------------------------------------------
+CYCLE_COLUMNS = ('cycle', 'attempt', 'first_sample', 'start_s', 'load_s', 'reset_s', 'wait_s',
+                 'tracking_nrmse_pct', 'tracking_peak_pct', 'repeatability_error', 'attempts', 'force_n')
+
+
+def write_cycles_csv(path: Path, rec: RunRecord) -> None:
+    """One row per loading (cycle attempt) in stream order: timing, tracking, and the step's judgment.
+
+    ``repeatability_error``, ``attempts`` and ``force_n`` are those of the step the cycle loads (the accepted
+    attempt's), empty where the cycle is not a step (the initial wait, cycle 0).
+    """
+    import csv
+    Ts = rec.sample_period
+    st = rec.steps
+    with path.open('w', newline='') as fh:
+        w = csv.writer(fh)
+        w.writerow(CYCLE_COLUMNS)
+        for c in rec.cycles:
+            i = c.cycle
+            step = 0 < i < len(st['force'])
+            w.writerow([i, c.attempt, c.first_sample, f'{c.first_sample * Ts:.6f}', f'{c.samples[LOAD] * Ts:.6f}',
+                        f'{c.samples[RESET] * Ts:.6f}', f'{c.samples[WAIT] * Ts:.6f}',
+                        '' if math.isnan(c.tracking_nrmse_pct) else repr(c.tracking_nrmse_pct),
+                        '' if math.isnan(c.tracking_peak_pct) else repr(c.tracking_peak_pct),
+                        repr(float(st['repeatability_error'][i])) if step and np.isfinite(st['repeatability_error'][i]) else '',
+                        int(st['attempts'][i]) if step and np.isfinite(st['attempts'][i]) else '',
+                        repr(float(st['force'][i])) if step and np.isfinite(st['force'][i]) else ''])
+
+
 # -- HTML -------------------------------------------------------------------------------------------------
 def _fmt(v: Any) -> str:
     if v is None:
@@ -452,6 +482,8 @@ def make_report(bags: list[Path], out: Path, step: int | None = None) -> dict[st
     metrics['report']['step_shown'] = step
     out.mkdir(parents=True, exist_ok=True)
     figs = make_figures(records, metrics['report']['runs'], refs, out, step)
+    for label, rec in zip(metrics['report']['runs'], records):
+        write_cycles_csv(out / f'cycles_{label}.csv', rec)
     metrics['report']['figures'] = [f for f, _ in figs]
     metrics['report']['analysis_wall_time_s'] = time.perf_counter() - t0
     write_json(out / 'metrics.json', metrics)
