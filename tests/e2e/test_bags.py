@@ -179,9 +179,14 @@ def test_bag_is_closed_and_reported_after_an_interrupt(tmp_path, sig):
     acc = account(bag)  # metadata.yaml written: the bag was closed
     assert acc['stopped_by'] == sig.name and acc['messages'] > 100
     run = _report_of(bag, tmp_path / 'rep')
-    assert run['ended'] == 'truncated' and 0 < run['completed_steps'] < 3700
-    assert re.match(r'the record stops at step \d+/3700, test time [\d.]+ s: no node reported the end',
-                    run['stop']), run['stop']
+    assert 0 < run['completed_steps'] < 3700
+    if sig == signal.SIGTERM and run['ended'] == 'aborted':
+        # A node killed by the SIGTERM before the runner stopped polling is reported by the monitor.
+        assert 'exited with code -15' in run['stop'], run['stop']
+    else:
+        assert run['ended'] == 'truncated'
+        assert re.match(r'the record stops at step \d+/3700, test time [\d.]+ s: no node reported the end',
+                        run['stop']), run['stop']
 
 
 def test_bag_is_closed_and_reported_after_a_node_crash(tmp_path):
@@ -197,8 +202,9 @@ def test_bag_is_closed_and_reported_after_a_node_crash(tmp_path):
     assert acc['stopped_by'] in ('SIGINT', 'test ended') and acc['messages'] > 100
     run = _report_of(bag, tmp_path / 'rep')
     assert run['ended'] == 'aborted'
-    assert re.match(r'the test was aborted at step \d+/3700, .*rlt_monitor: actuator_node exited with code -9',
-                    run['stop']), run['stop']
+    # The monitor's status comes first; a restart node relaying it ("rlt_monitor aborted: ...") may precede it.
+    assert re.match(r'the test was aborted at step \d+/3700, .*rlt_monitor( aborted)?: actuator_node exited with '
+                    r'code -9', run['stop']), run['stop']
 
 
 def test_aborted_test_leaves_a_complete_bag(tmp_path):
