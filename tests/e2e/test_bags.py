@@ -164,6 +164,14 @@ def _start_long_run(tmp_path, method='rlt'):
     return p, out
 
 
+def _cmdline_has(proc, *parts):
+    try:
+        cmd = (proc / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
+    except OSError:
+        return False
+    return all(p in cmd for p in parts)
+
+
 def _report_of(bag, out):
     r = rlt('report', str(bag), '--out', str(out))
     assert r.returncode == 0, r.stderr
@@ -191,8 +199,8 @@ def test_bag_is_closed_and_reported_after_an_interrupt(tmp_path, sig):
 
 def test_bag_is_closed_and_reported_after_a_node_crash(tmp_path):
     p, out = _start_long_run(tmp_path)
-    pid = subprocess.run(['pgrep', '-f', f'rlt_actuator_sim/actuator_node .*{out}'], capture_output=True,
-                         text=True).stdout.split()
+    pid = [p.name for p in Path('/proc').iterdir() if p.name.isdigit() and _cmdline_has(
+        p, 'rlt_actuator_sim/actuator_node', str(out))]
     assert len(pid) == 1
     os.kill(int(pid[0]), signal.SIGKILL)
     _, err = p.communicate(timeout=90)
