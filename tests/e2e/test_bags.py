@@ -13,17 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from rlt_cli import CASE, RLT, rlt
 
-REPO = Path(__file__).resolve().parents[2]
-RLT = REPO / '.venv' / 'bin' / 'rlt'
-CASE = REPO / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml'
 GRAPH_TOPICS = {'/rlt/target', '/rlt/setpoints', '/rlt/measurements', '/rlt/restoring_force',
                 '/rlt/numerical_state', '/rlt/status', '/rlt/publication_counts', '/rlt/run_config',
                 '/rosout', '/parameter_events'}
-
-
-def rlt(*args, timeout=240):
-    return subprocess.run([str(RLT), *args], capture_output=True, text=True, timeout=timeout, env=dict(os.environ))
 
 
 def metadata(bag):
@@ -130,12 +124,8 @@ def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path
     assert float(rows[50]['load_s']) == pytest.approx(0.501, abs=1e-9)
 
 
-def test_realtime_stream_is_recorded_sample_by_sample(tmp_path):
-    src = CASE.read_text()
-    case = tmp_path / 'rt.yaml'
-    case.write_text(src.replace('cycle_period: 38.0 ', 'cycle_period: 0.0  ')
-                    .replace('reset_duration: 1.0 ', 'reset_duration: 0.05')
-                    .replace('settle_time: 0.0 ', 'settle_time: 0.1 '))
+def test_realtime_stream_is_recorded_sample_by_sample(tmp_path, short_cycle_case):
+    case = short_cycle_case
     r = rlt('run', str(case), '--method', 'rlt', '--clock', 'realtime', '--duration', '0.05', '--quiet',
             '--out', str(tmp_path / 'rt'))
     assert r.returncode == 0, r.stderr

@@ -1,19 +1,10 @@
 """The node executables as separate processes over DDS, through the rlt command, against offline."""
 
 import json
-import os
 import subprocess
-from pathlib import Path
 
 import numpy as np
-
-REPO = Path(__file__).resolve().parents[2]
-RLT = REPO / '.venv' / 'bin' / 'rlt'
-
-
-def rlt(*args, timeout=240):
-    env = dict(os.environ)
-    return subprocess.run([str(RLT), *args], capture_output=True, text=True, timeout=timeout, env=env)
+from rlt_cli import CASE, rlt
 
 
 def test_graph_over_dds_equals_offline(tmp_path):
@@ -39,7 +30,7 @@ def test_graph_over_dds_equals_offline(tmp_path):
 
 def test_missing_ground_motion_is_one_line_error(tmp_path):
     case = tmp_path / 'bad.yaml'
-    src = (REPO / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml').read_text()
+    src = CASE.read_text()
     case.write_text(src.replace('package://rlt_numerical/ground_motions/RSN6_IMPVALL.I_I-ELC180.AT2',
                                 str(tmp_path / 'missing.AT2')))
     r = rlt('run', str(case), '--out', str(tmp_path / 'out'))
@@ -57,13 +48,8 @@ def test_node_executable_rejects_bad_parameter():
     assert 'Traceback' not in r.stderr
 
 
-def test_realtime_restart_loading_equals_accelerated(tmp_path):
-    # Short cycles (no fixed period, 50-ms reset, 100-ms settle) so 10 real-time cycles take a few seconds.
-    src = (REPO / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml').read_text()
-    case = tmp_path / 'rt.yaml'
-    case.write_text(src.replace('cycle_period: 38.0 ', 'cycle_period: 0.0  ')
-                    .replace('reset_duration: 1.0 ', 'reset_duration: 0.05')
-                    .replace('settle_time: 0.0 ', 'settle_time: 0.1 '))
+def test_realtime_restart_loading_equals_accelerated(tmp_path, short_cycle_case):
+    case = short_cycle_case  # 10 real-time cycles take a few seconds
     r = rlt('run', str(case), '--method', 'rlt', '--clock', 'realtime', '--duration', '0.1', '--quiet',
             '--out', str(tmp_path / 'rt'))
     assert r.returncode == 0, r.stderr

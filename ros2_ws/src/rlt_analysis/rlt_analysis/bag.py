@@ -19,6 +19,27 @@ from rlt_common.errors import BagError
 _SEP = '=' * 80
 
 
+def read_metadata(bag: Path) -> dict[str, Any] | None:
+    """``rosbag2_bagfile_information`` of a bag's ``metadata.yaml``; ``None`` if the bag was not closed.
+
+    Raises:
+        BagError: If the file exists but is not rosbag2 metadata.
+    """
+    meta = Path(bag) / 'metadata.yaml'
+    if not meta.is_file():
+        return None
+    try:
+        return (yaml.safe_load(meta.read_text()) or {})['rosbag2_bagfile_information']
+    except (yaml.YAMLError, KeyError, TypeError) as exc:
+        raise BagError(str(meta), f'not rosbag2 metadata ({exc.__class__.__name__})') from exc
+
+
+def recording_account(custom: dict[str, str]) -> dict[str, Any] | None:
+    """The recorder's loss account from a bag's ``custom_data`` (``None`` if it has none)."""
+    text = custom.get('rlt.recording')
+    return json.loads(text) if text else None
+
+
 def _register_schema(typestore: Any, name: str, text: str) -> None:
     """Register a ``ros2msg`` schema (main definition plus ``MSG: pkg/Name`` sections) in ``typestore``."""
     from rosbags.typesys import get_types_from_msg
@@ -63,12 +84,8 @@ class BagSource:
         self.custom: dict[str, str] = {}
         self.truncated = ''
         self._mcap: Path | None = None
-        meta = path / 'metadata.yaml'
-        if meta.is_file():
-            try:
-                info = (yaml.safe_load(meta.read_text()) or {})['rosbag2_bagfile_information']
-            except (yaml.YAMLError, KeyError, TypeError) as exc:
-                raise BagError(str(meta), f'not rosbag2 metadata ({exc.__class__.__name__})') from exc
+        info = read_metadata(path)
+        if info is not None:
             self.storage = str(info.get('storage_identifier', ''))
             self.custom = dict(info.get('custom_data') or {})
             self.topics = {t['topic_metadata']['name']: (t['topic_metadata']['type'], int(t['message_count']))
@@ -165,5 +182,4 @@ class BagSource:
 
     def recording_account(self) -> dict[str, Any] | None:
         """The recorder's loss account (``None`` if the bag was not closed by the recorder)."""
-        text = self.custom.get('rlt.recording')
-        return json.loads(text) if text else None
+        return recording_account(self.custom)

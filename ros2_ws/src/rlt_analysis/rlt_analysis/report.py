@@ -73,6 +73,11 @@ def _ref_key(cfg: dict[str, Any]) -> tuple:
 
 
 # -- metrics ----------------------------------------------------------------------------------------------
+def _longest_kept(rec: RunRecord) -> tuple[int, int] | None:
+    """The kept (cycle, attempt) with the most load samples (RLT: the whole history), or ``None``."""
+    return max(rec.kept, key=lambda k: int(np.sum(rec.kept[k].phase == LOAD)), default=None)
+
+
 def _delay_span(rec: RunRecord) -> tuple[np.ndarray, np.ndarray, str] | None:
     """Commanded and measured load samples the delay is estimated on, and what they are.
 
@@ -85,7 +90,7 @@ def _delay_span(rec: RunRecord) -> tuple[np.ndarray, np.ndarray, str] | None:
         keys = sorted(rec.kept)
         what = f'the load samples of cycles {keys[0][0]}-{keys[-1][0]}'
     else:
-        keys = [max(rec.kept, key=lambda k: int(np.sum(rec.kept[k].phase == LOAD)))]
+        keys = [_longest_kept(rec)]
         what = f'the load phase of cycle {keys[0][0]} (attempt {keys[0][1]})'
     cmd, meas = [], []
     for k in keys:
@@ -342,14 +347,14 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, di
     a1.set_xlabel('cycle')
     a1.set_ylabel('tracking error (%)')
     a1.legend(fontsize=7)
-    last = max(rec.kept.items(), key=lambda kv: int(np.sum(kv[1].phase == LOAD)), default=None)
-    if last is not None:
-        cs = last[1]
+    longest = _longest_kept(rec)
+    if longest is not None:
+        cs = rec.kept[longest]
         sel = cs.phase == LOAD
         t = (cs.sample_index[sel] - cs.sample_index[0]) * Ts
         tt, c, d = _decimate(t, cs.command[sel], cs.displacement[sel])
         a2.plot(tt, (d - c) * 1e3, 'r-', lw=0.5)
-        a2.set_title(f'cycle {last[0][0]}: measured - command', fontsize=9)
+        a2.set_title(f'cycle {longest[0]}: measured - command', fontsize=9)
     a2.set_xlabel('time within the cycle (s)')
     a2.set_ylabel('tracking error (mm)')
     a1.set_ylim(0, min(100.0, a1.get_ylim()[1]))

@@ -95,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     try:
         from rlt_bringup.case import load_case
-        from rlt_bringup.results import comparisons, summary_table, write_json
+        from rlt_analysis.jsonfile import write_json
+        from rlt_bringup.results import comparisons, summary_table
         case = load_case(args.case)
         methods = list(case.methods) if args.method == 'all' else [args.method]
         configs = {m: case.run_config(m, duration=args.duration, clock=args.clock) for m in methods}

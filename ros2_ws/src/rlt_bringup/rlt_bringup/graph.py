@@ -9,7 +9,6 @@ every topic the nodes publish, so no message of the test is missed by either.
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -65,16 +64,6 @@ class _Monitor:
     states: dict[str, tuple[int, str]] = field(default_factory=dict)
     last_step: int = 0
     targets: int = 0
-
-
-def read_recording_account(bag: Path) -> dict | None:
-    """The recorder's loss account from a closed bag's ``metadata.yaml`` (``None`` if not closed cleanly)."""
-    meta = bag / 'metadata.yaml'
-    if not meta.is_file():
-        return None
-    info = yaml.safe_load(meta.read_text()).get('rosbag2_bagfile_information', {})
-    text = (info.get('custom_data') or {}).get('rlt.recording')
-    return json.loads(text) if text else None
 
 
 def _stop(proc: subprocess.Popen, grace: float) -> None:
@@ -304,7 +293,9 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
     elif mon.last_step < total:
         reason = f'test stopped at step {mon.last_step}/{total}'
     if record:
-        acc = read_recording_account(bag)
+        from rlt_analysis.bag import read_metadata, recording_account
+        info = read_metadata(bag)
+        acc = None if info is None else recording_account(info.get('custom_data') or {})
         hist.info['bag'] = str(bag)
         hist.info['recording'] = None if acc is None else {
             k: acc[k] for k in ('lossless', 'lost_messages', 'messages', 'nodes_announced', 'stopped_by')}

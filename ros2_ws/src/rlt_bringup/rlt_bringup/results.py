@@ -9,7 +9,6 @@ from typing import Any
 
 import numpy as np
 
-from rlt_analysis.jsonfile import write_json  # noqa: F401  (re-exported for the cli)
 from rlt_analysis.metrics import compare
 
 HISTORY_COLUMNS = ('step', 'step_time', 'target', 'force', 'measured_displacement', 'measured_velocity',

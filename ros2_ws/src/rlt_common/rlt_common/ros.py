@@ -77,6 +77,9 @@ class CountedPublisher:
     def get_subscription_count(self) -> int:
         return self.publisher.get_subscription_count()
 
+    def wait_for_all_acked(self, timeout: Any) -> bool:
+        return bool(self.publisher.wait_for_all_acked(timeout))
+
 
 class PublicationLedger:
     """Counts every message a node publishes, per topic, and announces the counts when the node ends.
@@ -123,7 +126,7 @@ class PublicationLedger:
         complete = True
         for p in self._publishers:
             left = max(0.0, deadline - time.monotonic())
-            complete &= bool(p.publisher.wait_for_all_acked(Duration(seconds=left)))
+            complete &= p.wait_for_all_acked(Duration(seconds=left))
         msg = self._msg_type()
         msg.header.stamp = self._node.get_clock().now().to_msg()
         msg.node = self._node.get_fully_qualified_name()
@@ -170,8 +173,7 @@ class StatusReporter:
     def wait_acked(self, timeout: float) -> bool:
         """Wait up to ``timeout`` s for every reader to acknowledge the statuses published so far."""
         from rclpy.duration import Duration
-        pub = getattr(self._pub, 'publisher', self._pub)
-        return bool(pub.wait_for_all_acked(Duration(seconds=timeout)))
+        return bool(self._pub.wait_for_all_acked(Duration(seconds=timeout)))
 
 
 def log_one_line_error(name: str, exc: BaseException) -> None:
@@ -194,8 +196,9 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
     """The Jazzy ``main()`` of every node: init, spin until the node is done, always clean up.
 
     The node must expose ``done`` (a Future) and ``exit_code``; a node with a ``ledger``
-    (:class:`PublicationLedger`) announces its publication counts before it is destroyed. A user error (:class:`RltError`) raised while
-    the node is built is printed as one line and gives exit code 2; Ctrl-C or an external shutdown gives 130.
+    (:class:`PublicationLedger`) announces its publication counts before it is destroyed. A user error
+    (:class:`RltError`) raised while the node is built is printed as one line and gives exit code 2;
+    Ctrl-C or an external shutdown gives 130.
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException

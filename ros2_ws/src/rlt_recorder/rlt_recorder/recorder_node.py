@@ -225,8 +225,7 @@ def main(args: list[str] | None = None) -> int:
         deadline = time.monotonic() + 30.0
         while rclpy.ok() and node.quiet_for() < node.p['drain_time'] and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        node.close()
-        return 0
+        return 0  # the bag is closed in the finally clause
     except RltError as exc:
         log_one_line_error(NODE_NAME, exc)
         return 2
