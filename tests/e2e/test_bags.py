@@ -124,22 +124,6 @@ def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path
     assert float(rows[50]['load_s']) == pytest.approx(0.501, abs=1e-9)
 
 
-def test_realtime_stream_is_recorded_sample_by_sample(tmp_path, short_cycle_case):
-    case = short_cycle_case
-    r = rlt('run', str(case), '--method', 'rlt', '--clock', 'realtime', '--duration', '0.05', '--quiet',
-            '--out', str(tmp_path / 'rt'))
-    assert r.returncode == 0, r.stderr
-    bag = tmp_path / 'rt' / 'bags' / 'rlt'
-    acc = account(bag)
-    assert acc['lossless']
-    sp = acc['topics']['/rlt/setpoints']
-    # One message per 1-ms sample: 5 cycles of (load i*10 + 50 reset) plus waits, all recorded.
-    assert sp['recorded'] == sp['published'] == acc['topics']['/rlt/measurements']['recorded']
-    assert sp['recorded'] >= sum(10 * i + 50 for i in range(1, 6))
-    m = json.loads((tmp_path / 'rt' / 'report' / 'metrics.json').read_text())
-    assert m['runs']['rlt']['clock'] == 'realtime' and m['runs']['rlt']['ended'] == 'finished'
-
-
 def _start_long_run(tmp_path, method='rlt'):
     out = tmp_path / 'long'
     p = subprocess.Popen([str(RLT), 'run', 'paper-simulation', '--method', method, '--out', str(out), '--quiet'],

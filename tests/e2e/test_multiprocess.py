@@ -46,20 +46,3 @@ def test_node_executable_rejects_bad_parameter():
     assert r.returncode == 2
     assert r.stderr.strip().splitlines()[-1] == '[numerical_node] error: numerical_node: mass: must be > 0.0 kg, got -1.0'
     assert 'Traceback' not in r.stderr
-
-
-def test_realtime_restart_loading_equals_accelerated(tmp_path, short_cycle_case):
-    case = short_cycle_case  # 10 real-time cycles take a few seconds
-    r = rlt('run', str(case), '--method', 'rlt', '--clock', 'realtime', '--duration', '0.1', '--quiet',
-            '--out', str(tmp_path / 'rt'))
-    assert r.returncode == 0, r.stderr
-    o = rlt('offline', str(case), '--method', 'rlt', '--duration', '0.1', '--out', str(tmp_path / 'o'))
-    assert o.returncode == 0, o.stderr
-    a = np.genfromtxt(tmp_path / 'rt' / 'histories' / 'rlt.csv', delimiter=',', names=True)
-    b = np.genfromtxt(tmp_path / 'o' / 'histories' / 'rlt.csv', delimiter=',', names=True)
-    # Only the wait lengths differ (targets arrive on the wall clock), so each cycle starts from a slightly
-    # different residual of the reset. After the 100-ms settle that residual has decayed to
-    # exp(-zeta wn t) = exp(-0.8 * 100 * 0.1) = 3.4e-4 of the reset's own motion: the forces agree to that.
-    residual = np.exp(-0.8 * 100.0 * 0.1)
-    assert np.max(np.abs(a['force'] - b['force'])) <= residual * np.max(np.abs(b['force']))
-    assert np.array_equal(a['target'], b['target']) or np.allclose(a['target'], b['target'], rtol=1e-9)

@@ -226,3 +226,87 @@ def test_restart_node_waits_for_a_slow_recorder():
             n.destroy_node()
         rclpy.try_shutdown(context=ctx)
     assert restart.exit_code == 0 and seen['sp'] > 10
+
+
+def _actuator_params(**extra):
+    rc = load_case(str(CASE)).run_config('rlt', clock='realtime')
+    p = dict(rc.params['actuator_node'], **extra)
+    return [Parameter(k, value=v) for k, v in p.items()]
+
+
+def test_starved_actuator_holds_counts_and_returns_to_rest_by_itself():
+    """A stream that stops (its publisher stalled): the player holds, counts underruns, and after
+    starvation_limit aborts along its ramp to the initial state, with everything on /diagnostics."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rlt_msgs.msg import SetpointBlock
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    act = ActuatorNode(context=ctx, parameter_overrides=_actuator_params(
+        starvation_limit=0.2, abort_ramp_duration=0.3, start_depth=0.0, diagnostics_period=0.1))
+    probe = rclpy.create_node('probe', context=ctx)
+    seen = {'meas': [], 'status': [], 'diag': []}
+    probe.create_subscription(MeasurementBlock, topics.MEASUREMENTS, lambda m: seen['meas'].append(m),
+                              qos.STREAM_REALTIME)
+    probe.create_subscription(TestStatus, topics.STATUS, lambda m: seen['status'].append(m), qos.STATUS)
+    probe.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, lambda m: seen['diag'].append(m), qos.DIAGNOSTICS)
+    pub = probe.create_publisher(SetpointBlock, topics.SETPOINTS, qos.STREAM_REALTIME)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(act)
+    ex.add_node(probe)
+    d = 0.01
+    try:
+        deadline = time.monotonic() + 10.0
+        while pub.get_subscription_count() == 0:
+            ex.spin_once(timeout_sec=0.01)
+            assert time.monotonic() < deadline, 'the actuator did not subscribe'
+        for k in range(20):  # 200 ms of stream at 10 mm, then the publisher stalls for good
+            m = SetpointBlock(cycle=1, attempt=1, phase=0, sample_index=10 * k, cycle_sample=10 * k, sample_count=10,
+                              sample_period=0.001)
+            m.command = [d] * 10
+            pub.publish(m)
+        deadline = time.monotonic() + 15.0
+        while not act.done.done():
+            ex.spin_once(timeout_sec=0.01)
+            assert time.monotonic() < deadline, 'the starved actuator did not abort'
+        for _ in range(20):
+            ex.spin_once(timeout_sec=0.01)
+    finally:
+        ex.shutdown()
+        act.destroy_node()
+        probe.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    st = act.player.stats
+    assert act.exit_code == 1 and act.player.stopped
+    assert st.samples == 200 and st.underruns == 200 and st.longest_starvation == 200  # 0.2 s at 1 kHz
+    assert act.player.last_command == 0.0 and abs(act.hw.actuator.state[0]) < 2e-3  # at d_0, settling
+    assert len(seen['meas']) == 20 and all(m.underruns == 0 for m in seen['meas'])
+    aborted = [s for s in seen['status'] if s.state == TestStatus.STATE_ABORTED]
+    assert aborted and 'starved for 200 ticks' in aborted[-1].message
+    last = {kv.key: kv.value for kv in seen['diag'][-1].status[0].values}
+    assert seen['diag'][-1].status[0].level == bytes([2])  # ERROR
+    assert int(last['underruns']) == 200 and float(last['command_m']) == 0.0
+    assert int(last['ticks']) == 200 + 200 + 300  # stream, holds, abort ramp
+
+
+def test_realtime_graph_in_one_process_equals_offline():
+    """Real time on one executor: a fixed period longer than each cycle's load + lead, so every wait is
+    the period's, exactly as accelerated: the per-step histories agree to rounding."""
+    case = load_case(str(CASE))
+    # A 1-s lead rides out the host stalls seen here (up to 0.56 s); the reset (1.2 s) covers the lead plus
+    # the 23-ms computation, so each cycle is exactly the 1.4-s period.
+    settings = {'restart_node': {'cycle_period': 1.4, 'reset_duration': 1.2, 'stream_lead': 1.0, 'hold_lead': 1.0},
+                'actuator_node': {'buffer_depth': 1.2}}
+    rc = case.run_config('rlt', duration=0.05, clock='realtime', settings=settings)
+    seen, restart = run_in_process(rc, deadline_s=30.0)
+    off = run_offline(case.run_config('rlt', duration=0.05, settings=settings))
+    assert restart.exit_code == 0 and restart.core.stats.underruns == 0
+    f = np.array([m.force for m in seen['force']])
+    np.testing.assert_allclose(f, off.force[1:], rtol=0, atol=1e-9 * np.max(np.abs(off.force[1:])))
+    t = np.array([from_stamp(m.header.stamp) for m in seen['force']])
+    # Same cycle timing (the period's); only the wait for the first target is on the wall clock.
+    np.testing.assert_allclose(np.diff(t), np.diff(off.force_test_time[1:]), atol=1e-9)
+    assert restart.loop_stats.ticks > 0 and restart.latency.ticks == restart._sent_blocks
+
+
+def from_stamp(stamp):
+    return stamp.sec + stamp.nanosec * 1e-9

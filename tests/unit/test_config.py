@@ -71,3 +71,59 @@ def test_samples_per_step():
     assert samples_per_step(0.01, 0.001) == 10
     with pytest.raises(ConfigError, match='whole multiple'):
         samples_per_step(0.0015, 0.001)
+
+
+def test_paper_experiment_case_has_the_papers_three_runs():
+    case = load_case(str(SRC / 'rlt_bringup/cases/paper-experiment.yaml'))
+    assert list(case.runs) == ['rlt-1', 'rlt-2', 'rtht'] and case.clock == 'realtime'
+    r1, r2, rt = (case.run_config(r) for r in case.runs)
+    assert (r1.label, r1.method, r1.restart['cycle_period']) == ('rlt-1', 'rlt', 7.0)
+    assert (r2.label, r2.method, r2.restart['cycle_period']) == ('rlt-2', 'rlt', 8.0)
+    assert (rt.method, rt.numerical['compute_delay'], rt.restart['hold_lead']) == ('rtht', 0.0, 0.01)
+    steps = len(r1.ground_motion().acceleration)
+    assert steps == 600 and max(abs(r1.ground_motion().acceleration)) == pytest.approx(0.30, rel=1e-12)
+    # 600 cycles of the fixed period: the paper's 4200 s and 4800 s.
+    assert steps * r1.restart['cycle_period'] == 4200.0 and steps * r2.restart['cycle_period'] == 4800.0
+    # The lead plus the emulated computation fits in the reset: every cycle keeps its period in real time.
+    assert r1.restart['stream_lead'] + r1.numerical['compute_delay'] < r1.restart['reset_duration']
+    assert r1.restart['stream_lead'] + r1.restart['stream_period'] <= r1.actuator['buffer_depth']
+    frame = r1.frame()
+    assert frame.damping / (2 * (frame.stiffness * frame.mass) ** 0.5) == pytest.approx(0.020, abs=5e-4)
+    assert case.run_config('rlt-1', clock='accelerated').clock == 'accelerated'
+
+
+def test_command_line_settings_apply_last_and_are_checked():
+    from rlt_bringup.case import parse_settings
+    case = load_case(str(SRC / 'rlt_bringup/cases/paper-experiment.yaml'))
+    s = parse_settings(['restart_node.stream_lead=0.5', 'actuator_node.buffer_depth=0.6'])
+    assert s == {'restart_node': {'stream_lead': 0.5}, 'actuator_node': {'buffer_depth': 0.6}}
+    rc = case.run_config('rlt-2', settings=s)
+    assert rc.restart['stream_lead'] == 0.5 and rc.restart['cycle_period'] == 8.0
+    with pytest.raises(ConfigError, match=r"stream_lead: 0\.95 s plus one stream_period \(0\.01 s\) exceeds the "
+                                          r"actuator's buffer_depth 0\.6 s"):
+        case.run_config('rlt-1', settings=parse_settings(['restart_node.stream_lead=0.95',
+                                                          'actuator_node.buffer_depth=0.6']))
+    with pytest.raises(ConfigError, match='--set: restart_node: expected NODE.PARAM=VALUE'):
+        parse_settings(['restart_node'])
+    with pytest.raises(ConfigError, match=r'stream_lead: must be > 0\.0 s'):
+        case.run_config('rlt-1', settings=parse_settings(['restart_node.stream_lead=-1']))
+    with pytest.raises(ConfigError, match="unknown run 'rlt-3' \\(known: rlt-1, rlt-2, rtht, rlt, rtht\\)"):
+        case.run_config('rlt-3')
+
+
+def test_bad_run_definitions_are_refused(tmp_path):
+    p = write_case(tmp_path, lambda d: d.update(runs={'a': {'method': 'pseudo'}}))
+    with pytest.raises(ConfigError, match=r"runs\.a\.method: must be one of rlt, rtht, got 'pseudo'"):
+        load_case(str(p))
+    p = write_case(tmp_path, lambda d: d.update(runs={'a': {'method': 'rlt', 'period': 7}}))
+    with pytest.raises(ConfigError, match=r"runs\.a: unknown key 'period'"):
+        load_case(str(p))
+
+
+def test_progress_line_gives_an_eta_and_the_playback_figures():
+    from rlt_bringup.graph import progress_line
+    line = progress_line('rlt-1', 60, 600, 420.0, {'actuator_node: playback': {
+        'underruns': '0', 'buffer_level_min_samples': '512', 'lateness_p99_s': '0.0521'}}, period=7.0)
+    assert line == ('rlt: rlt-1 step 60/600 (10.0 %)  elapsed 0:07:00  ETA 1:03:00  underruns 0  buffer min 512 '
+                    'samples  playback p99 52.10 ms')
+    assert progress_line('rlt', 0, 10, 1.0, {}).endswith('ETA --:--:--')

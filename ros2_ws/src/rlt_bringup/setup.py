@@ -1,3 +1,5 @@
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = 'rlt_bringup'
@@ -9,7 +11,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/cases', ['cases/paper-simulation.yaml']),
+        ('share/' + package_name + '/cases', sorted(glob('cases/*.yaml'))),
         ('share/' + package_name + '/launch', ['launch/rlt_graph.launch.py']),
     ],
     install_requires=['setuptools'],

@@ -25,6 +25,10 @@ class HardwareInterface(ABC):
 
     Lifecycle: ``activate()`` (at rest at the initial position, ready to move) -> ``apply()`` any number of
     times -> ``deactivate()`` (leave the specimen at rest). ``apply`` must be called with contiguous blocks.
+
+    Two ways to load: ``apply`` plays a whole block at once (accelerated tests, where the sample index is
+    the only clock); in real time the actuator node's player first ``check``s each block when it arrives,
+    then calls ``play`` once per tick of its 1 kHz clock with the command of that tick.
     """
 
     @abstractmethod
@@ -38,6 +42,27 @@ class HardwareInterface(ABC):
         Raises:
             SafetyError: If a command is not finite or outside the stroke; nothing is applied then.
         """
+
+    @abstractmethod
+    def check(self, block: Setpoints) -> None:
+        """Refuse a block that must not be played (not finite, beyond the stroke).
+
+        Raises:
+            SafetyError: naming the block and the value.
+        """
+
+    @abstractmethod
+    def play(self, command: float) -> tuple[float, float, float]:
+        """Play one tick with ``command`` (m, already checked).
+
+        Returns:
+            ``(d, v, f)`` read at this tick, before the command acts (m, m/s, N).
+        """
+
+    @property
+    @abstractmethod
+    def initial_position(self) -> float:
+        """The initial state d_0 the specimen starts and ends at (m)."""
 
     @abstractmethod
     def deactivate(self) -> None:
@@ -75,6 +100,11 @@ class SimulatedHardware(HardwareInterface):
         self._next_sample = 0
         self._active = False
         self._initial = float(actuator.state[0])
+        self._coef = tuple(float(x) for x in (*actuator.A.ravel(), *actuator.B))
+
+    @property
+    def initial_position(self) -> float:
+        return self._initial
 
     def activate(self) -> None:
         self.actuator.reset(self._initial)
@@ -93,13 +123,8 @@ class SimulatedHardware(HardwareInterface):
             raise SafetyError('actuator is not active')
         if block.sample_index != self._next_sample:
             raise SafetyError(f'setpoint stream gap: expected sample {self._next_sample}, got {block.sample_index}')
+        self.check(block)
         cmd = np.asarray(block.command, dtype=float)
-        if not np.all(np.isfinite(cmd)):
-            raise SafetyError(f'non-finite command in cycle {block.cycle} near sample {block.sample_index}')
-        peak = float(np.max(np.abs(cmd))) if len(cmd) else 0.0
-        if peak > self.stroke_limit:
-            raise SafetyError(f'command {peak:.6g} m exceeds the stroke limit {self.stroke_limit:.6g} m '
-                              f'(cycle {block.cycle}, sample {block.sample_index})')
         if block.held:
             d1, v1 = self.actuator.hold(float(cmd[0]), block.count)
             d, v = np.array([d1]), np.array([v1])
@@ -112,6 +137,32 @@ class SimulatedHardware(HardwareInterface):
             f = f + self._rng.normal(0.0, self.force_noise, f.shape)
         self._next_sample += block.count
         return Measurements(block, d, v, f)
+
+    def check(self, block: Setpoints) -> None:
+        cmd = np.asarray(block.command, dtype=float)
+        if not np.all(np.isfinite(cmd)):
+            raise SafetyError(f'non-finite command in cycle {block.cycle} near sample {block.sample_index}')
+        peak = float(np.max(np.abs(cmd))) if len(cmd) else 0.0
+        if peak > self.stroke_limit:
+            raise SafetyError(f'command {peak:.6g} m exceeds the stroke limit {self.stroke_limit:.6g} m '
+                              f'(cycle {block.cycle}, sample {block.sample_index})')
+
+    def play(self, command: float) -> tuple[float, float, float]:
+        if not self._active:
+            raise SafetyError('actuator is not active')
+        # x_{k+1} = A x_k + B u_k on Python floats (no array allocation per tick); equal to respond() to
+        # rounding. The state lives in the model, so block and tick playback can be mixed.
+        a00, a01, a10, a11, b0, b1 = self._coef
+        d, v = float(self.actuator.state[0]), float(self.actuator.state[1])
+        self.actuator.state[0] = a00 * d + a01 * v + b0 * command
+        self.actuator.state[1] = a10 * d + a11 * v + b1 * command
+        f = self.damper.force_scalar(v)
+        if self.displacement_noise > 0:
+            d += float(self._rng.normal(0.0, self.displacement_noise))
+        if self.force_noise > 0:
+            f += float(self._rng.normal(0.0, self.force_noise))
+        self._next_sample += 1
+        return d, v, f
 
 
 HardwareFactory = Callable[[Mapping[str, object]], HardwareInterface]

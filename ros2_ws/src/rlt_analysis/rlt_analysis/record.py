@@ -22,7 +22,7 @@ LOAD, RESET, WAIT = 0, 1, 2
 PHASE_NAMES = {LOAD: 'load', RESET: 'reset', WAIT: 'wait'}
 STATE_NAMES = {0: 'starting', 1: 'ready', 2: 'running', 3: 'finished', 4: 'aborted'}
 GRAPH_NODES = ('numerical_node', 'restart_node', 'actuator_node')
-_SMALL = {'/rlt/target', '/rlt/restoring_force', '/rlt/numerical_state', '/rlt/status'}
+_SMALL = {'/rlt/target', '/rlt/restoring_force', '/rlt/numerical_state', '/rlt/status', '/diagnostics'}
 _STREAMS = {'/rlt/setpoints', '/rlt/measurements'}
 
 
@@ -115,6 +115,12 @@ class RunRecord:
     total_samples: int
     ended: str
     stop: str
+    diagnostics: dict[str, list[tuple[float, dict[str, str]]]] = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        """The run's name (``rlt-1``; the method when the configuration names no run)."""
+        return str((self.config or {}).get('run') or self.method)
 
     @property
     def completed_steps(self) -> int:
@@ -165,7 +171,13 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
     statuses: dict[str, tuple[int, str, int, float]] = {}
     aborts: list[tuple[str, str]] = []
     # Pass 1: per-step topics and status.
-    for topic, _ts, m in bag.messages(_SMALL):
+    diagnostics: dict[str, list[tuple[float, dict[str, str]]]] = {}
+    for topic, ts, m in bag.messages(_SMALL):
+        if topic == '/diagnostics':
+            for st in m.status:
+                diagnostics.setdefault(str(st.name), []).append(
+                    (ts * 1e-9, {str(kv.key): str(kv.value) for kv in st.values}))
+            continue
         if topic == '/rlt/status':
             statuses[m.source] = (int(m.state), str(m.message), int(m.step), float(m.test_time))
             if m.state == 4:
@@ -287,7 +299,7 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
         kept[key] = CycleSamples(*(np.concatenate([p[j] for p in ps]) for j in range(6)))
 
     rec = RunRecord(bag, config, method, clock, total, steps, state, cycles, kept, statuses, aborts,
-                    sample_period, total_samples, '', '')
+                    sample_period, total_samples, '', '', diagnostics)
     rec.ended, rec.stop = _ending(rec)
     return rec
 

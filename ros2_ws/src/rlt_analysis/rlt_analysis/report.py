@@ -45,7 +45,21 @@ DEFINITIONS = {
     'timing.test_duration_s': 'samples streamed x sample period: the test time from the first to the last sample',
     'timing.time_lost_waiting_s': 'samples in wait phases x sample period (the specimen held at its initial state)',
     'timing.time_factor': 'test duration / duration of the excitation (1 = a conventional real-time test)',
+    'realtime.*.lateness_*_s': 'wake-up time minus deadline of a periodic loop (restart_node: the stream thread, '
+                               'every stream_period; actuator_node: the 1 kHz playback clock), whole run; '
+                               'percentiles read from a histogram with 50 bins per decade (at most 4.7 % above '
+                               'the exact value), maximum exact',
+    'realtime.*.deadline_misses': 'ticks that started more than one period late',
+    'realtime.playback.underruns': 'playback ticks with no setpoint in the look-ahead buffer (the last command was '
+                                   'held; the stream resumed where it paused)',
+    'realtime.playback.buffer_level_min_s': 'fewest samples left in the look-ahead buffer after a tick, x Ts',
+    'realtime.stream.latency_*_s': 'time from publishing a setpoint block to receiving its measurements (the '
+                                   'look-ahead in flight plus transport)',
+    'realtime.*.thread_cpu_pct': 'CPU time of the loop\'s thread / wall time since the loop started, percent of a core '
+                                 '(process_cpu_s: the whole node process, start-up included)',
 }
+#: /diagnostics status names of the two real-time loops.
+STREAM_DIAG, PLAYBACK_DIAG = 'restart_node: setpoint stream', 'actuator_node: playback'
 _MAX_PLOT_POINTS = 200_000
 
 
@@ -156,7 +170,45 @@ def run_metrics(rec: RunRecord) -> dict[str, Any]:
             'compute_time_max_s': float(np.nanmax(st['compute_time'][1:done + 1])) if done else math.nan},
         'peaks': {'displacement_m': float(np.nanmax(np.abs(st['target'][:done + 1]))),
                   'force_n': float(np.nanmax(np.abs(st['force'][:done + 1])))},
+        'realtime': realtime_metrics(rec),
     }
+
+
+def _num(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+def realtime_metrics(rec: RunRecord) -> dict[str, Any] | None:
+    """The stream and playback timing of a real-time run, from its last ``/diagnostics`` of each loop
+    (cumulative over the run); ``None`` for a run without them."""
+    out: dict[str, Any] = {}
+    Ts = rec.sample_period
+    keys = ('ticks', 'deadline_misses', 'lateness_p50_s', 'lateness_p99_s', 'lateness_p999_s', 'lateness_max_s',
+            'period_mean_s', 'period_max_s', 'elapsed_s', 'thread_cpu_s', 'process_cpu_s')
+    for name, part, extra in ((STREAM_DIAG, 'stream', ('latency_p50_s', 'latency_p99_s', 'latency_max_s',
+                                                       'samples_sent', 'stream_lead_samples', 'hold_lead_samples')),
+                              (PLAYBACK_DIAG, 'playback', ('underruns', 'underrun_events', 'samples_played',
+                                                           'buffer_capacity_samples'))):
+        series = rec.diagnostics.get(name)
+        if not series:
+            continue
+        last = series[-1][1]
+        d = {k: _num(last[k]) for k in keys + extra if k in last}
+        d['reports'] = len(series)
+        if d.get('elapsed_s'):
+            d['thread_cpu_pct'] = 100.0 * d.get('thread_cpu_s', math.nan) / d['elapsed_s']
+        if part == 'stream':
+            lead = [_num(v['window_in_flight_min_samples']) for _, v in series if 'window_in_flight_min_samples' in v]
+            d['in_flight_min_s'] = min(lead) * Ts if lead else math.nan
+        else:
+            d['buffer_level_min_s'] = _num(last.get('buffer_level_min_samples', 'nan')) * Ts
+            d['longest_starvation_s'] = _num(last.get('longest_starvation_samples', 'nan')) * Ts
+            d['buffer_capacity_s'] = d.pop('buffer_capacity_samples', math.nan) * Ts
+        out[part] = d
+    return out or None
 
 
 def _compare(a: dict[str, np.ndarray], na: int, b: dict[str, np.ndarray], nb: int) -> dict[str, Any] | None:
@@ -170,7 +222,7 @@ def _compare(a: dict[str, np.ndarray], na: int, b: dict[str, np.ndarray], nb: in
 def _labels(records: list[RunRecord]) -> list[str]:
     out: list[str] = []
     for r in records:
-        base = r.method or r.bag.path.name
+        base = r.label or r.bag.path.name
         label, k = base, 2
         while label in out:
             label, k = f'{base}-{k}', k + 1
@@ -197,7 +249,7 @@ def compute_metrics(records: list[RunRecord]) -> tuple[dict[str, Any], dict[str,
             c = _compare(r.steps, r.completed_steps, ref, len(ref['target']) - 1)
             if c:
                 comps[f'{label}_vs_reference'] = c
-    order = sorted(range(len(records)), key=lambda k: (labels[k] != 'rlt', labels[k]))
+    order = sorted(range(len(records)), key=lambda k: (records[k].method != 'rlt', labels[k]))
     for i, ia in enumerate(order):
         for ib in order[i + 1:]:
             a, b = records[ia], records[ib]
@@ -243,7 +295,7 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, di
         plt.close(fig)
         figs.append((name, caption))
 
-    main = next((k for k, lb in enumerate(labels) if lb == 'rlt'), 0)
+    main = next((k for k, r in enumerate(records) if r.method == 'rlt'), 0)
     rec = records[main]
     Ts = rec.sample_period
     # Fig. 5: one restart period of the chosen step (its last attempt), stages labelled.
@@ -360,7 +412,60 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, di
     a1.set_ylim(0, min(100.0, a1.get_ylim()[1]))
     save(fig, 'tracking.png', 'Actuator tracking error: per restart cycle (normalised RMS and peak over its load '
          'phase, percent of the command; short early cycles exceed the 100 % shown), and along the longest cycle.')
+    timed = [(lb, r) for lb, r in zip(labels, records) if r.diagnostics.get(PLAYBACK_DIAG)]
+    if timed:
+        _timing_figure(plt, timed, Ts)
+        save(plt.gcf(), 'realtime_timing.png',
+             'Real-time timing from /diagnostics: lateness histograms of the stream thread and of the 1 kHz '
+             'playback clock (whole run); lateness p99 and maximum per report window; the look-ahead buffer level '
+             '(lowest and highest per window, samples x Ts) with the cumulative underruns.')
     return figs
+
+
+def _timing_figure(plt: Any, timed: list[tuple[str, RunRecord]], Ts: float) -> None:
+    from rlt_common.looptiming import BINS_PER_DECADE, N_BINS, bin_upper_edge, decode_histogram
+    fig, axes = plt.subplots(3, 1, figsize=(9, 9.5))
+    a1, a2, a3 = axes
+    edges = np.array([bin_upper_edge(i) for i in range(-1, N_BINS)])  # lower edge of bin 0 shown at 10^-1/50 us
+    for lb, r in timed:
+        for name, ls in ((STREAM_DIAG, '-'), (PLAYBACK_DIAG, '--')):
+            series = r.diagnostics.get(name)
+            if not series or 'lateness_histogram' not in series[-1][1]:
+                continue
+            counts = decode_histogram(series[-1][1]['lateness_histogram'])
+            nz = np.flatnonzero(counts)
+            if not len(nz):
+                continue
+            lo, hi = nz[0], nz[-1] + 1
+            a1.stairs(counts[lo:hi], edges[lo:hi + 1] * 1e3, ls=ls, label=f'{lb}: {name.split(": ")[1]}')
+            t = np.array([v[0] for v in series]) - series[0][0]
+            p99 = np.array([_num(v[1].get('window_lateness_p99_s', 'nan')) for v in series]) * 1e3
+            mx = np.array([_num(v[1].get('window_lateness_max_s', 'nan')) for v in series]) * 1e3
+            a2.semilogy(t, np.maximum(p99, 1e-4), ls, lw=0.9, label=f'{lb} {name.split(": ")[1]} p99')
+            a2.semilogy(t, np.maximum(mx, 1e-4), ls, lw=0.6, alpha=0.7, label=f'{lb} {name.split(": ")[1]} max')
+        play = r.diagnostics[PLAYBACK_DIAG]
+        t = np.array([v[0] for v in play]) - play[0][0]
+        lo = np.array([_num(v[1].get('window_buffer_level_min_samples', 'nan')) for v in play]) * Ts * 1e3
+        hi = np.array([_num(v[1].get('window_buffer_level_max_samples', 'nan')) for v in play]) * Ts * 1e3
+        a3.fill_between(t, lo, hi, step='post', alpha=0.3, label=f'{lb} buffer level (min-max)')
+        a3.step(t, lo, where='post', lw=0.8)
+        under = np.array([_num(v[1].get('underruns', 'nan')) for v in play])
+        if np.nanmax(under) > 0:
+            ax_u = a3.twinx()
+            ax_u.step(t, under, 'r-', where='post', lw=0.8, label=f'{lb} underruns')
+            ax_u.set_ylabel('underruns (cumulative)', color='r')
+    a1.set_xscale('log')
+    a1.set_yscale('log')
+    a1.set_xlabel(f'lateness (ms), {BINS_PER_DECADE} bins per decade')
+    a1.set_ylabel('ticks')
+    a1.legend(fontsize=7)
+    a2.set_xlabel('wall time since the first report (s)')
+    a2.set_ylabel('lateness per window (ms)')
+    a2.legend(fontsize=6, ncol=2)
+    a3.set_xlabel('wall time since the first report (s)')
+    a3.set_ylabel('look-ahead buffer (ms)')
+    a3.legend(fontsize=7, loc='lower right')
+    fig.suptitle('real-time stream timing')
 
 
 # -- per-cycle table ----------------------------------------------------------------------------------

@@ -13,6 +13,9 @@ Layout::
       actuator_node:  {ros__parameters: {...}}
     method_overrides:             # per-method changes, e.g. the RTHT's computational delay
       rtht: {numerical_node: {compute_delay: 0.0}}
+    runs:                         # optional: named runs, each a method with its own overrides (on top of
+      rlt-1: {method: rlt, overrides: {restart_node: {cycle_period: 7.0}}}   # method_overrides); without
+      rtht: {method: rtht}        # it there is one run per entry of `methods`, named after the method
 
 Every value is checked against the nodes' own :class:`~rlt_common.params.ParamSpec` tuples, and the
 cross-node invariants (same ``dt``, same sample period, the period fits the last cycle) are checked before
@@ -22,7 +25,7 @@ any process starts, so a bad case is refused with one line naming the file and k
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +48,7 @@ NODE_SPECS: dict[str, tuple[ParamSpec, ...]] = {
 }
 METHODS = ('rlt', 'rtht')
 CLOCKS = ('accelerated', 'realtime')
-_TOP_KEYS = {'name', 'description', 'clock', 'methods', 'reference_velocity', 'nodes', 'method_overrides'}
+_TOP_KEYS = {'name', 'description', 'clock', 'methods', 'reference_velocity', 'nodes', 'method_overrides', 'runs'}
 
 
 def shipped_cases_dir() -> Path:
@@ -86,6 +89,10 @@ class RunConfig:
     clock: str
     reference_velocity: str
     params: dict[str, dict[str, Any]]
+    label: str = ''
+
+    def __post_init__(self) -> None:
+        self.label = self.label or self.method
 
     @property
     def numerical(self) -> dict[str, Any]:
@@ -126,23 +133,37 @@ class Case:
     reference_velocity: str
     nodes: dict[str, dict[str, Any]]
     overrides: dict[str, dict[str, dict[str, Any]]]
+    runs: dict[str, tuple[str, dict[str, dict[str, Any]]]] = field(default_factory=dict)
 
-    def run_config(self, method: str, *, duration: float | None = None, clock: str | None = None) -> RunConfig:
-        """Validated parameters for one method, with command-line overrides applied.
+    def __post_init__(self) -> None:
+        if not self.runs:
+            self.runs = {m: (m, {}) for m in self.methods}
+
+    def run_config(self, run: str, *, duration: float | None = None, clock: str | None = None,
+                   settings: dict[str, dict[str, Any]] | None = None) -> RunConfig:
+        """Validated parameters for one run (a name of :attr:`runs`, or a method), with command-line
+        overrides applied (``settings``: ``{node: {parameter: value}}``, applied last).
 
         Raises:
             ConfigError: naming the case file and key, on any invalid or inconsistent value.
             GroundMotionError: If the ground-motion file cannot be used.
         """
         src = str(self.path)
-        if method not in METHODS:
-            raise ConfigError(src, 'method', f'unknown method {method!r} (known: {", ".join(METHODS)})')
+        if run in self.runs:
+            method, run_overrides = self.runs[run]
+        elif run in METHODS:
+            method, run_overrides = run, {}
+        else:
+            raise ConfigError(src, 'runs', f'unknown run {run!r} (known: {", ".join([*self.runs, *METHODS])})')
         clock = clock or self.clock
         if clock not in CLOCKS:
             raise ConfigError(src, 'clock', f'unknown clock {clock!r} (known: {", ".join(CLOCKS)})')
         raw = copy.deepcopy(self.nodes)
-        for node, values in self.overrides.get(method, {}).items():
-            raw.setdefault(node, {}).update(values)
+        for layer in (self.overrides.get(method, {}), run_overrides, settings or {}):
+            for node, values in layer.items():
+                if node not in NODE_SPECS:
+                    raise ConfigError(src, node, f'unknown node (known: {", ".join(NODE_SPECS)})')
+                raw.setdefault(node, {}).update(values)
         raw['numerical_node']['clock'] = clock
         raw['restart_node']['clock'] = clock
         raw['actuator_node']['clock'] = clock
@@ -152,7 +173,7 @@ class Case:
                 raise ConfigError('--duration', '', f'must be > 0 s, got {duration!r}')
             raw['numerical_node']['duration'] = float(duration)
         params = {node: validate(specs, raw.get(node), f'{src}: nodes.{node}') for node, specs in NODE_SPECS.items()}
-        rc = RunConfig(self.name, src, method, clock, self.reference_velocity, params)
+        rc = RunConfig(self.name, src, method, clock, self.reference_velocity, params, run)
         num, rst, act = rc.numerical, rc.restart, rc.actuator
         if abs(num['dt'] - rst['dt']) > 1e-12:
             raise ConfigError(src, 'nodes.restart_node.dt', f'{rst["dt"]!r} s differs from numerical_node.dt {num["dt"]!r} s')
@@ -165,6 +186,10 @@ class Case:
         if method == 'rlt':
             check_period(rst['cycle_period'], len(gm.acceleration), num['dt'], rst['reset_duration'],
                          f'{src}: nodes.restart_node')
+        if clock == 'realtime' and rst['stream_lead'] + rst['stream_period'] > act['buffer_depth'] + 1e-12:
+            raise ConfigError(src, 'nodes.restart_node.stream_lead',
+                              f'{rst["stream_lead"]!r} s plus one stream_period ({rst["stream_period"]!r} s) exceeds '
+                              f'the actuator\'s buffer_depth {act["buffer_depth"]!r} s')
         if rst['stroke_limit'] > act['stroke_limit']:
             raise ConfigError(src, 'nodes.restart_node.stroke_limit',
                               f'{rst["stroke_limit"]!r} m exceeds the actuator\'s stroke_limit {act["stroke_limit"]!r} m')
@@ -222,6 +247,23 @@ def load_case(name_or_path: str) -> Case:
     methods = data.get('methods', list(METHODS))
     if not isinstance(methods, list) or not methods or any(m not in METHODS for m in methods):
         raise ConfigError(src, 'methods', f'must be a list drawn from {", ".join(METHODS)}, got {methods!r}')
+    runs: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {}
+    for name, spec in _mapping(data.get('runs'), src, 'runs').items():
+        spec = _mapping(spec, src, f'runs.{name}')
+        if not isinstance(name, str) or not name.replace('-', '').replace('_', '').isalnum():
+            raise ConfigError(src, f'runs.{name}', 'a run name may hold letters, digits, - and _ only')
+        if set(spec) - {'method', 'overrides'}:
+            raise ConfigError(src, f'runs.{name}', f'unknown key {sorted(set(spec) - {"method", "overrides"})[0]!r} '
+                              '(known: method, overrides)')
+        if spec.get('method') not in METHODS:
+            raise ConfigError(src, f'runs.{name}.method', f'must be one of {", ".join(METHODS)}, got '
+                              f'{spec.get("method")!r}')
+        per_node = {}
+        for node, values in _mapping(spec.get('overrides'), src, f'runs.{name}.overrides').items():
+            if node not in NODE_SPECS:
+                raise ConfigError(src, f'runs.{name}.overrides.{node}', 'unknown node')
+            per_node[node] = dict(_mapping(values, src, f'runs.{name}.overrides.{node}'))
+        runs[name] = (spec['method'], per_node)
     ref_v = data.get('reference_velocity', 'implicit')
     if ref_v not in ('implicit', 'backward'):
         raise ConfigError(src, 'reference_velocity', f'must be implicit or backward, got {ref_v!r}')
@@ -229,4 +271,24 @@ def load_case(name_or_path: str) -> Case:
     if clock not in CLOCKS:
         raise ConfigError(src, 'clock', f'must be accelerated or realtime, got {clock!r}')
     return Case(path, str(data.get('name', path.stem)), str(data.get('description', '')), clock,
-                tuple(methods), ref_v, nodes, overrides)
+                tuple(methods), ref_v, nodes, overrides, runs)
+
+
+def parse_settings(items: list[str]) -> dict[str, dict[str, Any]]:
+    """``NODE.PARAM=VALUE`` strings (the ``--set`` option) as ``{node: {param: value}}``; values are read
+    as YAML scalars (``0.5``, ``true``, ``rlt``).
+
+    Raises:
+        ConfigError: On an item that is not of that form.
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        key, eq, value = item.partition('=')
+        node, dot, param = key.partition('.')
+        if not (eq and dot and node and param):
+            raise ConfigError('--set', item, 'expected NODE.PARAM=VALUE, e.g. restart_node.stream_lead=0.5')
+        try:
+            out.setdefault(node, {})[param] = yaml.safe_load(value)
+        except yaml.YAMLError as exc:
+            raise ConfigError('--set', item, f'value is not a YAML scalar ({exc})') from exc
+    return out

@@ -1,17 +1,19 @@
 """The ``rlt`` command.
 
-    rlt run CASE [--method rlt|rtht|all] [--duration S] [--clock accelerated|realtime] [--out DIR]
-             [--storage mcap|sqlite3]
+    rlt run CASE [--method RUN|all] [--duration S] [--clock accelerated|realtime] [--out DIR]
+             [--set NODE.PARAM=VALUE ...] [--storage mcap|sqlite3]
     rlt offline CASE [same options]
     rlt report BAG [BAG ...] [--out DIR] [--step I]
 
 ``run`` starts the three node processes over DDS for each method; ``offline`` runs the same cores in this
 process without ROS. Both compute the pure-numerical reference and write to DIR:
 
-    histories/<method>.csv   per-step d_i, R_i, measured d and v, attempts, repeatability error
+A RUN is a method (rlt, rtht) or a run the case names (paper-experiment: rlt-1, rlt-2, rtht).
+
+    histories/<run>.csv      per-step d_i, R_i, measured d and v, attempts, repeatability error
     metrics.json             comparisons (percent) for displacement and damper force, run facts
     params/, logs/           (run only) each node's parameters, the run configuration, each node's log
-    bags/<method>/           (run only) the rosbag2 bag of every topic
+    bags/<run>/              (run only) the rosbag2 bag of every topic
     report/                  (run only) the report made from the bags alone: metrics.json, figures,
                              report.html (``rlt report`` makes the same from any bags)
 """
@@ -48,13 +50,15 @@ def _parser() -> argparse.ArgumentParser:
                            ('offline', 'run a case with the same cores in one process, without ROS')):
         p = sub.add_parser(name, help=helptext)
         p.add_argument('case', help='shipped case name (paper-simulation) or path to a case YAML')
-        p.add_argument('--method', choices=('rlt', 'rtht', 'all'), default='all',
-                       help="method to run; 'all' runs the case's methods (default)")
+        p.add_argument('--method', '--run', dest='method', default='all', metavar='RUN',
+                       help="method (rlt, rtht) or named run of the case; 'all' runs the case's runs (default)")
         p.add_argument('--duration', type=float, default=None, help='use only this much of the record (s)')
         p.add_argument('--clock', choices=('accelerated', 'realtime'), default=None,
                        help="test clock (default: the case's)")
         p.add_argument('--out', type=Path, default=None, help='results folder (default results/CASE)')
         p.add_argument('--quiet', action='store_true', help='no progress lines')
+        p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                       help='override one node parameter of the case (repeatable), e.g. restart_node.stream_lead=0.5')
         if name == 'run':
             p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
                            help='rosbag2 storage of the bags (default mcap)')
@@ -94,12 +98,13 @@ def main(argv: list[str] | None = None) -> int:
                            + ([] if args.step is None else ['--step', str(args.step)]), prog='rlt report')
     t0 = time.perf_counter()
     try:
-        from rlt_bringup.case import load_case
+        from rlt_bringup.case import load_case, parse_settings
         from rlt_analysis.jsonfile import write_json
         from rlt_bringup.results import comparisons, summary_table
         case = load_case(args.case)
-        methods = list(case.methods) if args.method == 'all' else [args.method]
-        configs = {m: case.run_config(m, duration=args.duration, clock=args.clock) for m in methods}
+        settings = parse_settings(args.set)
+        runs = list(case.runs) if args.method == 'all' else [args.method]
+        configs = {m: case.run_config(m, duration=args.duration, clock=args.clock, settings=settings) for m in runs}
         out: Path = args.out or Path('results') / case.name
         out.mkdir(parents=True, exist_ok=True)
         histories = {}
@@ -133,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         ref = _reference(rc0)
         ref.write_csv(out / 'histories' / 'reference.csv')
         histories['reference'] = ref
-        comps = comparisons(histories)
+        comps = comparisons(histories, {m: rc.method for m, rc in configs.items()})
         metrics = {
             'case': case.name, 'case_file': str(case.path), 'command': args.command,
             'comparisons': comps, 'definitions': METRIC_DEFINITIONS,

@@ -9,6 +9,7 @@ every topic the nodes publish, so no message of the test is missed by either.
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -64,6 +65,38 @@ class _Monitor:
     states: dict[str, tuple[int, str]] = field(default_factory=dict)
     last_step: int = 0
     targets: int = 0
+    timing: dict[str, dict[str, str]] = field(default_factory=dict)  # /diagnostics values by status name
+
+
+def _clock_text(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return '--:--:--'
+    s = int(round(seconds))
+    return f'{s // 3600:d}:{s // 60 % 60:02d}:{s % 60:02d}'
+
+
+def progress_line(label: str, step: int, total: int, elapsed: float, timing: dict[str, dict[str, str]],
+                  period: float = 0.0) -> str:
+    """``rlt: RUN step i/N (p %) elapsed h:mm:ss ETA h:mm:ss [real-time figures]``.
+
+    With a fixed restart period ``period`` (s of test time, real time) the ETA is the cycles left times
+    the period. Otherwise it extrapolates the average rate since the start: restart cycles grow longer with
+    the step, so an early ETA is a lower bound. The real-time figures are the latest ``/diagnostics`` of
+    the playback clock (underruns, lowest buffer level, p99 lateness).
+    """
+    rate = step / elapsed if elapsed > 0 else 0.0
+    eta = (total - step) * period if period > 0 else (total - step) / rate if rate > 0 else math.inf
+    line = (f'rlt: {label} step {step}/{total} ({100.0 * step / max(total, 1):.1f} %)  elapsed {_clock_text(elapsed)}'
+            f'  ETA {_clock_text(eta)}')
+    play = timing.get('actuator_node: playback')
+    if play:
+        try:
+            line += (f'  underruns {int(float(play["underruns"]))}  buffer min '
+                     f'{float(play["buffer_level_min_samples"]):.0f} samples  playback p99 '
+                     f'{1e3 * float(play["lateness_p99_s"]):.2f} ms')
+        except (KeyError, ValueError):
+            pass
+    return line
 
 
 def _stop(proc: subprocess.Popen, grace: float) -> None:
@@ -93,6 +126,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
         The per-step history, with ``info`` holding the outcome (``aborted``, ``reason``) and timings.
     """
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.experimental import EventsExecutor
     from rlt_msgs.msg import LoadingTarget, RestoringForce, TestStatus
     from std_srvs.srv import Trigger
@@ -103,7 +137,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
     t_wall0 = time.perf_counter()
     gm = rc.ground_motion()
     total = len(gm.acceleration)
-    hist = MethodHistory.empty(rc.method, total, rc.numerical['dt'])
+    hist = MethodHistory.empty(rc.label, total, rc.numerical['dt'])
     mon = _Monitor()
 
     params = rc.ros_parameters()
@@ -112,10 +146,10 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
     ldir = out_dir / 'logs'
     pdir.mkdir(parents=True, exist_ok=True)
     ldir.mkdir(parents=True, exist_ok=True)
-    bag = out_dir / 'bags' / rc.method
+    bag = out_dir / 'bags' / rc.label
     if record:
         from rlt_bringup.provenance import write_run_config
-        cfg = pdir / f'{rc.method}.run_config.json'
+        cfg = pdir / f'{rc.label}.run_config.json'
         if bag.exists():
             raise RltError(f'{bag}: exists already; a bag is never overwritten')
         bag.parent.mkdir(parents=True, exist_ok=True)
@@ -126,7 +160,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
         params['recorder_node'] = {'ros__parameters': {
             'bag_path': str(bag), 'storage': storage, 'run_config_file': str(cfg),
             'stop_after_nodes': ','.join(n for _, n in NODES)}}
-    pfile = pdir / f'{rc.method}.yaml'
+    pfile = pdir / f'{rc.label}.yaml'
     pfile.write_text(yaml.safe_dump(params, sort_keys=False))
 
     domain = pick_domain_id()
@@ -154,9 +188,14 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
         if msg.state == TestStatus.STATE_RUNNING and msg.source == 'restart_node':
             hist.info['test_time_s'] = msg.test_time
 
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            mon.timing[st.name] = {kv.key: kv.value for kv in st.values}
+
     subs = [node.create_subscription(LoadingTarget, topics.TARGET, on_target, qos.LOCKSTEP),
             node.create_subscription(RestoringForce, topics.RESTORING_FORCE, on_force, qos.LOCKSTEP),
-            node.create_subscription(TestStatus, topics.STATUS, on_status, qos.STATUS)]
+            node.create_subscription(TestStatus, topics.STATUS, on_status, qos.STATUS),
+            node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS)]
     start_client = node.create_client(Trigger, topics.START)
     from rlt_common.ros import StatusReporter
     reporter = StatusReporter(node, rc.method, rc.clock)
@@ -165,7 +204,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
     recorder: tuple[str, subprocess.Popen, IO[bytes]] | None = None
 
     def start(pkg: str, name: str) -> tuple[str, subprocess.Popen, IO[bytes]]:
-        log = (ldir / f'{rc.method}-{name}.log').open('wb')
+        log = (ldir / f'{rc.label}-{name}.log').open('wb')
         cmd = [str(executable(pkg, name)), '--ros-args', '--params-file', str(pfile), '--log-level', log_level]
         lower = None
         if name == RECORDER[1]:
@@ -199,7 +238,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
             while mon.states.get(RECORDER[1], (0, ''))[0] < TestStatus.STATE_READY:
                 spin_for(0.02)
                 if dead() or time.monotonic() > deadline:
-                    raise RltError(f'recorder_node did not start (see {ldir / (rc.method + "-recorder_node.log")})')
+                    raise RltError(f'recorder_node did not start (see {ldir / (rc.label + "-recorder_node.log")})')
         for pkg, name in NODES:
             procs.append(start(pkg, name))
 
@@ -222,7 +261,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
                 raise RltError('numerical_node did not accept the start request')
         t_run0 = time.perf_counter()
         t_print = time.monotonic()
-        last_steps, last_t = 0, t_run0
+        every = 10.0 if rc.clock == 'realtime' else 2.0
         t_all_ended: float | None = None
         while any(p.poll() is None for _, p, _ in procs):
             spin_for(0.05)
@@ -243,13 +282,11 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
                 reporter.wait_acked(2.0)
                 spin_for(0.5)
                 break
-            if show_progress and time.monotonic() - t_print >= 2.0:
-                now = time.perf_counter()
-                rate = (mon.last_step - last_steps) / max(now - last_t, 1e-9)
-                eta = (total - mon.last_step) / rate if rate > 0 else float('inf')
-                print(f'rlt: {rc.method} step {mon.last_step}/{total}  {rate:7.1f} cycles/s  ETA {eta:5.0f} s',
+            if show_progress and time.monotonic() - t_print >= every:
+                period = rc.restart['cycle_period'] if rc.method == 'rlt' and rc.clock == 'realtime' else 0.0
+                print(progress_line(rc.label, mon.last_step, total, time.perf_counter() - t_run0, mon.timing, period),
                       file=sys.stderr, flush=True)
-                t_print, last_steps, last_t = time.monotonic(), mon.last_step, now
+                t_print = time.monotonic()
         # Drain what is still in flight to the monitor.
         t_end = time.monotonic() + 2.0
         while mon.last_step < total and time.monotonic() < t_end and not any(
@@ -288,7 +325,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
         reason = f'{src}: {msg}'
     elif failed:
         name, code = failed[0]
-        tail = (ldir / f'{rc.method}-{name}.log').read_text(errors='replace').strip().splitlines()[-1:] or ['']
+        tail = (ldir / f'{rc.label}-{name}.log').read_text(errors='replace').strip().splitlines()[-1:] or ['']
         reason = f'{name} exited with code {code}: {tail[0]}'
     elif mon.last_step < total:
         reason = f'test stopped at step {mon.last_step}/{total}'

@@ -36,7 +36,7 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> MethodHistor
     num, rst = rc.numerical, rc.restart
     cd = CentralDifference(rc.frame(), num['dt'], gm.acceleration)
     n_steps = cd.total_steps
-    hist = MethodHistory.empty(rc.method, n_steps, num['dt'])
+    hist = MethodHistory.empty(rc.label, n_steps, num['dt'])
     hw = create_hardware(rc.actuator)
     hw.activate()
     core = make_core(rc.method, config_from_params(rst), paced=False)

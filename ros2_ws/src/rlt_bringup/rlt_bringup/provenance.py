@@ -76,7 +76,7 @@ def run_config_document(rc: RunConfig, parameters: dict[str, dict[str, Any]] | N
         'host': socket.gethostname(), 'command': ' '.join(sys.argv),
         'software': software(),
         'case': {'name': rc.case_name, 'path': str(case_path), 'sha256': case_sha},
-        'method': rc.method, 'clock': rc.clock, 'reference_velocity': rc.reference_velocity,
+        'run': rc.label, 'method': rc.method, 'clock': rc.clock, 'reference_velocity': rc.reference_velocity,
         'parameters': parameters if parameters is not None else rc.params,
         'ground_motion': {
             'file': gm.source, 'sha256': gm.sha256, 'parameter': n['ground_motion_file'],

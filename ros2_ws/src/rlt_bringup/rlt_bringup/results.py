@@ -91,12 +91,23 @@ class MethodHistory:
                             repr(float(self.force_test_time[i]))])
 
 
-def comparisons(histories: dict[str, MethodHistory]) -> dict[str, dict[str, dict[str, float]]]:
-    """Metrics of every pair among rlt, rtht and reference present, for displacement and damper force.
+def comparisons(histories: dict[str, MethodHistory],
+                methods: dict[str, str] | None = None) -> dict[str, dict[str, dict[str, float]]]:
+    """Metrics of every restart-loading run against the reference and against each conventional run, and
+    of each conventional run against the reference, for displacement and damper force.
+
+    Args:
+        histories: By run name; ``reference`` is the pure-numerical reference.
+        methods: Method of each run (``rlt`` or ``rtht``); by default a run's name is its method.
 
     Signals are compared over steps 1 .. n, n being the last step both runs completed.
     """
-    pairs = (('rlt', 'reference'), ('rlt', 'rtht'), ('rtht', 'reference'))
+    methods = methods or {}
+    kind = {name: methods.get(name, name) for name in histories}
+    rlt = [n for n in histories if kind[n] == 'rlt']
+    rtht = [n for n in histories if kind[n] == 'rtht']
+    pairs = ([(a, 'reference') for a in rlt] + [(a, b) for a in rlt for b in rtht]
+             + [(b, 'reference') for b in rtht])
     out: dict[str, dict[str, dict[str, float]]] = {}
     for a, b in pairs:
         if a not in histories or b not in histories:

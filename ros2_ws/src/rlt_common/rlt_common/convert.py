@@ -63,6 +63,7 @@ def measurements_to_msg(m: Measurements, stamp: Time) -> MeasurementBlock:
     msg.cycle, msg.attempt, msg.phase = sp.cycle, sp.attempt, int(sp.phase)
     msg.sample_index, msg.cycle_sample, msg.sample_count = sp.sample_index, sp.cycle_sample, sp.count
     msg.held, msg.end_of_cycle, msg.end_of_test = sp.held, sp.end_of_cycle, sp.end_of_test
+    msg.underruns = m.underruns
     msg.displacement = _arr(m.displacement)
     msg.velocity = _arr(m.velocity)
     msg.force = _arr(m.force)
@@ -74,4 +75,4 @@ def measurements_from_msg(msg: MeasurementBlock, command: np.ndarray | None = No
     cmd = command if command is not None else np.full(len(msg.force), math.nan)
     sp = Setpoints(msg.cycle, msg.attempt, Phase(msg.phase), msg.sample_index, msg.cycle_sample, msg.sample_count,
                    msg.held, msg.end_of_cycle, msg.end_of_test, cmd)
-    return Measurements(sp, _np(msg.displacement), _np(msg.velocity), _np(msg.force))
+    return Measurements(sp, _np(msg.displacement), _np(msg.velocity), _np(msg.force), int(msg.underruns))

@@ -76,3 +76,11 @@ LATCHED = QoSProfile(
 PROGRESS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,
     reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+
+#: ``/diagnostics``: stream timing once a second. Reliable with depth 100 (a reader stalled for 100 s
+#: loses the oldest; each message is a cumulative summary, so the latest still tells the whole run) and
+#: transient-local so a monitor that joins late gets the latest. Compatible with the ROS tools' default
+#: (reliable, volatile) readers. Never blocks.
+DIAGNOSTICS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -64,9 +64,12 @@ class Measurements:
         displacement: Shape ``(len(command),)``; m.
         velocity: Same shape; m/s.
         force: Same shape; N.
+        underruns: Samples of the block that were not at the actuator in time and were played as a hold of
+            the previous command instead (real time only; 0 when played as commanded).
     """
 
     setpoints: Setpoints
     displacement: np.ndarray
     velocity: np.ndarray
     force: np.ndarray
+    underruns: int = 0

@@ -11,3 +11,4 @@ START = 'rlt/start'                    # std_srvs/Trigger, numerical node (when 
 PUBLICATION_COUNTS = 'rlt/publication_counts'  # rlt_msgs/PublicationCount, every node, once at its end
 RUN_CONFIG = 'rlt/run_config'          # std_msgs/String (JSON), recorder: the run's full configuration
 RECORD_PROGRESS = 'rlt/record_progress'  # rlt_msgs/RecordProgress, recorder -> restart (flow control of the record)
+DIAGNOSTICS = '/diagnostics'           # diagnostic_msgs/DiagnosticArray, real-time stream timing (restart, actuator)

@@ -7,7 +7,7 @@ numerical_node:
     stiffness: 32000000.0                       # Frame stiffness K. [N/m] (> 0.0)
     dt: 0.01                                    # Integration time step of the central difference method. [s] (> 0.0, <= 10.0)
     ground_motion_file: "package://rlt_numerical/ground_motions/RSN6_IMPVALL.I_I-ELC180.AT2"  # Ground-motion record: a PEER .AT2 file, a two-column time/acceleration file, or a package:// URI.
-    ground_motion_units: "auto"                 # Units of the record values; auto reads them from the AT2 header. (auto | g | m/s2 | gal)
+    ground_motion_units: auto                   # Units of the record values; auto reads them from the AT2 header. (auto | g | m/s2 | gal)
     target_pga: 0.3                             # Peak ground acceleration after scaling; 0 keeps the record amplitude. [m/s^2] (>= 0.0, <= 100.0)
     duration: 37.0                              # Length of record to use; 0 uses all of it. [s] (>= 0.0, <= 100000.0)
     compute_delay: 0.023                        # Emulated computational delay per step: wall time in realtime mode, test time in accelerated mode. [s] (>= 0.0, <= 3600.0)

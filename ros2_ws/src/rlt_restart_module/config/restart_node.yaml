@@ -19,5 +19,10 @@ restart_node:
     block_size: 4096                            # Samples per setpoint block in accelerated mode (real time sends 1). (>= 1, <= 1000000)
     stream_window: 16                           # Setpoint blocks in flight before waiting for their measurements. (>= 1, <= 128)
     record_window: 0                            # Accelerated mode: setpoint or measurement blocks the stream may run ahead of what the recorder reports written (rlt/record_progress); 0: do not wait for a recorder. (>= 0, <= 128)
+    stream_period: 0.01                         # Real time: period of the stream thread; each tick sends what the actuator has played since (one integration step of samples per block by default). [s] (> 0.0, <= 0.1)
+    stream_lead: 0.75                           # Real time: how far the stream runs ahead of the measurements it has received (samples in flight), for commands known in advance; at most the actuator's buffer_depth. A deeper lead rides out longer stalls of this host; a graceful abort takes effect after it. [s] (> 0.0, <= 4.0)
+    hold_lead: 0.75                             # Real time: samples in flight kept when the stream can only hold (waiting for a target or a judgment). Restart loading waits at the initial state anyway, so a long lead costs nothing; the conventional RTHT pauses for it at every step, so keep it short there. [s] (> 0.0, <= 4.0)
+    loop_spin: 0.0002                           # Real time: busy-wait before each stream tick, for precision at the cost of CPU (0: sleep only). [s] (>= 0.0, <= 0.001)
+    diagnostics_period: 1.0                     # Period of the stream timing published on /diagnostics. [s] (>= 0.05, <= 60.0)
     peer_timeout: 60.0                          # Abort if the actuator does not connect, or stops answering, for this long. [s] (> 0.0, <= 86400.0)
     exit_on_finish: true                        # Exit once the test has finished or aborted.

@@ -12,7 +12,11 @@ the same way by the ROS node and by the offline runner:
 
 Test time is the sample count times the sample period. In accelerated mode (``paced=False``) a wait is
 sized from the target's availability stamp and sent as one held block; in real time (``paced=True``) the
-stream never stops: while it cannot go on it holds the last command one sample at a time.
+stream never stops: while it cannot go on it holds the last command, in blocks of whatever length the
+caller asks for (the real-time node streams ahead of the actuator, so it decides how far it commits to a
+hold). A real-time block whose measurements report underruns (the actuator paused before it because the
+stream was late) in the middle of a load disturbed that load: the attempt is repeated as if it had failed
+the repeatability check.
 
 Indexing: cycle i loads d_0 .. d_i; its force is the one read at the load's last sample (command d_i).
 Waits after cycle i's reset carry cycle number i; cycle 0 is the wait for the first target.
@@ -84,6 +88,7 @@ class CycleJudged:
     attempt: int
     error: float
     decision: Decision
+    underruns: int = 0
 
 
 @dataclass(frozen=True)
@@ -125,6 +130,8 @@ class StreamStats:
     repeats: int = 0
     flagged: int = 0
     max_repeatability_error: float = 0.0
+    underruns: int = 0
+    disturbed: int = 0
 
 
 class StreamCore:
@@ -205,17 +212,19 @@ class StreamCore:
         """Hook for method-specific checks once the test length is known."""
 
     # -- output -----------------------------------------------------------------------------------
-    def next_block(self, max_samples: int) -> Setpoints | None:
-        """Next setpoints to send, at most ``max_samples`` explicit samples; ``None`` if nothing can be sent.
+    def next_block(self, max_samples: int, hold: bool = True) -> Setpoints | None:
+        """Next setpoints to send, at most ``max_samples`` samples; ``None`` if nothing can be sent.
 
-        In paced mode a blocked stream yields a one-sample hold of the last command instead of ``None``
-        (until the end block has been sent).
+        In paced mode a blocked stream yields a hold of the last command for ``max_samples`` samples
+        instead of ``None`` when ``hold`` is true (until the end block has been sent); planned holds (waits)
+        are sliced to ``max_samples`` too.
         """
         while not self._queue:
             if self._end_queued or not self._plan():
-                if self._end_queued or not self.paced:
+                if self._end_queued or not self.paced or not hold:
                     return None
-                seg = _Segment(self._wait_cycle, self._wait_attempt, Phase.WAIT, -1, 1, None, self._last_command)
+                seg = _Segment(self._wait_cycle, self._wait_attempt, Phase.WAIT, -1, max(1, max_samples), None,
+                               self._last_command)
                 self._queue.append(seg)
                 break
         seg = self._queue[0]
@@ -223,7 +232,7 @@ class StreamCore:
             seg.cycle_sample = self._cycle_used
         remaining = seg.count - seg.emitted
         if seg.values is None:
-            k = 1 if self.paced else remaining
+            k = min(remaining, max(1, max_samples)) if self.paced else remaining
             command = np.array([seg.held_value])
         else:
             k = min(remaining, max(1, max_samples))
@@ -272,6 +281,8 @@ class StreamCore:
         if sp.sample_index + sp.count > self._clock:
             raise ProtocolError(f'measurements for samples never sent (up to {sp.sample_index + sp.count})')
         self._measured += sp.count
+        if m.underruns:
+            self.stats.underruns += m.underruns
         events: list[Event] = []
         if sp.phase is Phase.LOAD and not self._end_queued:
             events.extend(self._on_load(m))
@@ -298,6 +309,11 @@ class StreamCore:
         self._queue_end()
 
     @property
+    def stream_complete(self) -> bool:
+        """The end block has been emitted: nothing more will be sent."""
+        return self._end_queued and not self._queue
+
+    @property
     def finished(self) -> bool:
         """The end block has been measured."""
         return self.ended is not None
@@ -318,6 +334,7 @@ class RestartLoadingCore(StreamCore):
         self._buf_force = np.empty(0)
         self._buf_last: tuple[float, float] = (0.0, 0.0)
         self._buf_filled = 0
+        self._buf_disturbed = 0
         self._previous_force: np.ndarray | None = None
         self._load_reset_len = 0
 
@@ -346,6 +363,7 @@ class RestartLoadingCore(StreamCore):
         self._buf_key = (cycle, attempt)
         self._buf_force = np.empty(len(load))
         self._buf_filled = 0
+        self._buf_disturbed = 0
         self._state = 'await_judgment'
         self.stats.attempts += 1
 
@@ -385,19 +403,24 @@ class RestartLoadingCore(StreamCore):
         start = sp.cycle_sample
         self._buf_force[start:start + sp.count] = m.force
         self._buf_filled += sp.count
+        if m.underruns and start > 0:
+            self._buf_disturbed += m.underruns  # the specimen paused mid-load: not the dynamic response
         if self._buf_filled < len(self._buf_force):
             return []
         self._buf_last = (float(m.displacement[-1]), float(m.velocity[-1]))
         cycle, attempt = sp.cycle, sp.attempt
         error = repeatability_error(self._buf_force, self._previous_force, self.config.judgment.force_floor)
-        decision = decide(error, attempt, self.config.judgment)
+        disturbed = self._buf_disturbed
+        decision = decide(math.inf if disturbed else error, attempt, self.config.judgment)
         if math.isfinite(error):
             self.stats.max_repeatability_error = max(self.stats.max_repeatability_error, error)
-        events: list[Event] = [CycleJudged(cycle, attempt, error, decision)]
+        self.stats.disturbed += int(disturbed > 0)
+        events: list[Event] = [CycleJudged(cycle, attempt, error, decision, disturbed)]
         self._buf_key = None
         if decision is Decision.ABORT:
-            self.abort(f'cycle {cycle}: repeatability error {error:.4g} above tolerance '
-                       f'{self.config.judgment.tolerance:.4g} after {attempt} attempts')
+            why = (f'the load paused for {disturbed} samples (stream underrun)' if disturbed else
+                   f'repeatability error {error:.4g} above tolerance {self.config.judgment.tolerance:.4g}')
+            self.abort(f'cycle {cycle}: {why} after {attempt} attempts')
             return events
         self._decisions[(cycle, attempt)] = decision
         if decision is Decision.REPEAT:
@@ -423,6 +446,7 @@ class ConventionalCore(StreamCore):
         self._state = 'await_target'
         self._step = 0
         self._ramp_filled = 0
+        self._ramp_disturbed = 0
 
     def _plan(self) -> bool:
         if self._state == 'await_target':
@@ -439,6 +463,7 @@ class ConventionalCore(StreamCore):
             self._queue.append(_Segment(k + 1, 1, Phase.LOAD, 0, len(ramp), ramp, end_of_cycle=True))
             self._state = 'await_force'
             self._ramp_filled = 0
+            self._ramp_disturbed = 0
             return True
         if self._state == 'advance':
             self._step += 1
@@ -458,13 +483,18 @@ class ConventionalCore(StreamCore):
         if sp.cycle != self._step + 1:
             return []
         self._ramp_filled += sp.count
+        if m.underruns and sp.cycle_sample > 0:
+            self._ramp_disturbed += m.underruns  # paused mid-ramp (a pause before a ramp is the RTHT's own)
         if self._ramp_filled < self.n:
             return []
         self.stats.attempts += 1
+        flagged = self._ramp_disturbed > 0
+        self.stats.flagged += int(flagged)
+        self.stats.disturbed += int(flagged)
         self._state = 'advance'
         idx = sp.sample_index + sp.count - 1
         return [ForceReady(sp.cycle, float(m.force[-1]), float(m.displacement[-1]), float(m.velocity[-1]),
-                           float(sp.command[-1]), 1, math.nan, False, idx, idx * self.config.sample_period)]
+                           float(sp.command[-1]), 1, math.nan, flagged, idx, idx * self.config.sample_period)]
 
 
 def config_from_params(p: dict) -> StreamConfig:

@@ -39,6 +39,21 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('record_window', int, 0, 'Accelerated mode: setpoint or measurement blocks the stream may run ahead '
               'of what the recorder reports written (rlt/record_progress); 0: do not wait for a recorder.', '', 0,
               STREAM_DEPTH // 2),
+    ParamSpec('stream_period', float, 0.01, 'Real time: period of the stream thread; each tick sends what the '
+              'actuator has played since (one integration step of samples per block by default).', 's', 0.0, 0.1,
+              exclusive_minimum=True),
+    ParamSpec('stream_lead', float, 0.75, 'Real time: how far the stream runs ahead of the measurements it has '
+              "received (samples in flight), for commands known in advance; at most the actuator's buffer_depth. "
+              'A deeper lead rides out longer stalls of this host; a graceful abort takes effect after it.', 's', 0.0,
+              4.0, exclusive_minimum=True),
+    ParamSpec('hold_lead', float, 0.75, 'Real time: samples in flight kept when the stream can only hold (waiting for '
+              'a target or a judgment). Restart loading waits at the initial state anyway, so a long lead costs '
+              'nothing; the conventional RTHT pauses for it at every step, so keep it short there.', 's', 0.0, 4.0,
+              exclusive_minimum=True),
+    ParamSpec('loop_spin', float, 0.0002, 'Real time: busy-wait before each stream tick, for precision at the cost '
+              'of CPU (0: sleep only).', 's', 0.0, 0.001),
+    ParamSpec('diagnostics_period', float, 1.0, 'Period of the stream timing published on /diagnostics.', 's', 0.05,
+              60.0),
     ParamSpec('peer_timeout', float, 60.0, 'Abort if the actuator does not connect, or stops answering, for this '
               'long.', 's', 0.0, 86400.0, exclusive_minimum=True),
     ParamSpec('exit_on_finish', bool, True, 'Exit once the test has finished or aborted.'),

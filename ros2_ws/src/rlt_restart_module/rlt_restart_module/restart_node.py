@@ -5,12 +5,19 @@ Buffers targets from ``rlt/target``, streams setpoint blocks on ``rlt/setpoints`
 ``rlt/status`` and, in accelerated mode, ``/clock`` in test time.
 
 Accelerated: blocks of ``block_size`` samples, at most ``stream_window`` unanswered (credit flow control:
-a slow actuator slows the stream, nothing is dropped). Realtime: one sample per block from a dedicated
-thread paced by the wall clock at the sample period.
+a slow actuator slows the stream, nothing is dropped).
+
+Real time: a dedicated thread wakes on deadlines every ``stream_period`` (and at once when a target or a
+judgment makes new commands known) and keeps ``stream_lead`` of known commands in flight beyond the
+measurements received, ``hold_lead`` when it can only hold. The actuator plays them from its look-ahead
+buffer on its own 1 kHz clock, so the stream is clocked by the actuator (no drift between hosts) and a
+stall of this process shorter than the lead never reaches the specimen. The thread's lateness, the lead
+left and the setpoint-to-measurement latency go to ``/diagnostics``.
 """
 
 from __future__ import annotations
 
+import gc
 import threading
 import time
 
@@ -23,7 +30,11 @@ from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RecordProgress, Restor
 
 from rlt_common import qos, topics
 from rlt_common.convert import from_time, measurements_from_msg, setpoints_to_msg, to_time
-from rlt_common.errors import RltError
+from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
+from rlt_common.errors import ConfigError, RltError
+from rlt_common.looptiming import LoopStats, encode_histogram
+from rlt_common.qos import STREAM_REALTIME
+from rlt_common.timebase import seconds_to_samples
 from rlt_common.ros import PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.stream import Setpoints
 from rlt_restart_module.core import CycleJudged, ForceReady, TestEnded, config_from_params, make_core
@@ -46,7 +57,7 @@ class RestartNode(Node):
         self.done: Future = Future()
         self.exit_code = 0
         self._lock = threading.RLock()
-        self._in_flight: dict[int, np.ndarray] = {}  # first sample index -> command, awaiting measurements
+        self._in_flight: dict[int, tuple[np.ndarray, float]] = {}  # first sample -> (command, send time)
         self._step = 0
         self._last_answer = time.monotonic()
         self._connected = False
@@ -71,6 +82,22 @@ class RestartNode(Node):
             self.sub_progress = self.create_subscription(RecordProgress, topics.RECORD_PROGRESS, self._on_progress,
                                                          qos.PROGRESS)
         self._timer = self.create_timer(0.05, self._watchdog)
+        if self.realtime:
+            Ts = self.Ts
+            self._lead = seconds_to_samples(p['stream_lead'], Ts)
+            self._hold_lead = min(self._lead, max(1, seconds_to_samples(p['hold_lead'], Ts)))
+            self._block = max(1, seconds_to_samples(p['stream_period'], Ts))
+            if self._lead // self._block + 2 > STREAM_REALTIME.depth:
+                raise ConfigError(NODE_NAME, 'stream_lead', f'{p["stream_lead"]} s is {self._lead // self._block} '
+                                  f'blocks in flight; the stream QoS history holds {STREAM_REALTIME.depth}')
+            self._wake = threading.Event()
+            self.loop_stats = LoopStats(p['stream_period'])
+            self.latency = LoopStats(float('inf'))  # send -> measurement received, per block
+            self._lead_window = self._lead       # fewest samples in flight since the last report
+            self._t_start = 0.0
+            self._thread_cpu = 0.0
+            self.diag = DiagnosticsPublisher(self, self.ledger)
+            self._diag_timer = self.create_timer(p['diagnostics_period'], self._publish_diagnostics)
         self.status.publish(TestStatus.STATE_STARTING, message=f'{p["method"]}, {p["clock"]} clock')
 
     # -- connections and watchdog ----------------------------------------------------------------
@@ -128,11 +155,13 @@ class RestartNode(Node):
             if self.status.state != TestStatus.STATE_RUNNING and not self.core.abort_reason:
                 self.status.publish(TestStatus.STATE_RUNNING, total_steps=msg.total_steps, message='loading')
             self._pump()
+        if self.realtime:
+            self._wake.set()  # new commands may be known: send them now rather than at the next tick
 
     # -- accelerated stream -------------------------------------------------------------------------
     def _send(self, sp: Setpoints) -> None:
         self._sent_blocks += 1
-        self._in_flight[sp.sample_index] = sp.command
+        self._in_flight[sp.sample_index] = (sp.command, time.monotonic())
         self.pub_sp.publish(setpoints_to_msg(sp, self.Ts))
 
     def _record_allows(self) -> bool:
@@ -173,9 +202,12 @@ class RestartNode(Node):
         with self._lock:
             if self.done.done():
                 return
-            self._last_answer = time.monotonic()
+            now = time.monotonic()
+            self._last_answer = now
             self._answered_blocks += 1
-            command = self._in_flight.pop(msg.sample_index, None)
+            command, t_sent = self._in_flight.pop(msg.sample_index, (None, now))
+            if self.realtime:
+                self.latency.add(now - t_sent)
             try:
                 events = self.core.on_measurements(measurements_from_msg(msg, command))
             except RltError as exc:
@@ -184,6 +216,8 @@ class RestartNode(Node):
             for ev in events:
                 self._handle(ev)
             self._pump()
+        if self.realtime and events:
+            self._wake.set()
 
     def _handle(self, ev: object) -> None:
         if isinstance(ev, ForceReady):
@@ -200,8 +234,9 @@ class RestartNode(Node):
                                     test_time=ev.test_time, message='loading')
         elif isinstance(ev, CycleJudged):
             if ev.decision is not Decision.ACCEPT:
-                self.get_logger().warning(f'cycle {ev.cycle} attempt {ev.attempt}: repeatability error '
-                                          f'{ev.error:.4g} -> {ev.decision.value}')
+                why = f'load paused {ev.underruns} samples by underruns' if ev.underruns else \
+                    f'repeatability error {ev.error:.4g}'
+                self.get_logger().warning(f'cycle {ev.cycle} attempt {ev.attempt}: {why} -> {ev.decision.value}')
         elif isinstance(ev, TestEnded):
             self._end(not ev.aborted, ev.reason or f'{self._step} steps loaded; specimen at rest')
 
@@ -210,9 +245,13 @@ class RestartNode(Node):
             return
         state = TestStatus.STATE_FINISHED if ok else TestStatus.STATE_ABORTED
         st = self.core.stats
+        if self.realtime:
+            self._publish_diagnostics(final=True, ok=ok)
+        extra = f', {st.underruns} underruns, {st.disturbed} disturbed loads' if self.realtime else ''
         self.status.publish(state, step=self._step, total_steps=self.core.total_steps or 0, samples=st.samples,
                             test_time=self.core.test_time,
-                            message=f'{message} ({st.samples} samples, {st.attempts} loadings, {st.repeats} repeats)')
+                            message=f'{message} ({st.samples} samples, {st.attempts} loadings, {st.repeats} repeats'
+                                    f'{extra})')
         (self.get_logger().info if ok else self.get_logger().error)(message)
         self.exit_code = 0 if ok else 1
         if self.p['exit_on_finish']:
@@ -220,20 +259,72 @@ class RestartNode(Node):
 
     # -- real-time stream ---------------------------------------------------------------------------
     def _stream_realtime(self) -> None:
-        """Publish one sample per period, on deadlines (no drift: next = start + k Ts)."""
-        t_start = time.monotonic()
+        """Deadline loop (tick ``k`` at ``t0 + k stream_period``, no drift), woken early by new commands.
+
+        Each pass sends known commands while fewer than ``stream_lead`` samples are unanswered, and holds
+        while fewer than ``hold_lead`` are. Nothing is logged here; timing goes to :attr:`loop_stats`.
+        """
+        period, spin = self.p['stream_period'], self.p['loop_spin']
+        lead, hold_lead, block = self._lead, self._hold_lead, self._block
+        stats, core, lock, wake_ev = self.loop_stats, self.core, self._lock, self._wake
+        gc.freeze()  # what exists now is never collected again: gen-2 passes get short
+        t0 = time.monotonic()
+        self._t_start = t0
         k = 0
-        while rclpy.ok() and not self.done.done():
-            with self._lock:
-                if self.core.finished:
+        while self.context.ok() and not self.done.done():
+            with lock:
+                if core.finished or self.done.done():
                     return
-                sp = self.core.next_block(1)
-                if sp is not None:
+                in_flight = core.sample_clock - core.samples_measured
+                while in_flight < lead:
+                    sp = core.next_block(min(block, lead - in_flight), hold=False)
+                    if sp is None and in_flight < hold_lead:
+                        sp = core.next_block(min(block, hold_lead - in_flight), hold=True)
+                    if sp is None:
+                        break
                     self._send(sp)
+                    in_flight += sp.count
+                if in_flight < self._lead_window and not core.stream_complete:
+                    self._lead_window = in_flight
+            # Sleep to the next deadline unless woken by a target or a judgment (then send, same deadline).
+            deadline = t0 + (k + 1) * period
+            left = deadline - time.monotonic() - spin
+            if left > 0 and wake_ev.wait(left):
+                wake_ev.clear()
+                continue
+            now = time.monotonic()
+            while now < deadline:
+                now = time.monotonic()
             k += 1
-            delay = t_start + k * self.Ts - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
+            stats.add(now - deadline, now)  # late passes run back to back, as in the floor loop of bench/
+            if k % 100 == 0:
+                self._thread_cpu = time.thread_time()  # this thread's CPU, for /diagnostics
+    def _publish_diagnostics(self, final: bool = False, ok: bool = True) -> None:
+        with self._lock:
+            st = self.core.stats
+            in_flight = self.core.sample_clock - self.core.samples_measured
+            values: dict[str, float | int | str] = {
+                'samples_sent': self.core.sample_clock, 'samples_measured': self.core.samples_measured,
+                'blocks_sent': self._sent_blocks, 'in_flight_samples': in_flight,
+                'window_in_flight_min_samples': self._lead_window, 'stream_lead_samples': self._lead,
+                'hold_lead_samples': self._hold_lead, 'underruns': st.underruns, 'disturbed_loads': st.disturbed,
+                'repeats': st.repeats,
+            }
+            self._lead_window = in_flight
+        values.update(self.loop_stats.summary())
+        values['deadline_misses'] = values.pop('misses')
+        lat = self.latency
+        values.update({'latency_p50_s': lat.percentile(50.0), 'latency_p99_s': lat.percentile(99.0),
+                       'latency_max_s': lat.max if lat.ticks else float('nan')})
+        values['elapsed_s'] = time.monotonic() - self._t_start if self._t_start else 0.0
+        values['thread_cpu_s'] = self._thread_cpu
+        values['process_cpu_s'] = time.process_time()
+        values['final'] = int(final)
+        values['lateness_histogram'] = encode_histogram(self.loop_stats.hist)
+        aborted = bool(self.core.abort_reason) or not ok
+        level = ERROR if aborted else WARN if st.underruns else OK
+        self.diag.publish('setpoint stream', level, f'{st.underruns} underruns reported by the actuator, '
+                          f'{int(values["deadline_misses"])} late ticks, {in_flight} samples in flight', values)
 
 
 def main(args: list[str] | None = None) -> int:

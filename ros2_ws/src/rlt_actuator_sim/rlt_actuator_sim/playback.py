@@ -1,0 +1,213 @@
+"""Real-time playback of the setpoint stream on the actuator side, pure Python.
+
+The restart-loading node streams each restart cycle *ahead* of need (the whole cycle is known before it
+starts). :class:`Player` keeps those setpoints in a bounded look-ahead buffer and plays one sample per tick
+of the actuator side's own 1 kHz clock, so the ROS side's jitter (garbage collection, a stalled executor,
+the host pausing every process for 65-560 ms) never reaches the specimen as long as the buffer holds.
+
+Per tick:
+
+* a sample is in the buffer: it is played (``HardwareInterface.play``) and its measurement is stored;
+  when a block's last sample has been played, the block's :class:`~rlt_common.stream.Measurements` are
+  returned for publication (one per setpoint block, same indexing);
+* the buffer is empty (an **underrun**): the previous command is held for this tick. The stream then
+  resumes where it paused (the tick is inserted, the trajectory is not skipped, so the command never
+  jumps); the next block's measurements report how many hold ticks preceded it (``underruns``), and the
+  restart-loading core repeats a load disturbed this way. Underruns are counted;
+* the stream has starved for ``starvation_limit`` consecutive ticks: the player **aborts** on its own, with
+  no help from the ROS side: it returns from the held command to the initial state along a quadratic ramp
+  of ``abort_ramp`` ticks (zero velocity at both ends, peak velocity ``2 |d - d_0| / T``) and stops at rest.
+
+The player starts its clock at the first block and plays nothing before it (the specimen rests at d_0).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from rlt_actuator_sim.hardware import HardwareInterface
+from rlt_common.errors import SafetyError
+from rlt_common.stream import Measurements, Setpoints
+
+
+@dataclass
+class PlayerStats:
+    """Counters of one playback (samples are ticks of the player's clock).
+
+    Attributes:
+        ticks: Ticks played (stream samples, holds and the abort ramp).
+        samples: Stream samples played.
+        blocks: Setpoint blocks received.
+        underruns: Ticks held because the buffer was empty.
+        underrun_events: Separate runs of consecutive underruns.
+        longest_starvation: Longest run of consecutive underruns (ticks).
+        level: Samples in the buffer now.
+        level_min: Fewest samples in the buffer after a tick, from the first tick until the end-of-test
+            block arrives (then the buffer drains by design): the margin left; underruns show as 0.
+        level_max: Most samples in the buffer.
+        arrival_level_min: Fewest samples queued ahead of a block when it arrived (how early the earliest-
+            arriving-before-need block came, in ticks); NaN before any block.
+    """
+
+    ticks: int = 0
+    samples: int = 0
+    blocks: int = 0
+    underruns: int = 0
+    underrun_events: int = 0
+    longest_starvation: int = 0
+    level: int = 0
+    level_min: int = 0
+    level_max: int = 0
+    arrival_level_min: float = math.nan
+
+
+class Player:
+    """Look-ahead buffer plus per-tick playback over one hardware interface.
+
+    Args:
+        hardware: An active :class:`~rlt_actuator_sim.hardware.HardwareInterface`.
+        capacity: Buffer depth (samples), >= 1; a block that would overflow it is refused.
+        starvation_limit: Consecutive underrun ticks after which the player aborts, >= 1.
+        abort_ramp: Length of the return to the initial state on an abort (ticks), >= 1.
+    """
+
+    def __init__(self, hardware: HardwareInterface, capacity: int, starvation_limit: int, abort_ramp: int) -> None:
+        if capacity < 1 or starvation_limit < 1 or abort_ramp < 1:
+            raise ValueError(f'capacity {capacity}, starvation_limit {starvation_limit} and abort_ramp {abort_ramp} '
+                             'must be >= 1')
+        self.hw = hardware
+        self.capacity = capacity
+        self.starvation_limit = starvation_limit
+        self.abort_ramp = abort_ramp
+        self.d0 = hardware.initial_position
+        self.stats = PlayerStats()
+        self.started = False
+        self.finished = False        # the end-of-test block has been played
+        self.abort_reason = ''
+        self.stopped = False          # finished, or aborted and back at rest
+        self.draining = False         # the end-of-test block is in the buffer: nothing more will come
+        self._queue: deque[Setpoints] = deque()
+        self._next_index = 0          # stream index the next arriving block must start at
+        self._pos = 0                 # samples of the head block played
+        self._d = np.empty(0)
+        self._v = np.empty(0)
+        self._f = np.empty(0)
+        self._pending_underruns = 0
+        self._run = 0                 # current run of consecutive underruns
+        self._last = self.d0
+        self._ramp: np.ndarray | None = None
+        self._ramp_pos = 0
+
+    # -- input (the subscription callback) --------------------------------------------------------
+    def push(self, block: Setpoints) -> None:
+        """Queue a block for playback.
+
+        Raises:
+            SafetyError: If the block is not the next in the stream, would overflow the buffer, or holds a
+                command the hardware refuses; nothing of it is queued then.
+        """
+        if self.abort_reason or self.stopped:
+            return  # playback has ended; what still arrives is not played
+        if block.sample_index != self._next_index:
+            raise SafetyError(f'setpoint stream gap: expected sample {self._next_index}, got {block.sample_index}')
+        if self.stats.level + block.count > self.capacity:
+            raise SafetyError(f'setpoint block at sample {block.sample_index} would overflow the look-ahead buffer '
+                              f'({self.stats.level} + {block.count} > buffer_depth {self.capacity} samples): '
+                              'the stream runs further ahead (restart_node.stream_lead) than the buffer holds')
+        self.hw.check(block)
+        level = self.stats.level
+        if not (level >= self.stats.arrival_level_min):  # also replaces the initial NaN
+            self.stats.arrival_level_min = float(level)
+        self._queue.append(block)
+        self._next_index += block.count
+        self.stats.blocks += 1
+        self.stats.level += block.count
+        self.stats.level_max = max(self.stats.level_max, self.stats.level)
+        self.started = True
+        self.draining = self.draining or block.end_of_test
+
+    # -- output (the 1 kHz clock) -----------------------------------------------------------------
+    def tick(self) -> Measurements | None:
+        """Play one tick; return a block's measurements when its last sample has been played."""
+        if self.stopped or not self.started:
+            return None
+        st = self.stats
+        st.ticks += 1
+        if self._ramp is not None:
+            self.hw.play(float(self._ramp[self._ramp_pos]))
+            self._ramp_pos += 1
+            if self._ramp_pos == len(self._ramp):
+                self.stopped = True
+            return None
+        if not self._queue:
+            self.hw.play(self._last)
+            st.underruns += 1
+            if self._run == 0:
+                st.underrun_events += 1
+            self._run += 1
+            self._pending_underruns += 1
+            st.longest_starvation = max(st.longest_starvation, self._run)
+            st.level_min = 0
+            if self._run >= self.starvation_limit:
+                self.abort(f'setpoint stream starved for {self._run} ticks (starvation limit '
+                           f'{self.starvation_limit}) after stream sample {self._next_index - 1}; '
+                           f'{st.underruns} underruns in all')
+            return None
+        self._run = 0
+        block = self._queue[0]
+        j = self._pos
+        if j == 0:
+            n = 1 if block.held else block.count
+            self._d, self._v, self._f = np.empty(n), np.empty(n), np.empty(n)
+        u = float(block.command[0] if block.held else block.command[j])
+        d, v, f = self.hw.play(u)
+        self._last = u
+        self._pos = j + 1
+        last = self._pos == block.count
+        if not block.held:
+            self._d[j], self._v[j], self._f[j] = d, v, f
+        elif last:
+            self._d[0], self._v[0], self._f[0] = d, v, f
+        st.samples += 1
+        st.level -= 1
+        if (st.level < st.level_min or st.ticks == 1) and not self.draining:
+            st.level_min = st.level
+        if not last:
+            return None
+        self._queue.popleft()
+        self._pos = 0
+        out = Measurements(block, self._d, self._v, self._f, self._pending_underruns)
+        self._pending_underruns = 0
+        if block.end_of_test:
+            self.finished = True
+            self.stopped = True
+        return out
+
+    # -- abort ------------------------------------------------------------------------------------
+    def abort(self, reason: str) -> None:
+        """Drop the buffer and return to the initial state from the last command, then stop at rest.
+
+        A second call keeps the first reason. Before the first block, or once stopped, nothing moves.
+        """
+        if self.abort_reason:
+            return
+        self.abort_reason = reason
+        self._queue.clear()
+        self.stats.level = 0
+        if not self.started or self.stopped:
+            self.stopped = True
+            return
+        tau = np.arange(1, self.abort_ramp + 1) / self.abort_ramp
+        self._ramp = self.d0 + (self._last - self.d0) * (1.0 - tau) ** 2
+        self._ramp_pos = 0
+
+    @property
+    def last_command(self) -> float:
+        """The command played at the latest tick (m)."""
+        if self._ramp is not None and self._ramp_pos:
+            return float(self._ramp[self._ramp_pos - 1])
+        return self._last
