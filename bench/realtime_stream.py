@@ -11,7 +11,7 @@ only sleeping to deadlines. All lateness figures are read the same way (rlt_comm
 
 Prints, per run: p99 lateness of the stream thread and of the playback clock next to the floor at the
 same period and their ratios (goal <= 1.5), the stream thread's and the restart node's CPU (goal <= 15 %
-of a core), underruns, the lowest buffer level, and the setpoint-to-measurement latency.
+of a core) and the playback thread's, underruns, the lowest buffer level, and the setpoint-to-measurement latency.
 """
 
 from __future__ import annotations
@@ -122,19 +122,22 @@ def main() -> int:
         runs.append(run_once(f'depth{d * 1e3:.0f}ms', d, args.seconds, not args.no_busy, c_exe, work))
     ms = 1e3
     print(f'{"run":<12} {"buffer":>7} {"stream p99":>10} {"floor":>7} {"ratio":>6} {"playbk p99":>10} {"floor":>7} '
-          f'{"ratio":>6} {"thread":>7} {"process":>8} {"underruns":>9} {"buf min":>8} {"lat p50":>8} {"ended":>9}')
+          f'{"ratio":>6} {"thread":>7} {"process":>8} {"playbk":>7} {"underruns":>9} {"buf min":>8} {"lat p50":>8} '
+          f'{"ended":>9}')
     print(f'{"":<12} {"ms":>7} {"ms":>10} {"ms":>7} {"":>6} {"ms":>10} {"ms":>7} {"":>6} {"CPU %":>7} {"CPU %":>8} '
-          f'{"":>9} {"ms":>8} {"ms":>8}')
+          f'{"CPU %":>7} {"":>9} {"ms":>8} {"ms":>8}')
     for r in runs:
         s, p, f1, fs = r['stream'], r['playback'], r['floor_1ms'], r['floor_stream']
         el = s.get('elapsed_s', math.nan)
         thread = 100.0 * s.get('thread_cpu_s', math.nan) / el if el else math.nan
         proc = 100.0 * s.get('process_cpu_s', math.nan) / el if el else math.nan
+        pel = p.get('elapsed_s', math.nan)
+        play = 100.0 * p.get('thread_cpu_s', math.nan) / pel if pel else math.nan
         print(f'{r["label"]:<12} {p.get("buffer_capacity_s", math.nan) * ms:7.0f} '
               f'{s.get("lateness_p99_s", math.nan) * ms:10.2f} {fs["p99"] * ms:7.2f} '
               f'{s.get("lateness_p99_s", math.nan) / fs["p99"]:6.2f} '
               f'{p.get("lateness_p99_s", math.nan) * ms:10.2f} {f1["p99"] * ms:7.2f} '
-              f'{p.get("lateness_p99_s", math.nan) / f1["p99"]:6.2f} {thread:7.1f} {proc:8.1f} '
+              f'{p.get("lateness_p99_s", math.nan) / f1["p99"]:6.2f} {thread:7.1f} {proc:8.1f} {play:7.1f} '
               f'{p.get("underruns", math.nan):9.0f} {p.get("buffer_level_min_s", math.nan) * ms:8.0f} '
               f'{s.get("latency_p50_s", math.nan) * ms:8.1f} {r["ended"]:>9}')
     print('# floors: p50 / p99 / p99.9 / max (ms), deadline misses, CPU %')

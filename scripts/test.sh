@@ -6,6 +6,13 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/scripts/setup.sh"
 source "$ROOT/scripts/env.sh"
 cd "$ROOT"
-# Stale Fast DDS shared-memory locks from killed processes make new participants spin: clear ours.
-find /dev/shm -maxdepth 1 -user "$(id -u)" \( -name 'fastrtps_*' -o -name 'sem.fastrtps_*' \) -mmin +1 -delete 2>/dev/null || true
+# Stale Fast DDS shared-memory files left by killed processes make new participants spin: remove ours that
+# no live process maps or holds open. (Deleting the files of a live graph breaks its shared-memory transport:
+# an earlier version of this line did, and aborted a real-time run going on beside the tests.)
+in_use="$( (cat /proc/[0-9]*/maps 2>/dev/null; ls -l /proc/[0-9]*/fd/ 2>/dev/null) | grep -o '/dev/shm/[^ ]*' | sort -u || true)"
+for f in /dev/shm/fastrtps_* /dev/shm/sem.fastrtps_*; do
+  [ -O "$f" ] || continue
+  grep -qxF "$f" <<<"$in_use" && continue
+  find "$f" -maxdepth 0 -mmin +1 -delete 2>/dev/null || true
+done
 exec "$ROOT/.venv/bin/python" -m pytest -p no:cacheprovider "$@"

@@ -17,9 +17,12 @@ an ABORTED status naming the problem. So does an ABORTED status of another node 
 
 from __future__ import annotations
 
+import copy
 import gc
+import math
 import threading
 import time
+from collections import deque
 
 from rclpy.node import Node
 from rclpy.task import Future
@@ -27,13 +30,14 @@ from rlt_msgs.msg import MeasurementBlock, SetpointBlock, TestStatus
 
 from rlt_actuator_sim.hardware import create_hardware
 from rlt_actuator_sim.params import PARAMETERS
-from rlt_actuator_sim.playback import Player
+from rlt_actuator_sim.playback import Player, PlayerStats
 from rlt_common import qos, topics
-from rlt_common.convert import measurements_to_msg, setpoints_from_msg, to_time
+from rlt_common.convert import measurements_to_msg, setpoints_from_msg
 from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
 from rlt_common.errors import RltError
 from rlt_common.looptiming import LoopStats, encode_histogram, sleep_until
 from rlt_common.ros import PublicationLedger, StatusReporter, declare_parameters, run_node
+from rlt_common.stream import Setpoints
 from rlt_common.timebase import seconds_to_samples
 
 NODE_NAME = 'actuator_node'
@@ -59,14 +63,21 @@ class ActuatorNode(Node):
         self.hw.activate()
         if self.realtime:
             Ts = p['sample_period']
-            self._lock = threading.Lock()
+            # The player belongs to the playback thread alone. The executor hands it blocks through a deque
+            # (append and popleft are atomic) and abort requests through one attribute: no lock, so a
+            # playback clock running late, tick after tick, cannot starve the executor (a lock taken per
+            # tick did: Python's locks are not fair, and a CPU-starved actuator lost its stream that way).
+            self._inbox: deque[Setpoints] = deque()
+            self._abort_request = ''
+            self._snapshot = PlayerStats()
             self.player = Player(self.hw, seconds_to_samples(p['buffer_depth'], Ts),
                                  max(1, seconds_to_samples(p['starvation_limit'], Ts)),
                                  max(1, seconds_to_samples(p['abort_ramp_duration'], Ts)))
             self.loop_stats = LoopStats(Ts)
             self._first_block = threading.Event()
             self._outcome: tuple[bool, str] | None = None  # set by the playback thread, acted on by the executor
-            self._level_window = [0, 0]  # min, max buffer level since the last report (until the end drains it)
+            # Fewest and most samples buffered since the last report (the end's drain excluded; inf: no tick).
+            self._level_window = [math.inf, -math.inf]
             self._t_start = 0.0
             self._thread_cpu = 0.0
             self.diag = DiagnosticsPublisher(self, self.ledger)
@@ -82,11 +93,7 @@ class ActuatorNode(Node):
         if self.done.done():
             return
         if self.realtime:
-            try:
-                with self._lock:
-                    self.player.push(setpoints_from_msg(msg))
-            except RltError as exc:
-                self._abort_playback(str(exc))
+            self._inbox.append(setpoints_from_msg(msg))
             self._first_block.set()
             return
         try:
@@ -110,48 +117,66 @@ class ActuatorNode(Node):
 
     # -- real time: the playback clock ----------------------------------------------------------------
     def _abort_playback(self, reason: str) -> None:
-        with self._lock:
-            self.player.abort(reason)
+        """Ask the playback thread to abort (it acts at its next tick); the first reason wins."""
+        if not self._abort_request:
+            self._abort_request = reason
         self._first_block.set()  # a player that never started stops at once
+
+    def _drain_inbox(self) -> None:
+        """Playback thread: move arrived blocks into the player, then apply an abort request."""
+        player, inbox = self.player, self._inbox
+        while inbox:
+            try:
+                player.push(inbox.popleft())
+            except RltError as exc:
+                player.abort(str(exc))
+        if self._abort_request:
+            player.abort(self._abort_request)
 
     def _playback(self) -> None:
         """1 kHz deadline loop: tick ``k`` at ``t0 + k Ts`` (late ticks run back to back, never skipped)."""
         Ts = self.p['sample_period']
         spin = self.p['loop_spin']
-        player, stats, lock = self.player, self.loop_stats, self._lock
+        player, stats = self.player, self.loop_stats
         self._first_block.wait()
         # Start with a margin: once start_depth is buffered, or start_depth after the first block.
         start_level = seconds_to_samples(self.p['start_depth'], Ts)
         t_first = time.monotonic()
+        self._drain_inbox()
         while (player.stats.level < start_level and time.monotonic() - t_first < self.p['start_depth']
                and not player.abort_reason and not self._stop.is_set()):
             time.sleep(Ts)
+            self._drain_inbox()
         gc.freeze()  # what exists now is never collected again: gen-2 passes get short
         t0 = time.monotonic()
         self._t_start = t0
         k = 0
         level_window = self._level_window
+        msg = MeasurementBlock()  # filled in place for every block: no message allocation per block
         while not self._stop.is_set():
             deadline = t0 + k * Ts
             wake = sleep_until(deadline, spin)
             stats.add(wake - deadline, wake)
             k += 1
-            if k % 1000 == 0:
-                self._thread_cpu = time.thread_time()  # this thread's CPU, for /diagnostics
-            with lock:
-                out = player.tick()
-                level = player.stats.level
-                stopped = player.stopped
-                draining = player.draining
-            if level < level_window[0] and not draining:
+            if self._inbox or self._abort_request:
+                self._drain_inbox()
+            out = player.tick()
+            level = player.stats.level
+            stopped = player.stopped
+            if k % 100 == 0 or stopped:
+                self._snapshot = copy.copy(player.stats)  # what /diagnostics reads, from the executor
+                if k % 1000 == 0:
+                    self._thread_cpu = time.thread_time()  # this thread's CPU, for /diagnostics
+            if level < level_window[0] and not player.draining:
                 level_window[0] = level
             if level > level_window[1]:
                 level_window[1] = level
             if out is not None:
-                self.pub_meas.publish(measurements_to_msg(out, to_time(out.setpoints.sample_index * Ts)))
+                self.pub_meas.publish(measurements_to_msg(out, out.setpoints.sample_index * Ts, msg))
             if stopped:
                 break
         st = player.stats
+        self._snapshot = copy.copy(st)
         if player.abort_reason:
             self._outcome = (False, f'{player.abort_reason}; specimen returned to the initial state and at rest '
                                     f'({st.samples} samples played, {st.underruns} underruns)')
@@ -165,29 +190,28 @@ class ActuatorNode(Node):
             self._finish(*self._outcome)
 
     def _publish_diagnostics(self) -> None:
-        with self._lock:
-            st = self.player.stats
-            values: dict[str, float | int | str] = {
-                'samples_played': st.samples, 'ticks': st.ticks, 'blocks_received': st.blocks,
-                'underruns': st.underruns, 'underrun_events': st.underrun_events,
-                'longest_starvation_samples': st.longest_starvation,
-                'buffer_capacity_samples': self.player.capacity, 'buffer_level_samples': st.level,
-                'buffer_level_min_samples': st.level_min, 'buffer_level_max_samples': st.level_max,
-                'window_buffer_level_min_samples': self._level_window[0],
-                'window_buffer_level_max_samples': self._level_window[1],
-                'arrival_level_min_samples': st.arrival_level_min,
-                'command_m': self.player.last_command,
-            }
-            self._level_window[:] = [st.level, st.level]
-            aborted = bool(self.player.abort_reason)
+        st = self._snapshot  # the playback thread's latest copy (at most 100 ticks old)
+        values: dict[str, float | int | str] = {
+            'samples_played': st.samples, 'ticks': st.ticks, 'blocks_received': st.blocks,
+            'underruns': st.underruns, 'underrun_events': st.underrun_events,
+            'longest_starvation_samples': st.longest_starvation,
+            'buffer_capacity_samples': self.player.capacity, 'buffer_level_samples': st.level,
+            'buffer_level_min_samples': st.level_min, 'buffer_level_max_samples': st.level_max,
+            'window_buffer_level_min_samples': _finite(self._level_window[0]),
+            'window_buffer_level_max_samples': _finite(self._level_window[1]),
+            'arrival_level_min_samples': st.arrival_level_min,
+            'inbox_blocks': len(self._inbox), 'command_m': self.player.last_command,
+        }
+        self._level_window[:] = [math.inf, -math.inf]
+        reason = self.player.abort_reason or self._abort_request
         values.update(self.loop_stats.summary())
         values['deadline_misses'] = values.pop('misses')
         values['elapsed_s'] = time.monotonic() - self._t_start if self._t_start else 0.0
         values['thread_cpu_s'] = self._thread_cpu
         values['process_cpu_s'] = time.process_time()
         values['lateness_histogram'] = encode_histogram(self.loop_stats.hist)
-        level = ERROR if aborted else WARN if st.underruns else OK
-        msg = (f'aborted: {self.player.abort_reason}' if aborted else
+        level = ERROR if reason else WARN if st.underruns else OK
+        msg = (f'aborted: {reason}' if reason else
                f'{st.underruns} underruns, {int(values["deadline_misses"])} late ticks, buffer {st.level} samples')
         self.diag.publish('playback', level, msg, values)
 
@@ -211,6 +235,10 @@ class ActuatorNode(Node):
         self.exit_code = 0 if ok else 1
         if self.p['exit_on_finish'] or not ok:
             self.done.set_result(ok)
+
+
+def _finite(x: float) -> float:
+    return x if math.isfinite(x) else math.nan
 
 
 def main(args: list[str] | None = None) -> int:

@@ -52,7 +52,10 @@ DEFINITIONS = {
     'realtime.*.deadline_misses': 'ticks that started more than one period late',
     'realtime.playback.underruns': 'playback ticks with no setpoint in the look-ahead buffer (the last command was '
                                    'held; the stream resumed where it paused)',
-    'realtime.playback.buffer_level_min_s': 'fewest samples left in the look-ahead buffer after a tick, x Ts',
+    'realtime.playback.buffer_level_min_s': 'fewest samples left in the look-ahead buffer after a tick (until the '
+                                            'end-of-test block arrived), x Ts',
+    'realtime.stream.in_flight_min_s': 'fewest samples in flight (sent, not yet measured) after a stream pass, until '
+                                       'the end block, x Ts',
     'realtime.stream.latency_*_s': 'time from publishing a setpoint block to receiving its measurements (the '
                                    'look-ahead in flight plus transport)',
     'realtime.*.thread_cpu_pct': 'CPU time of the loop\'s thread / wall time since the loop started, percent of a core '
@@ -202,6 +205,7 @@ def realtime_metrics(rec: RunRecord) -> dict[str, Any] | None:
             d['thread_cpu_pct'] = 100.0 * d.get('thread_cpu_s', math.nan) / d['elapsed_s']
         if part == 'stream':
             lead = [_num(v['window_in_flight_min_samples']) for _, v in series if 'window_in_flight_min_samples' in v]
+            lead = [x for x in lead if math.isfinite(x)]
             d['in_flight_min_s'] = min(lead) * Ts if lead else math.nan
         else:
             d['buffer_level_min_s'] = _num(last.get('buffer_level_min_samples', 'nan')) * Ts
@@ -398,7 +402,8 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, di
         a1.plot([c.cycle for c in cyc], [c.tracking_nrmse_pct for c in cyc], '.', ms=2, label=f'{lb} NRMS')
     a1.set_xlabel('cycle')
     a1.set_ylabel('tracking error (%)')
-    a1.legend(fontsize=7)
+    if a1.get_legend_handles_labels()[0]:  # an RTHT-only report has no per-cycle points
+        a1.legend(fontsize=7)
     longest = _longest_kept(rec)
     if longest is not None:
         cs = rec.kept[longest]

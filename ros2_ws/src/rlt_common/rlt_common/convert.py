@@ -37,10 +37,19 @@ def _np(seq: array.array) -> np.ndarray:
     return np.frombuffer(seq, dtype=np.float64) if len(seq) else np.empty(0)
 
 
-def setpoints_to_msg(sp: Setpoints, sample_period: float) -> SetpointBlock:
-    """Message for a block of setpoints, stamped with the test time of its first sample."""
-    msg = SetpointBlock()
-    msg.header.stamp = to_time(sp.sample_index * sample_period)
+def _stamp(msg: SetpointBlock | MeasurementBlock, seconds: float) -> None:
+    ns = int(round(seconds * 1e9))
+    msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+
+
+def setpoints_to_msg(sp: Setpoints, sample_period: float, msg: SetpointBlock | None = None) -> SetpointBlock:
+    """Message for a block of setpoints, stamped with the test time of its first sample.
+
+    Args:
+        msg: A message to fill in place (the real-time stream reuses one; publishing serialises it at once).
+    """
+    msg = SetpointBlock() if msg is None else msg
+    _stamp(msg, sp.sample_index * sample_period)
     msg.cycle, msg.attempt, msg.phase = sp.cycle, sp.attempt, int(sp.phase)
     msg.sample_index, msg.cycle_sample, msg.sample_count = sp.sample_index, sp.cycle_sample, sp.count
     msg.held, msg.end_of_cycle, msg.end_of_test = sp.held, sp.end_of_cycle, sp.end_of_test
@@ -55,11 +64,19 @@ def setpoints_from_msg(msg: SetpointBlock) -> Setpoints:
                      msg.sample_count, msg.held, msg.end_of_cycle, msg.end_of_test, _np(msg.command))
 
 
-def measurements_to_msg(m: Measurements, stamp: Time) -> MeasurementBlock:
-    """Message for a block of measurements, with the setpoints' indexing."""
+def measurements_to_msg(m: Measurements, stamp: Time | float, msg: MeasurementBlock | None = None) -> MeasurementBlock:
+    """Message for a block of measurements, with the setpoints' indexing.
+
+    Args:
+        stamp: The stamp, or test time (s).
+        msg: A message to fill in place (the real-time playback reuses one).
+    """
     sp = m.setpoints
-    msg = MeasurementBlock()
-    msg.header.stamp = stamp
+    msg = MeasurementBlock() if msg is None else msg
+    if isinstance(stamp, Time):
+        msg.header.stamp = stamp
+    else:
+        _stamp(msg, stamp)
     msg.cycle, msg.attempt, msg.phase = sp.cycle, sp.attempt, int(sp.phase)
     msg.sample_index, msg.cycle_sample, msg.sample_count = sp.sample_index, sp.cycle_sample, sp.count
     msg.held, msg.end_of_cycle, msg.end_of_test = sp.held, sp.end_of_cycle, sp.end_of_test

@@ -28,10 +28,11 @@ STREAM = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
-#: The same topics in real time: one sample per message at 1 kHz and no flow control (the specimen must
-#: keep moving), so the history must absorb a stalled peer. 4096 one-sample blocks (about 4 s, under 1 MB)
-#: cover the host stalls seen here (65-560 ms); a longer stall loses samples, which the actuator detects
-#: as a gap and refuses.
+#: The same topics in real time: blocks of ``stream_period`` samples (10 by default) sent ahead of need and
+#: no flow control beyond the look-ahead (the specimen must keep moving), so the history must absorb a
+#: stalled reader: 4096 blocks (41 s of stream at 10 samples per block, under 2 MB) is far more than the
+#: look-ahead in flight (75 blocks by default) plus the host stalls seen here (0.065-0.56 s). A longer stall
+#: of a reader loses the oldest blocks: the actuator detects the gap and aborts, the recorder's account says so.
 STREAM_REALTIME = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=4096,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -18,6 +18,7 @@ left and the setpoint-to-measurement latency go to ``/diagnostics``.
 from __future__ import annotations
 
 import gc
+import math
 import threading
 import time
 
@@ -62,6 +63,8 @@ class RestartNode(Node):
         self._last_answer = time.monotonic()
         self._connected = False
         self._thread: threading.Thread | None = None
+        # Real time fills one message in place (publishing serialises it before returning).
+        self._sp_msg = SetpointBlock()
 
         self.ledger = PublicationLedger(self)
         self.status = StatusReporter(self, p['method'], p['clock'], self.ledger)
@@ -93,7 +96,7 @@ class RestartNode(Node):
             self._wake = threading.Event()
             self.loop_stats = LoopStats(p['stream_period'])
             self.latency = LoopStats(float('inf'))  # send -> measurement received, per block
-            self._lead_window = self._lead       # fewest samples in flight since the last report
+            self._lead_window = math.inf  # fewest samples in flight since the last report (inf: none sent)
             self._t_start = 0.0
             self._thread_cpu = 0.0
             self.diag = DiagnosticsPublisher(self, self.ledger)
@@ -272,20 +275,18 @@ class RestartNode(Node):
         self._t_start = t0
         k = 0
         while self.context.ok() and not self.done.done():
-            with lock:
-                if core.finished or self.done.done():
-                    return
-                in_flight = core.sample_clock - core.samples_measured
-                while in_flight < lead:
-                    sp = core.next_block(min(block, lead - in_flight), hold=False)
-                    if sp is None and in_flight < hold_lead:
-                        sp = core.next_block(min(block, hold_lead - in_flight), hold=True)
-                    if sp is None:
-                        break
-                    self._send(sp)
-                    in_flight += sp.count
-                if in_flight < self._lead_window and not core.stream_complete:
-                    self._lead_window = in_flight
+            if core.finished:
+                return
+            # Take the lock only when there is room to send (the counters are read without it: a stale
+            # value only defers the send to the next pass). A pass that takes the lock every time could
+            # starve the executor's measurement callbacks while it runs late, pass after pass.
+            if core.sample_clock - core.samples_measured < lead:
+                with lock:
+                    if core.finished or self.done.done():
+                        return
+                    blocks = self._fill(lead, hold_lead, block)
+                for sp in blocks:  # outside the lock: a slow transport must not hold up the executor
+                    self.pub_sp.publish(setpoints_to_msg(sp, self.Ts, self._sp_msg))
             # Sleep to the next deadline unless woken by a target or a judgment (then send, same deadline).
             deadline = t0 + (k + 1) * period
             left = deadline - time.monotonic() - spin
@@ -299,6 +300,27 @@ class RestartNode(Node):
             stats.add(now - deadline, now)  # late passes run back to back, as in the floor loop of bench/
             if k % 100 == 0:
                 self._thread_cpu = time.thread_time()  # this thread's CPU, for /diagnostics
+
+    def _fill(self, lead: int, hold_lead: int, block: int) -> list[Setpoints]:
+        """Take known commands up to ``lead`` samples in flight, holds up to ``hold_lead`` (under the lock),
+        and enter them in flight; the caller publishes them, in order."""
+        core = self.core
+        out: list[Setpoints] = []
+        in_flight = core.sample_clock - core.samples_measured
+        while in_flight < lead:
+            sp = core.next_block(min(block, lead - in_flight), hold=False)
+            if sp is None and in_flight < hold_lead:
+                sp = core.next_block(min(block, hold_lead - in_flight), hold=True)
+            if sp is None:
+                break
+            self._sent_blocks += 1
+            self._in_flight[sp.sample_index] = (sp.command, time.monotonic())
+            out.append(sp)
+            in_flight += sp.count
+        if in_flight < self._lead_window and not core.stream_complete:  # the end drains it by design
+            self._lead_window = in_flight
+        return out
+
     def _publish_diagnostics(self, final: bool = False, ok: bool = True) -> None:
         with self._lock:
             st = self.core.stats
@@ -306,11 +328,12 @@ class RestartNode(Node):
             values: dict[str, float | int | str] = {
                 'samples_sent': self.core.sample_clock, 'samples_measured': self.core.samples_measured,
                 'blocks_sent': self._sent_blocks, 'in_flight_samples': in_flight,
-                'window_in_flight_min_samples': self._lead_window, 'stream_lead_samples': self._lead,
+                'window_in_flight_min_samples': self._lead_window if self._lead_window < math.inf else math.nan,
+                'stream_lead_samples': self._lead,
                 'hold_lead_samples': self._hold_lead, 'underruns': st.underruns, 'disturbed_loads': st.disturbed,
                 'repeats': st.repeats,
             }
-            self._lead_window = in_flight
+            self._lead_window = math.inf
         values.update(self.loop_stats.summary())
         values['deadline_misses'] = values.pop('misses')
         lat = self.latency
