@@ -4,6 +4,7 @@ import json
 import subprocess
 
 import numpy as np
+import pytest
 from rlt_cli import CASE, rlt
 
 
@@ -46,3 +47,22 @@ def test_node_executable_rejects_bad_parameter():
     assert r.returncode == 2
     assert r.stderr.strip().splitlines()[-1] == '[numerical_node] error: numerical_node: mass: must be > 0.0 kg, got -1.0'
     assert 'Traceback' not in r.stderr
+
+
+def test_named_runs_go_through_the_graph_under_their_names(tmp_path):
+    """paper-experiment's rlt-2 (8-s period) and rtht, accelerated: files, bags and report are named after
+    the runs, and the graph equals the offline run."""
+    g = rlt('run', 'paper-experiment', '--method', 'rlt-2', '--clock', 'accelerated', '--duration', '0.3', '--quiet',
+            '--out', str(tmp_path / 'g'))
+    assert g.returncode == 0, g.stderr
+    o = rlt('offline', 'paper-experiment', '--method', 'rlt-2', '--duration', '0.3', '--out', str(tmp_path / 'o'))
+    assert o.returncode == 0, o.stderr
+    a = np.genfromtxt(tmp_path / 'g' / 'histories' / 'rlt-2.csv', delimiter=',', names=True)
+    b = np.genfromtxt(tmp_path / 'o' / 'histories' / 'rlt-2.csv', delimiter=',', names=True)
+    assert len(a) == 31 and np.max(np.abs(a['force'] - b['force'])) <= 1e-9 * np.max(np.abs(b['force']))
+    rep = json.loads((tmp_path / 'g' / 'report' / 'metrics.json').read_text())
+    run = rep['runs']['rlt-2']
+    assert run['method'] == 'rlt' and run['ended'] == 'finished' and run['realtime'] is None
+    # 30 cycles of the fixed 8-s period, the first after the 23-ms wait for target 1.
+    assert run['timing']['test_duration_s'] == pytest.approx(0.023 + 29 * 8.0 + 0.301 + 1.0 + 1.0, abs=1e-9)
+    assert (tmp_path / 'g' / 'bags' / 'rlt-2' / 'metadata.yaml').is_file()

@@ -2,7 +2,7 @@
 
     rlt run CASE [--method RUN|all] [--duration S] [--clock accelerated|realtime] [--out DIR]
              [--set NODE.PARAM=VALUE ...] [--storage mcap|sqlite3]
-    rlt offline CASE [same options]
+    rlt offline CASE [same options but --clock and --storage]
     rlt report BAG [BAG ...] [--out DIR] [--step I]
 
 ``run`` starts the three node processes over DDS for each method; ``offline`` runs the same cores in this
@@ -53,13 +53,13 @@ def _parser() -> argparse.ArgumentParser:
         p.add_argument('--method', '--run', dest='method', default='all', metavar='RUN',
                        help="method (rlt, rtht) or named run of the case; 'all' runs the case's runs (default)")
         p.add_argument('--duration', type=float, default=None, help='use only this much of the record (s)')
-        p.add_argument('--clock', choices=('accelerated', 'realtime'), default=None,
-                       help="test clock (default: the case's)")
         p.add_argument('--out', type=Path, default=None, help='results folder (default results/CASE)')
         p.add_argument('--quiet', action='store_true', help='no progress lines')
         p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
                        help='override one node parameter of the case (repeatable), e.g. restart_node.stream_lead=0.5')
         if name == 'run':
+            p.add_argument('--clock', choices=('accelerated', 'realtime'), default=None,
+                           help="test clock (default: the case's; offline always runs unpaced)")
             p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
                            help='rosbag2 storage of the bags (default mcap)')
     p = sub.add_parser('report', help='metrics, figures and an HTML report from bags alone')
@@ -104,7 +104,9 @@ def main(argv: list[str] | None = None) -> int:
         case = load_case(args.case)
         settings = parse_settings(args.set)
         runs = list(case.runs) if args.method == 'all' else [args.method]
-        configs = {m: case.run_config(m, duration=args.duration, clock=args.clock, settings=settings) for m in runs}
+        # offline runs the cores unpaced whatever the case says: its configuration is the accelerated one
+        clock = args.clock if args.command == 'run' else 'accelerated'
+        configs = {m: case.run_config(m, duration=args.duration, clock=clock, settings=settings) for m in runs}
         out: Path = args.out or Path('results') / case.name
         out.mkdir(parents=True, exist_ok=True)
         histories = {}

@@ -35,9 +35,9 @@ from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
 from rlt_common.errors import ConfigError, RltError
 from rlt_common.looptiming import LoopStats, encode_histogram
 from rlt_common.qos import STREAM_REALTIME
-from rlt_common.timebase import seconds_to_samples
 from rlt_common.ros import PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.stream import Setpoints
+from rlt_common.timebase import seconds_to_samples
 from rlt_restart_module.core import CycleJudged, ForceReady, TestEnded, config_from_params, make_core
 from rlt_restart_module.judgment import Decision
 from rlt_restart_module.params import PARAMETERS
@@ -202,6 +202,7 @@ class RestartNode(Node):
             self.pub_clock.publish(c)
 
     def _on_measurements(self, msg: MeasurementBlock) -> None:
+        events: list[object] = []
         with self._lock:
             if self.done.done():
                 return
