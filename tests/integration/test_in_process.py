@@ -259,11 +259,7 @@ def test_starved_actuator_holds_counts_and_returns_to_rest_by_itself():
         while pub.get_subscription_count() == 0:
             ex.spin_once(timeout_sec=0.01)
             assert time.monotonic() < deadline, 'the actuator did not subscribe'
-        for k in range(20):  # 200 ms of stream at 10 mm, then the publisher stalls for good
-            m = SetpointBlock(cycle=1, attempt=1, phase=0, sample_index=10 * k, cycle_sample=10 * k, sample_count=10,
-                              sample_period=0.001)
-            m.command = [d] * 10
-            pub.publish(m)
+        _stream_blocks(pub, 20, d)  # 200 ms of stream at 10 mm, then the publisher stalls for good
         deadline = time.monotonic() + 15.0
         while not act.done.done():
             ex.spin_once(timeout_sec=0.01)
@@ -310,3 +306,63 @@ def test_realtime_graph_in_one_process_equals_offline():
 
 def from_stamp(stamp):
     return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _stream_blocks(pub, n_blocks, d):
+    from rlt_msgs.msg import SetpointBlock
+    for k in range(n_blocks):
+        m = SetpointBlock(cycle=1, attempt=1, phase=0, sample_index=10 * k, cycle_sample=10 * k, sample_count=10,
+                          sample_period=0.001)
+        m.command = [d] * 10
+        pub.publish(m)
+
+
+@pytest.mark.parametrize('how', ['peer_aborted', 'node_destroyed'])
+def test_abort_skips_the_buffered_stream_and_ramps_to_rest_at_once(how):
+    """Another node's ABORTED status, or the actuator node being stopped (Ctrl-C), returns the specimen to
+    d_0 from where it is now: the second of stream still buffered is dropped, not played first."""
+    from rlt_msgs.msg import SetpointBlock
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    act = ActuatorNode(context=ctx, parameter_overrides=_actuator_params(
+        abort_ramp_duration=0.2, start_depth=0.0, buffer_depth=2.0))
+    probe = rclpy.create_node('probe', context=ctx)
+    pub = probe.create_publisher(SetpointBlock, topics.SETPOINTS, qos.STREAM_REALTIME)
+    status = probe.create_publisher(TestStatus, topics.STATUS, qos.STATUS)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(act)
+    ex.add_node(probe)
+    destroyed = False
+    try:
+        deadline = time.monotonic() + 10.0
+        while pub.get_subscription_count() == 0:
+            ex.spin_once(timeout_sec=0.01)
+            assert time.monotonic() < deadline, 'the actuator did not subscribe'
+        _stream_blocks(pub, 150, 0.01)  # 1.5 s of stream at 10 mm
+        deadline = time.monotonic() + 10.0
+        while act.player.stats.samples < 100:  # playing, with about 1.4 s still buffered
+            ex.spin_once(timeout_sec=0.01)
+            assert time.monotonic() < deadline, 'the playback did not start'
+        if how == 'peer_aborted':
+            status.publish(TestStatus(source='numerical_node', state=TestStatus.STATE_ABORTED, message='diverged'))
+            deadline = time.monotonic() + 10.0
+            while not act.done.done():
+                ex.spin_once(timeout_sec=0.01)
+                assert time.monotonic() < deadline, 'the actuator did not abort'
+        else:
+            ex.remove_node(act)
+            act.destroy_node()  # as run_node does after Ctrl-C: it ramps to rest before it returns
+            destroyed = True
+    finally:
+        ex.shutdown()
+        if not destroyed:
+            act.destroy_node()
+        probe.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    st = act.player.stats
+    assert act.player.stopped and act.player.last_command == 0.0
+    assert st.samples < 1000 and st.ticks == st.samples + st.underruns + 200  # the 0.2-s ramp right after
+    if how == 'peer_aborted':
+        assert act.exit_code == 1 and act.player.abort_reason == 'numerical_node aborted: diverged'
+    else:
+        assert act.player.abort_reason == 'actuator_node stopped (interrupted)'
