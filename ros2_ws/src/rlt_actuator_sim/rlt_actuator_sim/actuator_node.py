@@ -65,8 +65,8 @@ class ActuatorNode(Node):
             Ts = p['sample_period']
             # The player belongs to the playback thread alone. The executor hands it blocks through a deque
             # (append and popleft are atomic) and abort requests through one attribute: no lock, so a
-            # playback clock running late, tick after tick, cannot starve the executor (a lock taken per
-            # tick did: Python's locks are not fair, and a CPU-starved actuator lost its stream that way).
+            # playback clock running late, tick after tick, cannot keep the executor waiting for one
+            # (Python's locks are not fair).
             self._inbox: deque[Setpoints] = deque()
             self._abort_request = ''
             self._snapshot = PlayerStats()
