@@ -73,7 +73,7 @@ class ActuatorNode(Node):
             self.player = Player(self.hw, seconds_to_samples(p['buffer_depth'], Ts),
                                  max(1, seconds_to_samples(p['starvation_limit'], Ts)),
                                  max(1, seconds_to_samples(p['abort_ramp_duration'], Ts)))
-            self.loop_stats = LoopStats(Ts)
+            self.loop_stats = LoopStats(Ts, window=max(10, round(p['diagnostics_period'] / Ts)))  # one report's ticks
             self._first_block = threading.Event()
             self._outcome: tuple[bool, str] | None = None  # set by the playback thread, acted on by the executor
             # Fewest and most samples buffered since the last report (the end's drain excluded; inf: no tick).

@@ -94,7 +94,9 @@ class RestartNode(Node):
                 raise ConfigError(NODE_NAME, 'stream_lead', f'{p["stream_lead"]} s is {self._lead // self._block} '
                                   f'blocks in flight; the stream QoS history holds {STREAM_REALTIME.depth}')
             self._wake = threading.Event()
-            self.loop_stats = LoopStats(p['stream_period'])
+            # Recent-window figures over one diagnostics period of ticks.
+            self.loop_stats = LoopStats(p['stream_period'], window=max(10, round(p['diagnostics_period'] /
+                                                                                 p['stream_period'])))
             self.latency = LoopStats(float('inf'))  # send -> measurement received, per block
             self._lead_window = math.inf  # fewest samples in flight since the last report (inf: none sent)
             self._t_start = 0.0
