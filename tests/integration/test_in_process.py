@@ -11,15 +11,23 @@ from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RestoringForce, TestStatus
 
-from rlt_actuator_sim.actuator_node import ActuatorNode
+from rlt_actuator_sim.actuator_node import ActuatorNode, arm
 from rlt_bringup.case import load_case
 from rlt_bringup.offline import run_offline
 from rlt_common import qos, topics
+from rlt_common.safety import stop_profile
 from rlt_numerical.numerical_node import NumericalNode
 from rlt_restart_module.restart_node import RestartNode
 from std_srvs.srv import Trigger
 
 CASE = Path(__file__).resolve().parents[2] / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml'
+
+
+def ArmedActuator(**kwargs) -> ActuatorNode:
+    """The actuator node, configured and activated (armed) as rlt run does over its lifecycle services."""
+    node = ActuatorNode(**kwargs)
+    assert arm(node), 'the actuator did not arm'
+    return node
 
 
 def overrides(rc, node):
@@ -30,7 +38,7 @@ def run_in_process(rc, deadline_s=60.0, bad_target_at=None):
     """Spin the three nodes (and a probe node) until the restart node ends; return what the probe saw."""
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    nodes = [ActuatorNode(context=ctx, parameter_overrides=overrides(rc, 'actuator_node')),
+    nodes = [ArmedActuator(context=ctx, parameter_overrides=overrides(rc, 'actuator_node')),
              RestartNode(context=ctx, parameter_overrides=overrides(rc, 'restart_node'))]
     if bad_target_at is None:
         nodes.append(NumericalNode(context=ctx, parameter_overrides=overrides(rc, 'numerical_node')))
@@ -134,7 +142,7 @@ def test_recorder_in_process_records_the_graph_without_loss(tmp_path):
                                                           Parameter('discovery_period', value=0.02)])
     ex.add_node(rec)
     num_params = dict(rc.params['numerical_node'], wait_for_start=True)
-    nodes = [ActuatorNode(context=ctx, parameter_overrides=overrides(rc, 'actuator_node')),
+    nodes = [ArmedActuator(context=ctx, parameter_overrides=overrides(rc, 'actuator_node')),
              RestartNode(context=ctx, parameter_overrides=overrides(rc, 'restart_node')),
              NumericalNode(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in num_params.items()])]
     for n in nodes:
@@ -181,7 +189,7 @@ def test_restart_node_waits_for_a_slow_recorder():
     rs = dict(rc.params['restart_node'], record_window=3, block_size=64)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    nodes = [ActuatorNode(context=ctx, parameter_overrides=overrides(rc, 'actuator_node')),
+    nodes = [ArmedActuator(context=ctx, parameter_overrides=overrides(rc, 'actuator_node')),
              RestartNode(context=ctx, parameter_overrides=[Parameter(k, value=v) for k, v in rs.items()]),
              NumericalNode(context=ctx, parameter_overrides=overrides(rc, 'numerical_node'))]
     probe = rclpy.create_node('probe', context=ctx)
@@ -230,7 +238,9 @@ def test_restart_node_waits_for_a_slow_recorder():
 
 def _actuator_params(**extra):
     rc = load_case(str(CASE)).run_config('rlt', clock='realtime')
-    p = dict(rc.params['actuator_node'], **extra)
+    # These streams step to 10 mm in one sample, beyond the default interlocks (jump, velocity, acceleration).
+    relaxed = {'jump_limit': 0.05, 'velocity_limit': 20.0, 'acceleration_limit': 1.0e5}
+    p = dict(rc.params['actuator_node'], **relaxed, **extra)
     return [Parameter(k, value=v) for k, v in p.items()]
 
 
@@ -241,8 +251,8 @@ def test_starved_actuator_holds_counts_and_returns_to_rest_by_itself():
     from rlt_msgs.msg import SetpointBlock
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    act = ActuatorNode(context=ctx, parameter_overrides=_actuator_params(
-        starvation_limit=0.2, abort_ramp_duration=0.3, start_depth=0.0, diagnostics_period=0.1))
+    act = ArmedActuator(context=ctx, parameter_overrides=_actuator_params(
+        starvation_limit=0.2, start_depth=0.0, diagnostics_period=0.1))
     probe = rclpy.create_node('probe', context=ctx)
     seen = {'meas': [], 'status': [], 'diag': []}
     probe.create_subscription(MeasurementBlock, topics.MEASUREMENTS, lambda m: seen['meas'].append(m),
@@ -281,7 +291,8 @@ def test_starved_actuator_holds_counts_and_returns_to_rest_by_itself():
     last = {kv.key: kv.value for kv in seen['diag'][-1].status[0].values}
     assert seen['diag'][-1].status[0].level == bytes([2])  # ERROR
     assert int(last['underruns']) == 200 and float(last['command_m']) == 0.0
-    assert int(last['ticks']) == 200 + 200 + 300  # stream, holds, abort ramp
+    ramp = len(stop_profile(d, 0.0, 0.0, 0.05, 10.0, 0.001))  # from rest at d: 0.205 s
+    assert int(last['ticks']) == 200 + 200 + ramp  # stream, holds, abort ramp
 
 
 def test_realtime_graph_in_one_process_equals_offline():
@@ -324,8 +335,8 @@ def test_abort_skips_the_buffered_stream_and_ramps_to_rest_at_once(how):
     from rlt_msgs.msg import SetpointBlock
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
-    act = ActuatorNode(context=ctx, parameter_overrides=_actuator_params(
-        abort_ramp_duration=0.2, start_depth=0.0, buffer_depth=2.0))
+    act = ArmedActuator(context=ctx, parameter_overrides=_actuator_params(
+        start_depth=0.0, buffer_depth=2.0))
     probe = rclpy.create_node('probe', context=ctx)
     pub = probe.create_publisher(SetpointBlock, topics.SETPOINTS, qos.STREAM_REALTIME)
     status = probe.create_publisher(TestStatus, topics.STATUS, qos.STATUS)
@@ -361,7 +372,8 @@ def test_abort_skips_the_buffered_stream_and_ramps_to_rest_at_once(how):
         rclpy.try_shutdown(context=ctx)
     st = act.player.stats
     assert act.player.stopped and act.player.last_command == 0.0
-    assert st.samples < 1000 and st.ticks == st.samples + st.underruns + 200  # the 0.2-s ramp right after
+    ramp = len(stop_profile(0.01, 0.0, 0.0, 0.05, 10.0, 0.001))  # from rest at 10 mm, within the bounds
+    assert st.samples < 1000 and st.ticks == st.samples + st.underruns + ramp  # the ramp right after
     if how == 'peer_aborted':
         assert act.exit_code == 1 and act.player.abort_reason == 'numerical_node aborted: diverged'
     else:

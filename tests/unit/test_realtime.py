@@ -8,7 +8,7 @@ import pytest
 
 from rlt_actuator_sim.actuator import SecondOrderActuator
 from rlt_actuator_sim.hardware import SimulatedHardware
-from rlt_actuator_sim.playback import Player
+from rlt_actuator_sim.playback import Player, bounded_stop
 from rlt_actuator_sim.specimen import ViscousDamper
 from rlt_common.errors import SafetyError
 from rlt_common.looptiming import (BINS_PER_DECADE, N_BINS, LoopStats, decode_histogram, encode_histogram,
@@ -24,6 +24,9 @@ def hardware():
     hw = SimulatedHardware(SecondOrderActuator(100.0, 0.8, 0.001), ViscousDamper(4000.0, 0.5), 0.25)
     hw.activate()
     return hw
+
+
+STOP = bounded_stop(0.0, 0.05, 10.0, 0.001)
 
 
 def block(index, values, cycle=1, phase=Phase.LOAD, cycle_sample=0, held=False, count=None, end=False):
@@ -75,7 +78,7 @@ def test_player_ticks_equal_block_playback():
     blocks.append(block(300, [cmd[-1]], phase=Phase.WAIT, held=True, count=40, cycle_sample=300))
     ref_hw = hardware()
     ref = [ref_hw.apply(b) for b in blocks]
-    p = Player(hardware(), capacity=1000, starvation_limit=10, abort_ramp=100)
+    p = Player(hardware(), capacity=1000, starvation_limit=10, stop=STOP)
     for b in blocks:
         p.push(b)
     got = []
@@ -92,7 +95,7 @@ def test_player_ticks_equal_block_playback():
 
 def test_underrun_holds_then_resumes_without_a_jump_and_is_reported():
     hw = hardware()
-    p = Player(hw, capacity=100, starvation_limit=50, abort_ramp=100)
+    p = Player(hw, capacity=100, starvation_limit=50, stop=STOP)
     p.push(block(0, np.linspace(0.0, 0.009, 10)))
     outs = [p.tick() for _ in range(10)]
     assert outs[-1] is not None and outs[-1].underruns == 0
@@ -110,26 +113,28 @@ def test_underrun_holds_then_resumes_without_a_jump_and_is_reported():
 
 def test_starvation_aborts_along_a_bounded_ramp_to_the_initial_state():
     hw = hardware()
-    ramp_ticks, limit, d = 200, 25, 0.02
-    p = Player(hw, capacity=100, starvation_limit=limit, abort_ramp=ramp_ticks)
+    limit, d, v_max, a_max = 25, 0.02, 0.05, 2.0
+    p = Player(hw, capacity=100, starvation_limit=limit, stop=bounded_stop(0.0, v_max, a_max, 0.001))
     p.push(block(0, np.full(10, d)))
     played = []
     while not p.stopped:
         p.tick()
         played.append(p.last_command)
-        assert len(played) < 1000
+        assert len(played) < 5000
     assert 'starved for 25 ticks' in p.abort_reason and p.stats.underruns == limit
     ramp = np.array(played[10 + limit:])
-    assert len(ramp) == ramp_ticks and ramp[-1] == 0.0
-    assert np.all(np.diff(ramp) <= 0.0)  # monotonic return from d to d_0
-    # Quadratic ramp: peak velocity 2 d / T, reached in its first sample.
-    v = np.abs(np.diff(np.concatenate([[d], ramp]))) / 0.001
-    assert v.max() <= 2 * d / (ramp_ticks * 0.001) * (1 + 1e-9)
-    assert p.tick() is None and hw.samples_played == 10 + limit + ramp_ticks  # stopped: nothing more moves
+    assert ramp[-1] == 0.0 and np.all(np.diff(ramp) <= 0.0)  # monotonic return from d to d_0, at rest there
+    # Trapezoid from rest: cruise at v_max, accelerate and brake at a_max; 0.02 m takes d/v + v/a = 0.425 s.
+    u = np.concatenate([[d, d], ramp, [0.0]])
+    v = np.diff(u) / 0.001
+    a = np.diff(v) / 0.001
+    assert np.abs(v).max() <= v_max * (1 + 1e-9) and np.abs(a).max() <= a_max * (1 + 1e-6)
+    assert len(ramp) == pytest.approx((d / v_max + v_max / a_max) / 0.001, abs=1)
+    assert p.tick() is None and hw.samples_played == 10 + limit + len(ramp)  # stopped: nothing more moves
 
 
 def test_player_refuses_overflow_gaps_and_bad_commands_before_playing_them():
-    p = Player(hardware(), capacity=20, starvation_limit=5, abort_ramp=10)
+    p = Player(hardware(), capacity=20, starvation_limit=5, stop=STOP)
     p.push(block(0, np.zeros(15)))
     with pytest.raises(SafetyError, match=r'overflow the look-ahead buffer \(15 \+ 10 > buffer_depth 20'):
         p.push(block(15, np.zeros(10)))
@@ -144,7 +149,7 @@ def test_player_refuses_overflow_gaps_and_bad_commands_before_playing_them():
 
 def test_abort_before_the_first_block_moves_nothing():
     hw = hardware()
-    p = Player(hw, capacity=20, starvation_limit=5, abort_ramp=10)
+    p = Player(hw, capacity=20, starvation_limit=5, stop=STOP)
     p.abort('operator stop')
     assert p.stopped and p.tick() is None and hw.samples_played == 0
 

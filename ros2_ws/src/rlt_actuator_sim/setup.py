@@ -15,11 +15,12 @@ setup(
     zip_safe=True,
     maintainer='RTHT-RLT maintainers',
     maintainer_email='maintainers@rtht-rlt.org',
-    description='Actuator/damper node of the RTHT-RLT graph: one hardware interface, simulated servo-hydraulic actuator and viscous damper.',
+    description='Actuator/damper node of the RTHT-RLT graph: one hardware interface: simulated servo-hydraulic actuator and viscous damper, or a UDP bridge to a real-time controller (and its emulator).',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'actuator_node = rlt_actuator_sim.actuator_node:main',
+            'controller_emulator = rlt_actuator_sim.emulator:main',
         ],
     },
 )

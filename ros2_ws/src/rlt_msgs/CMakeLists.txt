@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/TestStatus.msg"
   "msg/PublicationCount.msg"
   "msg/RecordProgress.msg"
+  "msg/Heartbeat.msg"
   DEPENDENCIES std_msgs
 )
 

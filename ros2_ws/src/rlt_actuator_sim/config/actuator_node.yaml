@@ -2,7 +2,15 @@
 # Units are SI; each value is the default declared by the node.
 actuator_node:
   ros__parameters:
-    hardware: simulated                         # Hardware backend playing the setpoints. (simulated)
+    hardware: simulated                         # Hardware backend playing the setpoints: the simulated actuator and damper, or a UDP bridge to an external real-time controller (or rlt emulator). (simulated | udp)
+    controller_host: "127.0.0.1"                # udp: address of the controller.
+    controller_port: 47000                      # udp: UDP port of the controller. (>= 1, <= 65535)
+    bridge_mode: stream                         # udp: stream (each setpoint played on arrival) or upload (each block sent as a numbered trajectory, acknowledged, then played on the controller clock; accelerated only). (stream | upload)
+    bridge_timeout: 0.02                        # udp: wait for an answer before resending. [s] (> 0.0, <= 10.0)
+    bridge_retries: 50                          # udp: resends of one request before the controller counts as lost. (>= 0, <= 100000)
+    controller_heartbeat_period: 0.1            # udp: heartbeat to the controller when nothing else is sent. [s] (>= 0.001, <= 10.0)
+    controller_heartbeat_timeout: 1.0           # udp: the controller's silence that aborts the test (the controller returns to rest on its own after the same silence of the bridge). [s] (> 0.0, <= 60.0)
+    max_datagram: 1472                          # udp: largest datagram sent (1472: one Ethernet frame; loopback allows 65507). [B] (>= 64, <= 65507)
     sample_period: 0.001                        # Setpoint sample period (1 kHz). [s] (> 0.0, <= 1.0)
     natural_frequency: 100.0                    # Actuator natural circular frequency wn of G(s). [rad/s] (> 0.0, <= 100000.0)
     damping_ratio: 0.8                          # Actuator damping ratio zeta of G(s). (> 0.0, <= 100.0)
@@ -16,7 +24,14 @@ actuator_node:
     buffer_depth: 1.0                           # Real time: look-ahead buffer of setpoints played on the actuator side's own clock; sized for host stalls of up to 0.56 s plus the stream's lead (restart_node.stream_lead must not exceed it). [s] (> 0.0, <= 4.0)
     start_depth: 0.5                            # Real time: the playback clock starts once the buffer holds this much, or this long after the first block, whichever comes first (a margin from the first tick on). [s] (>= 0.0, <= 4.0)
     starvation_limit: 1.0                       # Real time: consecutive time the buffer may stay empty (the last command held) before the actuator aborts on its own and returns to the initial state. [s] (> 0.0, <= 60.0)
-    abort_ramp_duration: 1.0                    # Length of the quadratic return to the initial state when the actuator aborts on its own (peak velocity 2 |d - d_0| / duration). [s] (> 0.0, <= 60.0)
+    velocity_limit: 0.5                         # Largest |command velocity| (backward difference at the sample period); the paper cases reach 0.09 m/s. [m/s] (> 0.0, <= 100.0)
+    acceleration_limit: 500.0                   # Largest |command acceleration| (second difference at the sample period); the corners of a restart cycle (load end to reset) reach about 110 m/s^2 at 1 kHz in the paper cases. [m/s^2] (> 0.0, <= 10000000.0)
+    jump_limit: 0.002                           # Largest |change| between consecutive setpoints, whatever the time between them. [m] (> 0.0, <= 10.0)
+    force_limit: 50000.0                        # Largest |measured force|. [N] (> 0.0, <= 1000000000.0)
+    abort_velocity: 0.05                        # Speed bound of the return to the initial state on an abort (it first brakes the motion under way, then travels back). [m/s] (> 0.0, <= 10.0)
+    abort_acceleration: 10.0                    # Acceleration bound of that return (about 1 g: the motion under way stops within v^2 / 2a). [m/s^2] (> 0.0, <= 10000.0)
+    heartbeat_period: 0.1                       # Period of this node's heartbeat on rlt/heartbeat. [s] (>= 0.01, <= 10.0)
+    heartbeat_timeout: 2.0                      # Silence of the restart node (after its first heartbeat) that aborts the test. [s] (>= 0.05, <= 3600.0)
     loop_spin: 0.0                              # Real time: busy-wait before each tick of the playback clock, for precision at the cost of CPU (0: sleep only). [s] (>= 0.0, <= 0.001)
     diagnostics_period: 1.0                     # Period of the playback timing published on /diagnostics. [s] (>= 0.05, <= 60.0)
     exit_on_finish: true                        # Exit once the end of the test has been played.

@@ -1,7 +1,14 @@
-"""``actuator_node``: the actuator and specimen side as a ROS 2 node.
+"""``actuator_node``: the actuator and specimen side as a ROS 2 lifecycle node.
 
 Plays the blocks from ``rlt/setpoints`` on the hardware interface chosen by the ``hardware`` parameter
-and answers each on ``rlt/measurements`` (measured displacement, velocity and force per sample).
+(``simulated``, or ``udp``: the bridge to an external real-time controller) and answers each on
+``rlt/measurements`` (measured displacement, velocity and force per sample).
+
+**Arming.** Nothing moves when the node merely starts: it is a managed (lifecycle) node. ``configure``
+builds the hardware interface and checks its parameters; ``activate`` arms it (the hardware becomes
+active at rest at its initial state; a controller still moving, or not at rest, refuses) and only then
+subscribes to the setpoints. ``deactivate`` returns the specimen to rest and disarms. ``rlt run`` makes
+the transitions; on a ROS install ``ros2 lifecycle set /actuator_node configure`` / ``activate`` do.
 
 * Accelerated clock: each block is played when it arrives (the sample index is the only clock).
 * Real-time clock: blocks go into a look-ahead buffer (:class:`~rlt_actuator_sim.playback.Player`) and a
@@ -10,9 +17,15 @@ and answers each on ``rlt/measurements`` (measured displacement, velocity and fo
   for ``starvation_limit`` makes the node return the specimen to its initial state and abort by itself.
   Playback timing, buffer depth and underruns go to ``/diagnostics``.
 
-A command the hardware refuses (not finite, beyond the stroke, out of sequence) stops the node with the
-specimen at rest (held where it is when accelerated; ramped back to the initial state in real time), and
-an ABORTED status naming the problem. So does an ABORTED status of another node in real time.
+**Interlocks.** Every block is checked before it leaves the software (finite; stroke, velocity,
+acceleration and jump limits, continued across blocks: :class:`~rlt_common.safety.LimitChecker`), every
+measurement after it (finite; stroke and force limits). A violation, a refused command, the restart node's
+heartbeat lost for ``heartbeat_timeout``, its (or any node's, in real time) ABORTED status, or the node
+being stopped (Ctrl-C) makes a **controlled abort**: the command returns from where it is to the initial
+state within ``abort_velocity`` and ``abort_acceleration`` (:func:`~rlt_common.safety.stop_profile`),
+the measurements of that return are published on ``rlt/abort_measurements``, and the status goes to
+ABORTED with the reason (exit code 1). A hardware that can no longer be commanded (a lost controller) is
+told to return to rest on its own (``HardwareInterface.abort``).
 """
 
 from __future__ import annotations
@@ -24,98 +37,243 @@ import threading
 import time
 from collections import deque
 
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.task import Future
 from rlt_msgs.msg import MeasurementBlock, SetpointBlock, TestStatus
 
-from rlt_actuator_sim.hardware import create_hardware
+from rlt_actuator_sim.hardware import HardwareInterface, create_hardware
 from rlt_actuator_sim.params import PARAMETERS
-from rlt_actuator_sim.playback import Player, PlayerStats
+from rlt_actuator_sim.playback import Player, PlayerStats, bounded_stop
 from rlt_common import qos, topics
 from rlt_common.convert import measurements_to_msg, setpoints_from_msg
 from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
 from rlt_common.errors import RltError
 from rlt_common.looptiming import LoopStats, encode_histogram, sleep_until
-from rlt_common.ros import PublicationLedger, StatusReporter, declare_parameters, run_node
-from rlt_common.stream import Setpoints
+from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
+from rlt_common.safety import LimitChecker, SafetyLimits, stop_profile
+from rlt_common.stream import Measurements, Phase, Setpoints
 from rlt_common.timebase import seconds_to_samples
 
 NODE_NAME = 'actuator_node'
 
 
-class ActuatorNode(Node):
+class ActuatorNode(LifecycleNode):
     """Actuator/damper node over one :class:`~rlt_actuator_sim.hardware.HardwareInterface`."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
         self.p = declare_parameters(self, PARAMETERS)
         p = self.p
-        self.hw = create_hardware(p)
         self.realtime = p['clock'] == 'realtime'
+        self.Ts = p['sample_period']
+        self.hw: HardwareInterface | None = None
+        self.limits: LimitChecker | None = None
+        self.armed = False
         self.done: Future = Future()
         self.exit_code = 0
         self.ledger = PublicationLedger(self)
         self.status = StatusReporter(self, '', p['clock'], self.ledger)
         self.pub_meas = self.ledger.publisher(MeasurementBlock, topics.MEASUREMENTS, qos.stream(p['clock']))
+        self.pub_abort = self.ledger.publisher(MeasurementBlock, topics.ABORT_MEASUREMENTS, qos.RECORD)
+        self.sub_sp = None
+        self.sub_status = self.create_subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
+        self.heartbeats = Heartbeats(self, lambda: self.status.state, ('restart_node',), p['heartbeat_period'],
+                                     p['heartbeat_timeout'], self._on_peer_lost)
+        self._service_timer = None
+        self._thread: threading.Thread | None = None
+        self.status.publish(TestStatus.STATE_STARTING, message='unconfigured: configure, then activate to arm')
+
+    # -- lifecycle ----------------------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        p = self.p
+        try:
+            self.hw = create_hardware(p)
+            lim = SafetyLimits(p['stroke_limit'], p['velocity_limit'], p['acceleration_limit'], p['jump_limit'],
+                               p['force_limit'], self.Ts)
+        except RltError as exc:
+            self._refuse(str(exc))
+            return TransitionCallbackReturn.FAILURE
+        self._safety = lim
+        self.status.publish(TestStatus.STATE_STARTING, message=f'configured ({p["hardware"]} hardware): activate '
+                                                                'to arm')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        p = self.p
+        try:
+            self.hw.activate()  # at rest at the initial state, or refused
+        except RltError as exc:
+            self._refuse(f'cannot arm: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        self.armed = True
+        self.limits = LimitChecker(self._safety, self.hw.initial_position)
+        self._stop_profile = bounded_stop(self.hw.initial_position, p['abort_velocity'], p['abort_acceleration'],
+                                          self.Ts)
+        if self.realtime:
+            self._start_playback()
+        self._service_timer = self.create_timer(0.05, self._service)
         self.sub_sp = self.create_subscription(SetpointBlock, topics.SETPOINTS, self._on_setpoints,
                                                qos.stream(p['clock']))
-        self.sub_status = self.create_subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
-        self.hw.activate()
-        if self.realtime:
-            Ts = p['sample_period']
-            # The player belongs to the playback thread alone. The executor hands it blocks through a deque
-            # (append and popleft are atomic) and abort requests through one attribute: no lock, so a
-            # playback clock running late, tick after tick, cannot keep the executor waiting for one
-            # (Python's locks are not fair).
-            self._inbox: deque[Setpoints] = deque()
-            self._abort_request = ''
-            self._snapshot = PlayerStats()
-            self.player = Player(self.hw, seconds_to_samples(p['buffer_depth'], Ts),
-                                 max(1, seconds_to_samples(p['starvation_limit'], Ts)),
-                                 max(1, seconds_to_samples(p['abort_ramp_duration'], Ts)))
-            self.loop_stats = LoopStats(Ts, window=max(10, round(p['diagnostics_period'] / Ts)))  # one report's ticks
-            self._first_block = threading.Event()
-            self._outcome: tuple[bool, str] | None = None  # set by the playback thread, acted on by the executor
-            # Fewest and most samples buffered since the last report (the end's drain excluded; inf: no tick).
-            self._level_window = [math.inf, -math.inf]
-            self._t_start = 0.0
-            self._thread_cpu = 0.0
-            self.diag = DiagnosticsPublisher(self, self.ledger)
-            self._diag_timer = self.create_timer(p['diagnostics_period'], self._publish_diagnostics)
-            self._outcome_timer = self.create_timer(0.02, self._check_outcome)
-            self._stop = threading.Event()
-            self._thread = threading.Thread(target=self._playback, name='rlt-playback', daemon=True)
-            self._thread.start()
-        self.status.publish(TestStatus.STATE_READY, message=f'{p["hardware"]} hardware active, at rest')
+        self.status.publish(TestStatus.STATE_READY, message=f'armed: {p["hardware"]} hardware active, at rest at '
+                                                            f'{self.hw.initial_position:.6g} m')
+        return TransitionCallbackReturn.SUCCESS
 
-    # -- accelerated: play on arrival ---------------------------------------------------------------
-    def _on_setpoints(self, msg: SetpointBlock) -> None:
-        if self.done.done():
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._disarm('deactivated')
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.hw = None
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._disarm('shut down')
+        return TransitionCallbackReturn.SUCCESS
+
+    def _refuse(self, message: str) -> None:
+        """A configuration or arming error: one line, ABORTED, exit code 2; nothing has moved."""
+        self.get_logger().error(message)
+        self.status.publish(TestStatus.STATE_ABORTED, message=message)
+        self.exit_code = 2
+        if not self.done.done():
+            self.done.set_result(False)
+
+    def _disarm(self, why: str) -> None:
+        """Bring a test still under way to rest (controlled abort), then disarm the hardware."""
+        if not self.armed:
             return
+        if self.realtime and self._thread is not None and self._thread.is_alive():
+            self._abort_playback(f'actuator_node {why}')
+            self._thread.join(timeout=self._stop_time() + 2.0)
+            self._stop.set()
+            self._thread.join(timeout=1.0)
+            if self.context.ok():
+                self._check_outcome()  # the executor may not spin again: say how it ended now
+        elif not self.done.done():
+            self._safe_stop(f'actuator_node {why}')
+        if self.sub_sp is not None:
+            self.destroy_subscription(self.sub_sp)
+            self.sub_sp = None
+        if self._service_timer is not None:
+            self.destroy_timer(self._service_timer)
+            self._service_timer = None
+        self._release()
+
+    def _release(self) -> None:
+        if self.armed and self.hw is not None:
+            self.armed = False
+            self.hw.deactivate()
+
+    def _stop_time(self) -> float:
+        """Upper bound of an abort profile's duration from anywhere in the stroke (s)."""
+        p = self.p
+        v, a = p['abort_velocity'], p['abort_acceleration']
+        return (p['velocity_limit'] / a) + 2.0 * p['stroke_limit'] / v + 2.0 * v / a
+
+    # -- setpoints ----------------------------------------------------------------------------------
+    def _on_setpoints(self, msg: SetpointBlock) -> None:
+        if self.done.done() or not self.armed:
+            return
+        sp = setpoints_from_msg(msg)
         if self.realtime:
-            self._inbox.append(setpoints_from_msg(msg))
+            self._inbox.append(sp)
             self._first_block.set()
             return
         try:
-            m = self.hw.apply(setpoints_from_msg(msg))
+            self.limits.check_commands(sp.command, sp.count, sp.held, f'cycle {sp.cycle}, sample {sp.sample_index}')
+            m = self.hw.apply(sp)
         except RltError as exc:
-            self._finish(False, str(exc))
+            self._safe_stop(str(exc))
             return
         self.pub_meas.publish(measurements_to_msg(m, msg.header.stamp))
+        try:
+            self.limits.check_measurements(m.displacement, m.force, f'cycle {sp.cycle}, sample {sp.sample_index}')
+        except RltError as exc:
+            self._safe_stop(str(exc))
+            return
         if msg.end_of_test:
             self._finish(True, f'end of test after {self.hw.samples_played} samples; specimen at rest')
 
     def _on_status(self, msg: TestStatus) -> None:
         if msg.state != TestStatus.STATE_ABORTED or msg.source == self.get_name() or self.done.done():
             return
+        if not self.armed:
+            return
         if self.realtime:
             # Do not play what is buffered: return to the initial state from here, now.
             self._abort_playback(f'{msg.source} aborted: {msg.message}')
-        elif msg.source == 'restart_node':
-            # The restart node ended without an end-of-test block (e.g. it lost a peer): stop too.
-            self._finish(False, f'restart_node aborted: {msg.message}')
+        elif msg.source in ('restart_node', 'rlt_monitor'):
+            # The restart node ended without an end-of-test block (it lost a peer, or a node died): stop here.
+            self._safe_stop(f'{msg.source} aborted: {msg.message}')
+
+    def _on_peer_lost(self, peer: str, silence: float) -> None:
+        if self.done.done() or not self.armed:
+            return
+        why = f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout {self.p["heartbeat_timeout"]} s)'
+        if self.realtime:
+            self._abort_playback(why)
+        else:
+            self._safe_stop(why)
+
+    def _service(self) -> None:
+        """Hardware housekeeping (a bridge's heartbeats); a lost hardware ends the test."""
+        if self.hw is None or not self.armed or self.done.done():
+            return
+        try:
+            self.hw.service()
+        except RltError as exc:
+            self.hw.abort()  # it can no longer be commanded: it returns to rest on its own
+            if self.realtime:
+                self._hw_failed = str(exc)
+                self._abort_playback(str(exc))
+            else:
+                self._finish(False, f'{exc}; the controller returns the specimen to the initial state itself')
+
+    def _safe_stop(self, reason: str) -> None:
+        """Accelerated: play the bounded return to the initial state, publish it, and end ABORTED."""
+        if self.done.done():
+            return
+        lim = self.limits
+        note = 'specimen returned to the initial state and at rest'
+        try:
+            u = stop_profile(lim.last_command, lim.last_velocity, self.hw.initial_position, self.p['abort_velocity'],
+                             self.p['abort_acceleration'], self.Ts)
+            sp = Setpoints(0, 1, Phase.RESET, self.hw.samples_played, 0, len(u), False, False, True, u)
+            m = self.hw.apply(sp)
+            self.pub_abort.publish(measurements_to_msg(m, sp.sample_index * self.Ts))
+        except RltError as exc:
+            self.hw.abort()
+            note = f'the return to rest failed ({exc}); the hardware was told to return on its own'
+        self._finish(False, f'{reason}; {note}')
 
     # -- real time: the playback clock ----------------------------------------------------------------
+    def _start_playback(self) -> None:
+        p, Ts = self.p, self.Ts
+        # The player belongs to the playback thread alone. The executor hands it blocks through a deque
+        # (append and popleft are atomic) and abort requests through one attribute: no lock, so a
+        # playback clock running late, tick after tick, cannot keep the executor waiting for one
+        # (Python's locks are not fair).
+        self._inbox: deque[Setpoints] = deque()
+        self._abort_request = ''
+        self._hw_failed = ''
+        self._snapshot = PlayerStats()
+        self.player = Player(self.hw, seconds_to_samples(p['buffer_depth'], Ts),
+                             max(1, seconds_to_samples(p['starvation_limit'], Ts)), self._stop_profile)
+        self.loop_stats = LoopStats(Ts, window=max(10, round(p['diagnostics_period'] / Ts)))  # one report's ticks
+        self._first_block = threading.Event()
+        self._outcome: tuple[bool, str] | None = None  # set by the playback thread, acted on by the executor
+        # Fewest and most samples buffered since the last report (the end's drain excluded; inf: no tick).
+        self._level_window = [math.inf, -math.inf]
+        self._t_start = 0.0
+        self._thread_cpu = 0.0
+        self._abort_block: Measurements | None = None
+        self.diag = DiagnosticsPublisher(self, self.ledger)
+        self._diag_timer = self.create_timer(p['diagnostics_period'], self._publish_diagnostics)
+        self._outcome_timer = self.create_timer(0.02, self._check_outcome)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._playback, name='rlt-playback', daemon=True)
+        self._thread.start()
+
     def _abort_playback(self, reason: str) -> None:
         """Ask the playback thread to abort (it acts at its next tick); the first reason wins."""
         if not self._abort_request:
@@ -123,11 +281,15 @@ class ActuatorNode(Node):
         self._first_block.set()  # a player that never started stops at once
 
     def _drain_inbox(self) -> None:
-        """Playback thread: move arrived blocks into the player, then apply an abort request."""
+        """Playback thread: check arrived blocks and move them into the player, then apply an abort request."""
         player, inbox = self.player, self._inbox
         while inbox:
+            sp = inbox.popleft()
             try:
-                player.push(inbox.popleft())
+                if not player.abort_reason:
+                    self.limits.check_commands(sp.command, sp.count, sp.held,
+                                               f'cycle {sp.cycle}, sample {sp.sample_index}')
+                player.push(sp)
             except RltError as exc:
                 player.abort(str(exc))
         if self._abort_request:
@@ -135,7 +297,7 @@ class ActuatorNode(Node):
 
     def _playback(self) -> None:
         """1 kHz deadline loop: tick ``k`` at ``t0 + k Ts`` (late ticks run back to back, never skipped)."""
-        Ts = self.p['sample_period']
+        Ts = self.Ts
         spin = self.p['loop_spin']
         player, stats = self.player, self.loop_stats
         self._first_block.wait()
@@ -153,6 +315,8 @@ class ActuatorNode(Node):
         k = 0
         level_window = self._level_window
         msg = MeasurementBlock()  # filled in place for every block: no message allocation per block
+        ramp: list[tuple[float, float, float, float]] = []
+        ramp_start = -1
         while not self._stop.is_set():
             deadline = t0 + k * Ts
             wake = sleep_until(deadline, spin)
@@ -160,7 +324,19 @@ class ActuatorNode(Node):
             k += 1
             if self._inbox or self._abort_request:
                 self._drain_inbox()
-            out = player.tick()
+            aborting = bool(player.abort_reason) and not player.stopped
+            if aborting and ramp_start < 0:
+                ramp_start = self.hw.samples_played
+            try:
+                out = player.tick()
+            except RltError as exc:
+                # The hardware cannot be commanded any more (a lost controller): it returns on its own.
+                self._hw_failed = self._hw_failed or str(exc)
+                self.hw.abort()
+                player.abort(str(exc))
+                break
+            if aborting:
+                ramp.append(self.hw_last)
             level = player.stats.level
             stopped = player.stopped
             if k % 100 == 0 or stopped:
@@ -173,20 +349,43 @@ class ActuatorNode(Node):
                 level_window[1] = level
             if out is not None:
                 self.pub_meas.publish(measurements_to_msg(out, out.setpoints.sample_index * Ts, msg))
+                if not player.abort_reason:
+                    try:
+                        self.limits.check_measurements(out.displacement, out.force,
+                                                       f'sample {out.setpoints.sample_index}')
+                    except RltError as exc:
+                        player.abort(str(exc))
             if stopped:
                 break
         st = player.stats
         self._snapshot = copy.copy(st)
-        if player.abort_reason:
+        if ramp:
+            import numpy as np
+            u = np.array([r[0] for r in ramp])
+            sp = Setpoints(0, 1, Phase.RESET, ramp_start, 0, len(ramp), False, False, True, u)
+            arr = np.array([r[1:] for r in ramp])
+            self._abort_block = Measurements(sp, arr[:, 0].copy(), arr[:, 1].copy(), arr[:, 2].copy())
+        if self._hw_failed:
+            self._outcome = (False, f'{player.abort_reason or self._hw_failed}; the hardware was told to return to '
+                                    f'the initial state on its own ({st.samples} samples played)')
+        elif player.abort_reason:
             self._outcome = (False, f'{player.abort_reason}; specimen returned to the initial state and at rest '
                                     f'({st.samples} samples played, {st.underruns} underruns)')
         elif player.finished:
             self._outcome = (True, f'end of test after {st.samples} samples ({st.underruns} underruns); specimen at '
                                    'rest')
 
+    @property
+    def hw_last(self) -> tuple[float, float, float, float]:
+        """Playback thread: (command, measured d, v, f) of the latest tick, for the abort record."""
+        return (self.player.last_command, *self.player.last_measurement)
+
     def _check_outcome(self) -> None:
         if self._outcome is not None and not self.done.done():
             self._publish_diagnostics()
+            if self._abort_block is not None and self.context.ok():
+                self.pub_abort.publish(measurements_to_msg(self._abort_block,
+                                                           self._abort_block.setpoints.sample_index * self.Ts))
             self._finish(*self._outcome)
 
     def _publish_diagnostics(self) -> None:
@@ -217,28 +416,34 @@ class ActuatorNode(Node):
 
     def destroy_node(self) -> None:
         """Stop the playback clock; a test still running is first returned to the initial state (the
-        abort ramp runs on the playback thread, publishing nothing, so it works after a shutdown too)."""
-        if self.realtime and self._thread.is_alive():
-            self._abort_playback('actuator_node stopped (interrupted)')
-            self._thread.join(timeout=self.p['abort_ramp_duration'] + 2.0)
-            self._stop.set()
-            self._thread.join(timeout=1.0)
+        abort runs on the playback thread, or here when accelerated)."""
+        if self.armed and not self.done.done():
+            self._disarm('stopped (interrupted)')
+        self._release()
+        self.heartbeats.stop()
         super().destroy_node()
 
     def _finish(self, ok: bool, message: str) -> None:
         if self.done.done():
             return
-        self.hw.deactivate()
+        self._release()
         self.status.publish(TestStatus.STATE_FINISHED if ok else TestStatus.STATE_ABORTED,
-                            samples=self.hw.samples_played, message=message)
+                            samples=self.hw.samples_played if self.hw is not None else 0, message=message)
         (self.get_logger().info if ok else self.get_logger().error)(message)
         self.exit_code = 0 if ok else 1
+        self.heartbeats.stop()  # the last one says how it ended
         if self.p['exit_on_finish'] or not ok:
             self.done.set_result(ok)
 
 
 def _finite(x: float) -> float:
     return x if math.isfinite(x) else math.nan
+
+
+def arm(node: ActuatorNode) -> bool:
+    """Configure and activate ``node`` in-process (what ``rlt run`` does over the lifecycle services)."""
+    from rclpy.lifecycle import TransitionCallbackReturn as R
+    return node.trigger_configure() == R.SUCCESS and node.trigger_activate() == R.SUCCESS
 
 
 def main(args: list[str] | None = None) -> int:

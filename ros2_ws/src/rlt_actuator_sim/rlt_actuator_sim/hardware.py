@@ -1,4 +1,5 @@
-"""The one hardware interface of the actuator side, and its simulated backend.
+"""The one hardware interface of the actuator side, and its simulated backend (the UDP bridge to an
+external controller is :mod:`rlt_actuator_sim.udp_bridge`).
 
 The restart-loading node never talks to hardware directly: it streams :class:`~rlt_common.stream.Setpoints`
 blocks, and whatever implements :class:`HardwareInterface` plays them and returns
@@ -72,6 +73,17 @@ class HardwareInterface(ABC):
     @abstractmethod
     def samples_played(self) -> int:
         """Samples applied since activation."""
+
+    def service(self) -> None:
+        """Housekeeping between blocks, called periodically by the node (a bridge's heartbeats).
+
+        Raises:
+            SafetyError: If the hardware is lost (e.g. the controller went silent).
+        """
+
+    def abort(self) -> None:
+        """Make the hardware return to the initial state on its own and stop (a controller that can; the
+        simulated backend is returned by the node's own abort ramp instead)."""
 
 
 class SimulatedHardware(HardwareInterface):
@@ -168,7 +180,8 @@ class SimulatedHardware(HardwareInterface):
 HardwareFactory = Callable[[Mapping[str, object]], HardwareInterface]
 
 
-def _simulated(p: Mapping[str, object]) -> HardwareInterface:
+def simulated_from_params(p: Mapping[str, object]) -> SimulatedHardware:
+    """The simulated backend from the actuator node's parameters (the controller emulator runs it too)."""
     actuator = SecondOrderActuator(float(p['natural_frequency']), float(p['damping_ratio']),  # type: ignore[arg-type]
                                    float(p['sample_period']))  # type: ignore[arg-type]
     damper = ViscousDamper(float(p['damper_coefficient']), float(p['damper_exponent']))  # type: ignore[arg-type]
@@ -177,8 +190,13 @@ def _simulated(p: Mapping[str, object]) -> HardwareInterface:
                              int(p['noise_seed']))  # type: ignore[arg-type]
 
 
+def _udp(p: Mapping[str, object]) -> HardwareInterface:
+    from rlt_actuator_sim.udp_bridge import udp_from_params  # it imports this module
+    return udp_from_params(p)
+
+
 #: Hardware backends by the name given in the ``hardware`` parameter.
-BACKENDS: dict[str, HardwareFactory] = {'simulated': _simulated}
+BACKENDS: dict[str, HardwareFactory] = {'simulated': simulated_from_params, 'udp': _udp}
 
 
 def create_hardware(params: Mapping[str, object]) -> HardwareInterface:

@@ -5,7 +5,25 @@ from __future__ import annotations
 from rlt_common.params import ParamSpec
 
 PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec('hardware', str, 'simulated', 'Hardware backend playing the setpoints.', choices=('simulated',)),
+    ParamSpec('hardware', str, 'simulated', 'Hardware backend playing the setpoints: the simulated actuator and '
+              'damper, or a UDP bridge to an external real-time controller (or rlt emulator).',
+              choices=('simulated', 'udp')),
+    ParamSpec('controller_host', str, '127.0.0.1', 'udp: address of the controller.'),
+    ParamSpec('controller_port', int, 47000, 'udp: UDP port of the controller.', '', 1, 65535),
+    ParamSpec('bridge_mode', str, 'stream', 'udp: stream (each setpoint played on arrival) or upload (each block '
+              'sent as a numbered trajectory, acknowledged, then played on the controller clock; accelerated only).',
+              choices=('stream', 'upload')),
+    ParamSpec('bridge_timeout', float, 0.02, 'udp: wait for an answer before resending.', 's', 0.0, 10.0,
+              exclusive_minimum=True),
+    ParamSpec('bridge_retries', int, 50, 'udp: resends of one request before the controller counts as lost.', '',
+              0, 100000),
+    ParamSpec('controller_heartbeat_period', float, 0.1, 'udp: heartbeat to the controller when nothing else is '
+              'sent.', 's', 0.001, 10.0),
+    ParamSpec('controller_heartbeat_timeout', float, 1.0, "udp: the controller's silence that aborts the test (the controller "
+              'returns to rest on its own after the same silence of the bridge).', 's', 0.0, 60.0,
+              exclusive_minimum=True),
+    ParamSpec('max_datagram', int, 1472, 'udp: largest datagram sent (1472: one Ethernet frame; loopback allows '
+              '65507).', 'B', 64, 65507),
     ParamSpec('sample_period', float, 0.001, 'Setpoint sample period (1 kHz).', 's', 0.0, 1.0,
               exclusive_minimum=True),
     ParamSpec('natural_frequency', float, 100.0, 'Actuator natural circular frequency wn of G(s).', 'rad/s',
@@ -33,9 +51,22 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('starvation_limit', float, 1.0, 'Real time: consecutive time the buffer may stay empty (the last '
               'command held) before the actuator aborts on its own and returns to the initial state.', 's', 0.0,
               60.0, exclusive_minimum=True),
-    ParamSpec('abort_ramp_duration', float, 1.0, 'Length of the quadratic return to the initial state when the '
-              'actuator aborts on its own (peak velocity 2 |d - d_0| / duration).', 's', 0.0, 60.0,
+    ParamSpec('velocity_limit', float, 0.5, 'Largest |command velocity| (backward difference at the sample '
+              'period); the paper cases reach 0.09 m/s.', 'm/s', 0.0, 100.0, exclusive_minimum=True),
+    ParamSpec('acceleration_limit', float, 500.0, 'Largest |command acceleration| (second difference at the sample '
+              'period); the corners of a restart cycle (load end to reset) reach about 110 m/s^2 at 1 kHz in the '
+              'paper cases.', 'm/s^2', 0.0, 1.0e7, exclusive_minimum=True),
+    ParamSpec('jump_limit', float, 0.002, 'Largest |change| between consecutive setpoints, whatever the time between '
+              'them.', 'm', 0.0, 10.0, exclusive_minimum=True),
+    ParamSpec('force_limit', float, 50000.0, 'Largest |measured force|.', 'N', 0.0, 1.0e9, exclusive_minimum=True),
+    ParamSpec('abort_velocity', float, 0.05, 'Speed bound of the return to the initial state on an abort (it first '
+              'brakes the motion under way, then travels back).', 'm/s', 0.0, 10.0, exclusive_minimum=True),
+    ParamSpec('abort_acceleration', float, 10.0, 'Acceleration bound of that return (about 1 g: the motion under '
+              'way stops within v^2 / 2a).', 'm/s^2', 0.0, 1.0e4,
               exclusive_minimum=True),
+    ParamSpec('heartbeat_period', float, 0.1, "Period of this node's heartbeat on rlt/heartbeat.", 's', 0.01, 10.0),
+    ParamSpec('heartbeat_timeout', float, 2.0, 'Silence of the restart node (after its first heartbeat) that aborts '
+              'the test.', 's', 0.05, 3600.0),
     ParamSpec('loop_spin', float, 0.0, 'Real time: busy-wait before each tick of the playback clock, for '
               'precision at the cost of CPU (0: sleep only).', 's', 0.0, 0.001),
     ParamSpec('diagnostics_period', float, 1.0, 'Period of the playback timing published on /diagnostics.', 's',

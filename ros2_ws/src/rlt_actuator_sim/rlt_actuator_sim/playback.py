@@ -15,8 +15,9 @@ Per tick:
   jumps); the next block's measurements report how many hold ticks preceded it (``underruns``), and the
   restart-loading core repeats a load disturbed this way. Underruns are counted;
 * the stream has starved for ``starvation_limit`` consecutive ticks: the player **aborts** on its own, with
-  no help from the ROS side: it returns from the held command to the initial state along a quadratic ramp
-  of ``abort_ramp`` ticks (zero velocity at both ends, peak velocity ``2 |d - d_0| / T``) and stops at rest.
+  no help from the ROS side: it brings the command from where it is (position and velocity) back to the
+  initial state along the ``stop`` profile (bounded velocity and acceleration,
+  :func:`rlt_common.safety.stop_profile`) and stops at rest.
 
 The player starts its clock at the first block and plays nothing before it (the specimen rests at d_0).
 """
@@ -26,12 +27,23 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from rlt_actuator_sim.hardware import HardwareInterface
 from rlt_common.errors import SafetyError
+from rlt_common.safety import stop_profile
 from rlt_common.stream import Measurements, Setpoints
+
+#: ``(last command, the command before it) -> commands to rest at the initial state`` (m), shape ``(n,)``.
+StopProfile = Callable[[float, float], np.ndarray]
+
+
+def bounded_stop(target: float, max_velocity: float, max_acceleration: float, sample_period: float) -> StopProfile:
+    """The abort profile of a loading system: to ``target`` within the velocity and acceleration bounds."""
+    return lambda last, before: stop_profile(last, (last - before) / sample_period, target, max_velocity,
+                                             max_acceleration, sample_period)
 
 
 @dataclass
@@ -72,17 +84,20 @@ class Player:
         hardware: An active :class:`~rlt_actuator_sim.hardware.HardwareInterface`.
         capacity: Buffer depth (samples), >= 1; a block that would overflow it is refused.
         starvation_limit: Consecutive underrun ticks after which the player aborts, >= 1.
-        abort_ramp: Length of the return to the initial state on an abort (ticks), >= 1.
+        stop: The abort profile (:func:`bounded_stop`), from the last two commands.
+        first_sample: Stream index of the first block (0: from the start of the test; a controller that
+            queues trajectory after trajectory continues the test's count).
+        held_command: Command held before the first block (m); default: the initial position.
     """
 
-    def __init__(self, hardware: HardwareInterface, capacity: int, starvation_limit: int, abort_ramp: int) -> None:
-        if capacity < 1 or starvation_limit < 1 or abort_ramp < 1:
-            raise ValueError(f'capacity {capacity}, starvation_limit {starvation_limit} and abort_ramp {abort_ramp} '
-                             'must be >= 1')
+    def __init__(self, hardware: HardwareInterface, capacity: int, starvation_limit: int, stop: StopProfile,
+                 first_sample: int = 0, held_command: float | None = None) -> None:
+        if capacity < 1 or starvation_limit < 1:
+            raise ValueError(f'capacity {capacity} and starvation_limit {starvation_limit} must be >= 1')
         self.hw = hardware
         self.capacity = capacity
         self.starvation_limit = starvation_limit
-        self.abort_ramp = abort_ramp
+        self.stop = stop
         self.d0 = hardware.initial_position
         self.stats = PlayerStats()
         self.started = False
@@ -91,14 +106,16 @@ class Player:
         self.stopped = False          # finished, or aborted and back at rest
         self.draining = False         # the end-of-test block is in the buffer: nothing more will come
         self._queue: deque[Setpoints] = deque()
-        self._next_index = 0          # stream index the next arriving block must start at
+        self._next_index = first_sample  # stream index the next arriving block must start at
         self._pos = 0                 # samples of the head block played
         self._d = np.empty(0)
         self._v = np.empty(0)
         self._f = np.empty(0)
         self._pending_underruns = 0
         self._run = 0                 # current run of consecutive underruns
-        self._last = self.d0
+        self._last = self.d0 if held_command is None else float(held_command)
+        self.last_measurement = (math.nan, math.nan, math.nan)  # (d, v, f) read at the latest tick
+        self._before_last = self._last  # the command before it (for the velocity the abort starts from)
         self._ramp: np.ndarray | None = None
         self._ramp_pos = 0
 
@@ -138,13 +155,16 @@ class Player:
         st = self.stats
         st.ticks += 1
         if self._ramp is not None:
-            self.hw.play(float(self._ramp[self._ramp_pos]))
+            u = float(self._ramp[self._ramp_pos])
+            self.last_measurement = self.hw.play(u)
+            self._before_last, self._last = self._last, u
             self._ramp_pos += 1
             if self._ramp_pos == len(self._ramp):
                 self.stopped = True
             return None
         if not self._queue:
-            self.hw.play(self._last)
+            self.last_measurement = self.hw.play(self._last)
+            self._before_last = self._last
             st.underruns += 1
             if self._run == 0:
                 st.underrun_events += 1
@@ -164,8 +184,8 @@ class Player:
             n = 1 if block.held else block.count
             self._d, self._v, self._f = np.empty(n), np.empty(n), np.empty(n)
         u = float(block.command[0] if block.held else block.command[j])
-        d, v, f = self.hw.play(u)
-        self._last = u
+        d, v, f = self.last_measurement = self.hw.play(u)
+        self._before_last, self._last = self._last, u
         self._pos = j + 1
         last = self._pos == block.count
         if not block.held:
@@ -201,8 +221,7 @@ class Player:
         if not self.started or self.stopped:
             self.stopped = True
             return
-        tau = np.arange(1, self.abort_ramp + 1) / self.abort_ramp
-        self._ramp = self.d0 + (self._last - self.d0) * (1.0 - tau) ** 2
+        self._ramp = self.stop(self._last, self._before_last)
         self._ramp_pos = 0
 
     @property

@@ -57,7 +57,8 @@ nodes:
       stroke_limit: 0.25        # m
       buffer_depth: 1.0         # s, look-ahead buffer (>= stream_lead + stream_period)
       starvation_limit: 1.0     # s of empty buffer before the actuator aborts by itself
-      abort_ramp_duration: 1.0  # s
+      abort_velocity: 0.05      # m/s, speed bound of the return to rest after an abort
+      abort_acceleration: 10.0  # m/s^2, its acceleration bound (about 1 g)
 
 method_overrides:
   rtht:

@@ -2,10 +2,15 @@
 
     rlt run CASE [--method RUN|all] [--duration S] [--clock accelerated|realtime] [--out DIR]
              [--set NODE.PARAM=VALUE ...] [--storage mcap|sqlite3]
-    rlt offline CASE [same options but --clock and --storage]
+             [--backend simulated|udp [--bridge-mode stream|upload] [--controller HOST:PORT]
+              [--emulator-args ARGS]]
+    rlt offline CASE [same options but --clock, --storage and the backend]
     rlt report BAG [BAG ...] [--out DIR] [--step I]
+    rlt emulator [--port P] [--params-file F] [--clock C] [--drop P --duplicate P --reorder P --delay S]
+    rlt stop                 operator stop of the running test (rlt/stop): a controlled abort
 
-``run`` starts the three node processes over DDS for each method; ``offline`` runs the same cores in this
+``run`` starts the three node processes over DDS for each method (``--backend udp``: the actuator node
+bridges to a controller over UDP, by default the controller emulator started on a free loopback port); ``offline`` runs the same cores in this
 process without ROS. Both compute the pure-numerical reference and write to DIR:
 
 A RUN is a method (rlt, rtht) or a run the case names (paper-experiment: rlt-1, rlt-2, rtht).
@@ -62,6 +67,19 @@ def _parser() -> argparse.ArgumentParser:
                            help="test clock (default: the case's; offline always runs unpaced)")
             p.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
                            help='rosbag2 storage of the bags (default mcap)')
+            p.add_argument('--backend', choices=('simulated', 'udp'), default=None,
+                           help="actuator hardware (default: the case's): the simulated model, or the UDP bridge")
+            p.add_argument('--bridge-mode', choices=('stream', 'upload'), default=None,
+                           help='udp: stream setpoints, or upload each block as a trajectory (accelerated only)')
+            p.add_argument('--controller', default=None, metavar='HOST:PORT',
+                           help='udp: a running controller to bridge to (default: start the emulator)')
+            p.add_argument('--emulator-args', default='', metavar='ARGS',
+                           help="udp: extra arguments of the emulator, e.g. '--drop 0.05 --reorder 0.05'")
+    p = sub.add_parser('emulator', help='the controller emulator: a UDP actuator controller running the model',
+                       add_help=False)
+    p.add_argument('args', nargs=argparse.REMAINDER)
+    p = sub.add_parser('stop', help='operator stop of the running test (rlt/stop): a controlled abort')
+    p.add_argument('--timeout', type=float, default=10.0, help='wait this long for the restart node (s)')
     p = sub.add_parser('report', help='metrics, figures and an HTML report from bags alone')
     p.add_argument('bags', nargs='+', type=Path, help='bag directories')
     p.add_argument('--out', type=Path, default=Path('report'), help='output folder (default ./report)')
@@ -89,8 +107,41 @@ def _terminate(signum: int, _frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def _operator_stop(timeout: float) -> int:
+    """Call ``rlt/stop`` in the graph of this environment's ROS domain."""
+    import rclpy
+    from std_srvs.srv import Trigger
+
+    from rlt_common import topics
+    rclpy.init()
+    node = rclpy.create_node('rlt_stop')
+    try:
+        client = node.create_client(Trigger, topics.STOP)
+        if not client.wait_for_service(timeout_sec=timeout):
+            import os
+            print(f'rlt stop: error: no restart node offers {topics.STOP} in ROS domain '
+                  f'{os.environ.get("ROS_DOMAIN_ID", "0")} (is a test running here?)', file=sys.stderr)
+            return 2
+        fut = client.call_async(Trigger.Request())
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout)
+        if not fut.done():
+            print('rlt stop: error: the restart node did not answer', file=sys.stderr)
+            return 2
+        res = fut.result()
+        print(f'rlt stop: {res.message}', file=sys.stderr)
+        return 0 if res.success else 1
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.command == 'emulator':
+        from rlt_actuator_sim.emulator import main as emulator_main
+        return emulator_main(args.args, prog='rlt emulator')
+    if args.command == 'stop':
+        return _operator_stop(args.timeout)
     signal.signal(signal.SIGTERM, _terminate)
     if args.command == 'report':
         from rlt_analysis.report import main as report_main
@@ -99,10 +150,26 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     try:
         from rlt_bringup.case import load_case, parse_settings
+        from rlt_common.errors import ConfigError
         from rlt_analysis.jsonfile import write_json
         from rlt_bringup.results import comparisons, summary_table
         case = load_case(args.case)
         settings = parse_settings(args.set)
+        emulate = True
+        if args.command == 'run':
+            act = settings.setdefault('actuator_node', {})
+            if args.backend:
+                act['hardware'] = args.backend
+            if args.bridge_mode:
+                act['bridge_mode'] = args.bridge_mode
+            if args.controller:
+                host, _, port = args.controller.rpartition(':')
+                if not (host and port.isdigit()):
+                    raise ConfigError('--controller', args.controller, 'expected HOST:PORT, e.g. 192.168.1.20:47000')
+                act.update(hardware='udp', controller_host=host, controller_port=int(port))
+                emulate = False
+            if not act:
+                del settings['actuator_node']
         runs = list(case.runs) if args.method == 'all' else [args.method]
         # offline runs the cores unpaced whatever the case says: its configuration is the accelerated one
         clock = args.clock if args.command == 'run' else 'accelerated'
@@ -123,7 +190,9 @@ def main(argv: list[str] | None = None) -> int:
                     # A rerun into the same results folder replaces that folder's results, bag included.
                     print(f'rlt: replacing the previous bag {old}', file=sys.stderr, flush=True)
                     shutil.rmtree(old)
-                h = run_graph(rc, out, show_progress=not args.quiet, storage=args.storage)
+                import shlex
+                h = run_graph(rc, out, show_progress=not args.quiet, storage=args.storage, emulate_controller=emulate,
+                              emulator_args=tuple(shlex.split(args.emulator_args)))
                 recd = h.info.get('recording')
                 print(f'rlt: {m}: bag {h.info["bag"]}: '
                       + (recd['summary'] if recd else 'NOT CLOSED CLEANLY (see logs/)'), file=sys.stderr, flush=True)

@@ -2,7 +2,10 @@
 test from an in-process node (progress, outcome, per-step histories), and stops everything cleanly.
 
 A recorder process (``rlt_recorder/recorder_node``) starts first and records every topic to a rosbag2
-bag. The numerical node is started with ``wait_for_start: true`` and released through its start service
+bag. With ``hardware: udp`` and ``emulate_controller``, the controller emulator
+(``rlt_actuator_sim/controller_emulator``) starts before the nodes, on a free loopback port. The actuator
+node is a lifecycle node: it is configured and activated (armed) through its lifecycle services once it
+is up, and nothing moves before. The numerical node is started with ``wait_for_start: true`` and released through its start service
 only once the monitor's subscriptions have matched every publisher and the recorder has subscribed to
 every topic the nodes publish, so no message of the test is missed by either.
 """
@@ -50,6 +53,41 @@ def executable(package: str, name: str) -> Path:
     if not exe.is_file():
         raise RltError(f'{exe}: executable not found (run scripts/setup.sh)')
     return exe
+
+
+def free_udp_port() -> int:
+    """A UDP port free on the loopback interface now."""
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(('127.0.0.1', 0))
+        return int(s.getsockname()[1])
+
+
+def _transition(node, executor, target: str, transition: int, timeout: float) -> None:
+    """Ask a lifecycle node for one transition over its ``change_state`` service.
+
+    Raises:
+        RltError: If the service does not answer or the transition fails.
+    """
+    from lifecycle_msgs.srv import ChangeState
+    client = node.create_client(ChangeState, f'/{target}/change_state')
+    try:
+        deadline = time.monotonic() + timeout
+        while not client.service_is_ready():
+            executor.spin_once(timeout_sec=0.02)
+            if time.monotonic() > deadline:
+                raise RltError(f'{target}: no lifecycle service /{target}/change_state within {timeout:.0f} s')
+        req = ChangeState.Request()
+        req.transition.id = transition
+        fut = client.call_async(req)
+        while not fut.done():
+            executor.spin_once(timeout_sec=0.02)
+            if time.monotonic() > deadline:
+                raise RltError(f'{target}: lifecycle transition {transition} not answered within {timeout:.0f} s')
+        if not fut.result().success:
+            raise RltError(f'{target}: lifecycle transition {transition} failed (see its log)')
+    finally:
+        node.destroy_client(client)
 
 
 def pick_domain_id() -> int:
@@ -110,7 +148,8 @@ def _stop(proc: subprocess.Popen, grace: float) -> None:
 
 
 def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeout: float | None = None,
-              log_level: str = 'warn', record: bool = True, storage: str = 'mcap') -> MethodHistory:
+              log_level: str = 'warn', record: bool = True, storage: str = 'mcap',
+              emulate_controller: bool = True, emulator_args: tuple[str, ...] = ()) -> MethodHistory:
     """Run one method of a case through the three-process graph.
 
     Args:
@@ -121,6 +160,9 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
         log_level: ROS log level of the nodes.
         record: Record every topic to ``out_dir/bags/<method>`` (a rosbag2 bag; it must not exist).
         storage: ``mcap`` or ``sqlite3``.
+        emulate_controller: With ``hardware: udp``, start the controller emulator on a free loopback port
+            (``False``: the actuator node talks to the controller its parameters name).
+        emulator_args: Extra arguments of the emulator (fault injection: ``--drop 0.05`` ...).
 
     Returns:
         The per-step history, with ``info`` holding the outcome (``aborted``, ``reason``) and timings.
@@ -142,6 +184,11 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
 
     params = rc.ros_parameters()
     params['numerical_node']['ros__parameters']['wait_for_start'] = True
+    act_params = params['actuator_node']['ros__parameters']
+    emulate = emulate_controller and act_params.get('hardware') == 'udp'
+    if emulate:
+        act_params['controller_host'] = '127.0.0.1'
+        act_params['controller_port'] = free_udp_port()
     pdir = out_dir / 'params'
     ldir = out_dir / 'logs'
     pdir.mkdir(parents=True, exist_ok=True)
@@ -202,6 +249,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
 
     procs: list[tuple[str, subprocess.Popen, IO[bytes]]] = []
     recorder: tuple[str, subprocess.Popen, IO[bytes]] | None = None
+    emulator: tuple[str, subprocess.Popen, IO[bytes]] | None = None
 
     def start(pkg: str, name: str) -> tuple[str, subprocess.Popen, IO[bytes]]:
         log = (ldir / f'{rc.label}-{name}.log').open('wb')
@@ -232,6 +280,12 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
         return missing
 
     try:
+        if emulate:
+            log = (ldir / f'{rc.label}-controller_emulator.log').open('wb')
+            cmd = [str(executable('rlt_actuator_sim', 'controller_emulator')), '--port',
+                   str(act_params['controller_port']), '--params-file', str(pfile), *emulator_args]
+            emulator = ('controller_emulator', subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT,
+                                                                stdin=subprocess.DEVNULL), log)
         if record:
             recorder = start(*RECORDER)
             deadline = time.monotonic() + 30.0
@@ -241,6 +295,17 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
                     raise RltError(f'recorder_node did not start (see {ldir / (rc.label + "-recorder_node.log")})')
         for pkg, name in NODES:
             procs.append(start(pkg, name))
+        # Arm the actuator: configure, then activate (lifecycle); it refuses if the hardware is not at rest.
+        from lifecycle_msgs.msg import Transition
+        for tr in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+            if dead():
+                break
+            try:
+                _transition(node, executor, 'actuator_node', tr, 60.0)
+            except RltError:
+                spin_for(0.5)
+                if not dead():
+                    raise
 
         # Start once every node is up and the monitor has matched each publisher.
         deadline = time.monotonic() + 60.0
@@ -313,6 +378,9 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
                 pass
             _stop(recorder[1], 60.0)
             recorder[2].close()
+        if emulator is not None:
+            _stop(emulator[1], 10.0)
+            emulator[2].close()
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
@@ -342,4 +410,6 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
     hist.info.update({'aborted': bool(reason), 'reason': reason, 'mode': 'graph', 'domain_id': domain,
                       'wall_time_s': time.perf_counter() - t_wall0, 'run_wall_time_s': run_wall,
                       'exit_codes': {name: p.returncode for name, p, _ in procs}})
+    if emulator is not None:
+        hist.info['controller_emulator'] = {'exit_code': emulator[1].returncode, 'port': act_params['controller_port']}
     return hist

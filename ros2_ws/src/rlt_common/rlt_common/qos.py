@@ -85,3 +85,10 @@ PROGRESS = QoSProfile(
 DIAGNOSTICS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Heartbeats, ten a second per node. Reliable, volatile, depth 10: a heartbeat that is lost would be a
+#: false alarm (the watcher aborts after heartbeat_timeout of silence), and a reader stalled for more than
+#: a second only loses the oldest (the latest says the peer is alive). Never blocks.
+HEARTBEAT = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)

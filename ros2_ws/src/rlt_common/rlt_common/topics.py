@@ -12,3 +12,6 @@ PUBLICATION_COUNTS = 'rlt/publication_counts'  # rlt_msgs/PublicationCount, ever
 RUN_CONFIG = 'rlt/run_config'          # std_msgs/String (JSON), recorder: the run's full configuration
 RECORD_PROGRESS = 'rlt/record_progress'  # rlt_msgs/RecordProgress, recorder -> restart (flow control of the record)
 DIAGNOSTICS = '/diagnostics'           # diagnostic_msgs/DiagnosticArray, real-time stream timing (restart, actuator)
+HEARTBEAT = 'rlt/heartbeat'            # rlt_msgs/Heartbeat, every node, every heartbeat_period
+STOP = 'rlt/stop'                      # std_srvs/Trigger, restart node: operator stop (controlled abort)
+ABORT_MEASUREMENTS = 'rlt/abort_measurements'  # rlt_msgs/MeasurementBlock, actuator: the return to rest after an abort

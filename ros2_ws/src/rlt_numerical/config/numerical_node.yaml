@@ -13,5 +13,7 @@ numerical_node:
     compute_delay: 0.023                        # Emulated computational delay per step: wall time in realtime mode, test time in accelerated mode. [s] (>= 0.0, <= 3600.0)
     clock: accelerated                          # Test clock: accelerated (as fast as possible, test-time stamps) or realtime (wall clock). (accelerated | realtime)
     wait_for_start: false                       # Wait for a call of the start service before computing the first target (the rlt command uses it to start once every recorder is connected).
+    heartbeat_period: 0.1                       # Period of this node's heartbeat on rlt/heartbeat. [s] (>= 0.01, <= 10.0)
+    heartbeat_timeout: 2.0                      # Silence of the restart node (after its first heartbeat) that ends the test here. [s] (>= 0.05, <= 3600.0)
     exit_on_finish: true                        # Exit once the test has finished or aborted.
     peer_timeout: 60.0                          # Give up if the restart node does not connect within this time. [s] (> 0.0, <= 86400.0)

@@ -20,7 +20,7 @@ from std_srvs.srv import Trigger
 from rlt_common import qos, topics
 from rlt_common.convert import from_time, to_time
 from rlt_common.errors import RltError
-from rlt_common.ros import PublicationLedger, StatusReporter, declare_parameters, run_node
+from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_numerical.ground_motion import load_ground_motion
 from rlt_numerical.params import PARAMETERS
 from rlt_numerical.structure import CentralDifference, SdofFrame
@@ -59,6 +59,9 @@ class NumericalNode(Node):
         self.srv_start = self.create_service(Trigger, topics.START, self._on_start)
         self.sub_status = self.create_subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
         self._timer = self.create_timer(0.02, self._poll_start)
+        # From a thread of its own: a step that computes for seconds does not silence it.
+        self.heartbeats = Heartbeats(self, lambda: self.status.state, ('restart_node',), p['heartbeat_period'],
+                                     p['heartbeat_timeout'], self._on_peer_lost)
         self.status.publish(TestStatus.STATE_STARTING, total_steps=self.total,
                             message=f'{self.total} steps of {p["dt"]} s, PGA {self.gm.pga:.4g} m/s^2, '
                                     f'record {self.gm.source}')
@@ -92,6 +95,19 @@ class NumericalNode(Node):
     def _on_status(self, msg: TestStatus) -> None:
         if msg.source == 'restart_node' and msg.state == TestStatus.STATE_ABORTED and self._started:
             self._finish(False, f'restart_node aborted: {msg.message}')
+
+    def _on_peer_lost(self, peer: str, silence: float) -> None:
+        if self._started:
+            self._finish(False, f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout '
+                                f'{self.p["heartbeat_timeout"]} s)')
+
+    def destroy_node(self) -> None:
+        """Stopped (Ctrl-C) during a test: say ABORTED first, so the restart node stops the specimen now."""
+        if self._started and not self.done.done() and self.context.ok():
+            self._finish(False, 'numerical_node stopped (interrupted)')
+            self.status.wait_acked(1.0)
+        self.heartbeats.stop()
+        super().destroy_node()
 
     # -- lock-step --------------------------------------------------------------------------------
     def _on_force(self, msg: RestoringForce) -> None:
@@ -151,6 +167,7 @@ class NumericalNode(Node):
         self.status.publish(state, step=self.cd.i, total_steps=self.total, message=message)
         (self.get_logger().info if ok else self.get_logger().error)(message)
         self.exit_code = 0 if ok else 1
+        self.heartbeats.stop()  # the last one says how it ended
         if self.p['exit_on_finish']:
             self.done.set_result(ok)
 

@@ -26,6 +26,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'realtime (wall clock).', choices=('accelerated', 'realtime')),
     ParamSpec('wait_for_start', bool, False, 'Wait for a call of the start service before computing the first '
               'target (the rlt command uses it to start once every recorder is connected).'),
+    ParamSpec('heartbeat_period', float, 0.1, "Period of this node's heartbeat on rlt/heartbeat.", 's', 0.01, 10.0),
+    ParamSpec('heartbeat_timeout', float, 2.0, 'Silence of the restart node (after its first heartbeat) that ends '
+              'the test here.', 's', 0.05, 3600.0),
     ParamSpec('exit_on_finish', bool, True, 'Exit once the test has finished or aborted.'),
     ParamSpec('peer_timeout', float, 60.0, 'Give up if the restart node does not connect within this time.',
               's', 0.0, 86400.0, exclusive_minimum=True),

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rlt_common.errors import ConfigError, ProtocolError, SafetyError
+from rlt_common.safety import stop_profile
 from rlt_common.stream import Measurements, Phase, Setpoints
 from rlt_common.timebase import samples_per_step, samples_until, seconds_to_samples
 from rlt_restart_module.cycle_builder import CycleBuilder, check_period, fixed_period_wait
@@ -50,6 +51,8 @@ class StreamConfig:
         cycle_period: Fixed restart period P (s); 0 for none (RLT only).
         settle_time: Least wait at the initial state after a reset (s).
         stroke_limit: Largest |target| accepted (m).
+        abort_velocity: Speed bound of the return to the initial state on an abort (m/s).
+        abort_acceleration: Acceleration bound of that return (m/s^2).
         judgment: Repeatability-check settings (RLT only).
     """
 
@@ -61,6 +64,8 @@ class StreamConfig:
     cycle_period: float = 0.0
     settle_time: float = 0.0
     stroke_limit: float = 0.25
+    abort_velocity: float = 0.05
+    abort_acceleration: float = 10.0
     judgment: JudgmentConfig = field(default_factory=JudgmentConfig)
 
 
@@ -163,6 +168,7 @@ class StreamCore:
         self._clock = 0           # next sample index to emit
         self._measured = 0        # next sample index expected in measurements
         self._last_command = self.d0
+        self._prev_command = self.d0  # the command before the last (the velocity an abort starts from)
         self._end_queued = False
         self._wait_cycle = 0      # cycle number carried by open waits
         self._wait_attempt = 1
@@ -245,6 +251,8 @@ class StreamCore:
             self._queue.popleft()
         self._clock += k
         self._cycle_used = seg.cycle_sample + seg.emitted
+        self._prev_command = (float(command[-2]) if len(command) >= 2 else
+                              self._last_command if k == 1 else float(command[-1]))
         self._last_command = float(command[-1])
         self.stats.samples += k
         self.stats.blocks += 1
@@ -296,16 +304,20 @@ class StreamCore:
 
     # -- abort ------------------------------------------------------------------------------------
     def abort(self, reason: str) -> None:
-        """Stop the test: drop what is not yet sent, return to the initial state, then send the end block."""
+        """Stop the test: drop what is not yet sent, return to the initial state from the last command and
+        its velocity within ``abort_velocity`` and ``abort_acceleration``
+        (:func:`rlt_common.safety.stop_profile`), then send the end block."""
         if self._end_queued:
             if not self.abort_reason:
                 self.abort_reason = reason
             return
         self.abort_reason = reason
         self._queue.clear()
-        if abs(self._last_command - self.d0) > 0.0:
-            self._queue.append(_Segment(self._wait_cycle, self._wait_attempt, Phase.RESET, -1,
-                                        self.reset_samples, self.builder.reset(self._last_command)))
+        c = self.config
+        if self._last_command != self.d0 or self._prev_command != self.d0:
+            stop = stop_profile(self._last_command, (self._last_command - self._prev_command) / c.sample_period,
+                                self.d0, c.abort_velocity, c.abort_acceleration, c.sample_period)
+            self._queue.append(_Segment(self._wait_cycle, self._wait_attempt, Phase.RESET, -1, len(stop), stop))
         self._queue_end()
 
     @property
@@ -504,7 +516,7 @@ def config_from_params(p: dict) -> StreamConfig:
         sample_period=p['sample_period'], dt=p['dt'], initial_displacement=p['initial_displacement'],
         reset_duration=p['reset_duration'], reset_profile=p['reset_profile'],
         cycle_period=p['cycle_period'] if p['method'] == 'rlt' else 0.0, settle_time=p['settle_time'],
-        stroke_limit=p['stroke_limit'],
+        stroke_limit=p['stroke_limit'], abort_velocity=p['abort_velocity'], abort_acceleration=p['abort_acceleration'],
         judgment=JudgmentConfig(p['repeat_tolerance'], p['force_floor'], p['max_attempts'], p['exhausted_policy']))
 
 

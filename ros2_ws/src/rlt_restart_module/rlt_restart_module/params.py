@@ -32,6 +32,14 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'attempt with a flag.', choices=('abort', 'accept')),
     ParamSpec('stroke_limit', float, 0.25, 'Largest |target| accepted; a target beyond it aborts the test.', 'm',
               0.0, 10.0, exclusive_minimum=True),
+    ParamSpec('abort_velocity', float, 0.05, 'Speed bound of the return to the initial state when the test aborts '
+              '(it first brakes the motion under way, then travels back).', 'm/s', 0.0, 10.0, exclusive_minimum=True),
+    ParamSpec('abort_acceleration', float, 10.0, 'Acceleration bound of that return (about 1 g: the motion under '
+              'way stops within v^2 / 2a).', 'm/s^2', 0.0, 1.0e4,
+              exclusive_minimum=True),
+    ParamSpec('heartbeat_period', float, 0.1, 'Period of this node\'s heartbeat on rlt/heartbeat.', 's', 0.01, 10.0),
+    ParamSpec('heartbeat_timeout', float, 2.0, 'Silence of the numerical or actuator node (after its first '
+              'heartbeat) that aborts the test.', 's', 0.05, 3600.0),
     ParamSpec('block_size', int, 4096, 'Samples per setpoint block in accelerated mode (real time sends 1).', '',
               1, 1_000_000),
     ParamSpec('stream_window', int, 16, 'Setpoint blocks in flight before waiting for their measurements.', '', 1,

@@ -27,6 +27,7 @@ import rclpy
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
 from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RecordProgress, RestoringForce, SetpointBlock, TestStatus
 
 from rlt_common import qos, topics
@@ -35,7 +36,7 @@ from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
 from rlt_common.errors import ConfigError, RltError
 from rlt_common.looptiming import LoopStats, encode_histogram
 from rlt_common.qos import STREAM_REALTIME
-from rlt_common.ros import PublicationLedger, StatusReporter, declare_parameters, run_node
+from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.stream import Setpoints
 from rlt_common.timebase import seconds_to_samples
 from rlt_restart_module.core import CycleJudged, ForceReady, TestEnded, config_from_params, make_core
@@ -85,6 +86,9 @@ class RestartNode(Node):
             self.sub_progress = self.create_subscription(RecordProgress, topics.RECORD_PROGRESS, self._on_progress,
                                                          qos.PROGRESS)
         self._timer = self.create_timer(0.05, self._watchdog)
+        self.srv_stop = self.create_service(Trigger, topics.STOP, self._on_stop)
+        self.heartbeats = Heartbeats(self, lambda: self.status.state, ('numerical_node', 'actuator_node'),
+                                     p['heartbeat_period'], p['heartbeat_timeout'], self._on_peer_lost)
         if self.realtime:
             Ts = self.Ts
             self._lead = seconds_to_samples(p['stream_lead'], Ts)
@@ -133,6 +137,47 @@ class RestartNode(Node):
                   and time.monotonic() - self._record_wait_since > self.p['peer_timeout']):
                 self._end(False, f'the recorder reported no progress for {self.p["peer_timeout"]} s (peer_timeout); '
                                  'stopped with the specimen at rest rather than test without a record')
+
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """Operator stop (``rlt/stop``): a controlled abort, the specimen returned to the initial state."""
+        with self._lock:
+            if self.done.done() or self.core.ended is not None:
+                response.success, response.message = False, 'the test has already ended'
+                return response
+            self.get_logger().warning('operator stop requested (rlt/stop)')
+            self.core.abort('operator stop (rlt/stop)')
+            self._pump()
+        if self.realtime:
+            self._wake.set()
+        response.success = True
+        response.message = 'stopping: returning the specimen to the initial state'
+        return response
+
+    def _on_peer_lost(self, peer: str, silence: float) -> None:
+        why = f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout {self.p["heartbeat_timeout"]} s)'
+        with self._lock:
+            if self.done.done() or self.core.finished:
+                return
+            if peer == 'actuator_node':
+                # Nothing can be played any more; the actuator side returns to rest on its own watch.
+                self.core.abort(why)
+                self._end(False, why)
+                return
+            self.core.abort(why)
+            self._pump()
+        if self.realtime:
+            self._wake.set()
+
+    def destroy_node(self) -> None:
+        """A test still under way when the node is stopped (Ctrl-C) is declared ABORTED first, so the actuator
+        returns the specimen to rest at once."""
+        if not self.done.done() and self._connected and not self.core.finished and self.context.ok():
+            with self._lock:
+                self.core.abort('restart_node stopped (interrupted)')
+                self._end(False, 'restart_node stopped (interrupted)')
+            self.status.wait_acked(1.0)
+        self.heartbeats.stop()
+        super().destroy_node()
 
     def _on_status(self, msg: TestStatus) -> None:
         if msg.source == self.get_name() or msg.state != TestStatus.STATE_ABORTED:
@@ -260,6 +305,7 @@ class RestartNode(Node):
                                     f'{extra})')
         (self.get_logger().info if ok else self.get_logger().error)(message)
         self.exit_code = 0 if ok else 1
+        self.heartbeats.stop()  # the last one says how it ended
         if self.p['exit_on_finish']:
             self.done.set_result(ok)
 

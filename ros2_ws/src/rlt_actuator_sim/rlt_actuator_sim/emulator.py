@@ -1,0 +1,530 @@
+"""A controller emulator: the other side of the UDP bridge, running the simulated actuator and damper.
+
+It stands in for a lab's real-time controller (Speedgoat, dSPACE, PXI, an MTS/Instron controller) so a
+whole test can run through the bridge on one machine. It speaks the protocol of
+:mod:`rlt_actuator_sim.protocol` and runs the same model as the simulated backend
+(:class:`~rlt_actuator_sim.hardware.SimulatedHardware`), so a test through bridge and emulator gives the
+simulated backend's result to rounding.
+
+Two ways to load, as a real controller offers them:
+
+* **streaming**: each COMMAND datagram is played on arrival (its samples are the next ones of the test);
+* **trajectory upload**: numbered UPLOAD blocks build a trajectory; once acknowledged complete, START plays
+  it, unpaced (``clock='accelerated'``: the sample index is the only clock) or on the emulator's own 1 kHz
+  clock (``'realtime'``, through the same look-ahead :class:`~rlt_actuator_sim.playback.Player` as the
+  actuator node, so a trajectory started while another plays is queued behind it).
+
+Safety on the controller side: commands beyond the stroke are refused (the session aborts), and when the
+bridge goes silent for ``heartbeat_timeout`` (a crashed or stalled host, a cut cable) the emulator
+returns to the initial state on its own along the quadratic abort ramp and stops at rest (ABORTED); a
+new HELLO starts again from rest.
+
+:class:`ControllerCore` is the logic, without sockets or clocks (every method takes ``now``);
+:func:`serve` runs it on a :class:`~rlt_actuator_sim.channel.Channel`; ``main`` is the program
+(``rlt emulator``, ``ros2 run rlt_actuator_sim controller_emulator``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from rlt_actuator_sim import protocol as pr
+from rlt_actuator_sim.channel import Channel, Faults
+from rlt_actuator_sim.hardware import SimulatedHardware, simulated_from_params
+from rlt_actuator_sim.playback import Player, bounded_stop
+from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
+from rlt_common.errors import ConfigError, ProtocolError, RltError, SafetyError
+from rlt_common.stream import Measurements, Phase, Setpoints
+
+
+@dataclass
+class ControllerStats:
+    """Counters of the emulator (per process, over all sessions)."""
+
+    sessions: int = 0
+    commands: int = 0
+    samples_played: int = 0
+    trajectories: int = 0
+    duplicates: int = 0
+    nacks: int = 0
+    resends: int = 0
+    malformed: int = 0
+    aborts: int = 0
+    underruns: int = 0
+
+
+class _Trajectory:
+    def __init__(self, blocks: int) -> None:
+        self.blocks = blocks
+        self.parts: dict[int, Datagram] = {}
+        self.started = False
+
+    @property
+    def missing(self) -> list[int]:
+        return [b for b in range(self.blocks) if b not in self.parts]
+
+
+class ControllerCore:
+    """Protocol logic of the emulated controller.
+
+    Args:
+        hardware: The model it runs (activated on HELLO).
+        clock: ``'accelerated'`` (trajectories and abort ramps play at once) or ``'realtime'`` (on
+            :meth:`tick`, one sample per call).
+        heartbeat_timeout: Silence of the bridge after which the controller aborts on its own (s).
+        heartbeat_period: Period of the controller's own heartbeats while a session is open (s).
+        abort_velocity: Speed bound of the return to the initial state on an abort (m/s).
+        abort_acceleration: Acceleration bound of that return (m/s^2).
+        settle: Samples held at the initial state after that return, so the actuator is at rest.
+        max_datagram: Largest feedback datagram sent (bytes).
+        history: Samples of feedback kept for resending.
+        buffer_depth: Real time: samples the trajectory queue may hold.
+        starvation_limit: Real time: ticks the queue may stay empty while playing before aborting.
+    """
+
+    def __init__(self, hardware: SimulatedHardware, clock: str = 'accelerated', heartbeat_timeout: float = 1.0,
+                 heartbeat_period: float = 0.1, abort_velocity: float = 0.05, abort_acceleration: float = 10.0,
+                 settle: int = 200, max_datagram: int = pr.DEFAULT_MAX_DATAGRAM,
+                 history: int = 1 << 20, buffer_depth: int = 1 << 22, starvation_limit: int = 1000) -> None:
+        if clock not in ('accelerated', 'realtime'):
+            raise ConfigError('controller_emulator', 'clock', f'{clock!r} is not accelerated or realtime')
+        self.hw = hardware
+        self.clock = clock
+        self.heartbeat_timeout = heartbeat_timeout
+        self.heartbeat_period = heartbeat_period
+        Ts = hardware.actuator.sample_period
+        self.stop = bounded_stop(hardware.initial_position, abort_velocity, abort_acceleration, Ts)
+        self.settle = settle
+        self.fb_cap = pr.feedback_capacity(max_datagram)
+        self.buffer_depth = buffer_depth
+        self.starvation_limit = starvation_limit
+        self.stats = ControllerStats()
+        self._hist_n = history
+        self._hist_idx = np.full(history, -1, dtype=np.int64)
+        self._hist = np.zeros((history, 3))
+        self._seq = 0
+        self.active = False
+        self.aborted = False
+        self.abort_reason = ''
+        self.next_sample = 0
+        self._last_command = hardware.initial_position
+        self._prev_command = hardware.initial_position  # the command before the last (abort velocity)
+        self._traj: dict[int, _Trajectory] = {}
+        self._player: Player | None = None
+        self._last_heard = 0.0
+        self._last_beat = 0.0
+        self._ramp: np.ndarray | None = None
+        self._ramp_pos = 0
+        self.underrun = False
+        self._player_end = 0  # stream index after the last sample queued on the clock
+
+    # -- helpers ------------------------------------------------------------------------------------
+    def _dg(self, t: MessageType, **kw) -> Datagram:
+        self._seq += 1
+        return Datagram(t, sequence=self._seq, **kw)
+
+    @property
+    def status(self) -> int:
+        f = Flag.NONE
+        if self.active:
+            f |= Flag.ACTIVE
+        if self._player is not None and not self._player.stopped and self._player.started:
+            f |= Flag.PLAYING
+        if self.underrun:
+            f |= Flag.UNDERRUN
+        if self._ramp is not None:
+            f |= Flag.ABORTING
+        if self.aborted and self._ramp is None:
+            f |= Flag.ABORTED
+        if self.abort_reason.startswith('limit'):
+            f |= Flag.LIMIT
+        return int(f)
+
+    def _nack(self, reason: NackReason) -> list[Datagram]:
+        self.stats.nacks += 1
+        return [self._dg(MessageType.NACK, sample_index=self.next_sample, reason=int(reason), flags=self.status)]
+
+    def _store(self, m: Measurements) -> None:
+        sp = m.setpoints
+        idx = (np.array([sp.sample_index + sp.count - 1]) if sp.held
+               else sp.sample_index + np.arange(sp.count, dtype=np.int64))
+        slot = idx % self._hist_n
+        self._hist_idx[slot] = idx
+        self._hist[slot, 0], self._hist[slot, 1], self._hist[slot, 2] = m.displacement, m.velocity, m.force
+
+    def _feedback(self, first: int, count: int) -> list[Datagram]:
+        """FEEDBACK datagrams for the stored samples among ``first .. first + count - 1``."""
+        idx = first + np.arange(count, dtype=np.int64)
+        slot = idx % self._hist_n
+        have = self._hist_idx[slot] == idx
+        out: list[Datagram] = []
+        pos = np.flatnonzero(have)
+        if not len(pos):
+            return out
+        # runs of consecutive stored samples, each cut into datagrams that fit
+        breaks = np.flatnonzero(np.diff(pos) != 1) + 1
+        for run in np.split(pos, breaks):
+            for j in range(0, len(run), self.fb_cap):
+                part = run[j:j + self.fb_cap]
+                out.append(self._dg(MessageType.FEEDBACK, sample_index=int(idx[part[0]]), count=len(part),
+                                    flags=self.status, values=self._hist[slot[part]].copy()))
+        return out
+
+    def _play_now(self, sp: Setpoints) -> list[Datagram]:
+        """Play a block at once (streaming, or an accelerated trajectory) and return its feedback."""
+        self.hw.check(sp)
+        m = self.hw.apply(sp)
+        self._store(m)
+        self.next_sample += sp.count
+        self._prev_command = (float(sp.command[-2]) if len(sp.command) >= 2 else
+                              self._last_command if sp.count == 1 else float(sp.command[-1]))
+        self._last_command = float(sp.command[-1])
+        self.stats.samples_played += sp.count
+        return self._feedback(sp.sample_index + sp.count - 1, 1) if sp.held else self._feedback(sp.sample_index,
+                                                                                              sp.count)
+
+    # -- input --------------------------------------------------------------------------------------
+    def handle(self, data: bytes, now: float) -> list[Datagram]:
+        """Act on one received datagram; return the datagrams to send back."""
+        try:
+            d = pr.decode(data)
+        except ProtocolError:
+            self.stats.malformed += 1
+            return []
+        self._last_heard = now
+        t = d.type
+        if t is MessageType.HELLO:
+            return self._hello(d, now)
+        if t is MessageType.HEARTBEAT:
+            return []
+        if t is MessageType.BYE:
+            ok = self.active and self._ramp is None and (self._player is None or self._player.stopped)
+            if ok:
+                self.active = False
+            return [self._dg(MessageType.BYE, sample_index=self.next_sample, flags=self.status)]
+        if t is MessageType.ABORT:
+            self.abort('the bridge asked for an abort', now)
+            return [self._dg(MessageType.HEARTBEAT, sample_index=self.next_sample, flags=self.status)]
+        if t is MessageType.RESEND:
+            self.stats.resends += 1
+            return self._feedback(d.sample_index, d.count)
+        if self.aborted:
+            return self._nack(NackReason.ABORTED)
+        if not self.active:
+            return self._nack(NackReason.NOT_ACTIVE)
+        if t is MessageType.COMMAND:
+            return self._command(d, now)
+        if t is MessageType.UPLOAD:
+            return self._upload(d)
+        if t is MessageType.START:
+            return self._start(d, now)
+        return []  # a controller-to-bridge type sent to the controller: ignored
+
+    def _hello(self, d: Datagram, now: float) -> list[Datagram]:
+        Ts = float(d.values[0])
+        if abs(Ts - self.hw.actuator.sample_period) > 1e-12:
+            self.stats.nacks += 1
+            return [self._dg(MessageType.NACK, reason=int(NackReason.NOT_ACTIVE), flags=self.status)]
+        if self._ramp is not None or (self._player is not None and not self._player.stopped):
+            return self._nack(NackReason.BUSY)  # still moving: a new session starts from rest only
+        d, v = (float(x) for x in self.hw.actuator.state)
+        if abs(d - self.hw.initial_position) > 1e-5 or abs(v) > 1e-4:
+            return self._nack(NackReason.NOT_AT_REST)
+        self.hw.activate()  # sample 0, at rest at the initial position (checked above: no teleporting)
+        self._hist_idx[:] = -1
+        self._traj.clear()
+        self._player = None
+        self.active, self.aborted, self.abort_reason, self.underrun = True, False, '', False
+        self.next_sample = 0
+        self._last_command = self._prev_command = self.hw.initial_position
+        self._last_heard = self._last_beat = now
+        self.stats.sessions += 1
+        return [self._dg(MessageType.WELCOME, flags=self.status,
+                         values=np.array([self.hw.actuator.sample_period, self.hw.initial_position]))]
+
+    def _as_setpoints(self, d: Datagram) -> Setpoints:
+        return Setpoints(0, 1, Phase.LOAD, d.sample_index, 0, d.count, d.held, False, bool(d.flags & Flag.END),
+                         d.values)
+
+    def _command(self, d: Datagram, now: float) -> list[Datagram]:
+        self.stats.commands += 1
+        if self._player is not None and not self._player.stopped:
+            return self._nack(NackReason.BUSY)
+        end = d.sample_index + d.count
+        if end <= self.next_sample:  # played already: the feedback was lost, or this is a duplicate
+            self.stats.duplicates += 1
+            return (self._feedback(end - 1, 1) if d.held else self._feedback(d.sample_index, d.count))
+        if d.sample_index != self.next_sample:
+            return self._nack(NackReason.GAP)  # skipped ahead (an earlier command lost or reordered)
+        try:
+            return self._play_now(self._as_setpoints(d))
+        except SafetyError as exc:
+            self.abort(f'limit: {exc}', now)
+            return self._nack(NackReason.ABORTED)
+
+    def _upload(self, d: Datagram) -> list[Datagram]:
+        tr = self._traj.get(d.trajectory)
+        if tr is None:
+            if len(self._traj) > 64:  # forget the oldest (started ones are never asked for again)
+                for k in sorted(self._traj)[:32]:
+                    del self._traj[k]
+            tr = self._traj[d.trajectory] = _Trajectory(d.blocks)
+        if d.block in tr.parts or d.blocks != tr.blocks:
+            self.stats.duplicates += d.block in tr.parts
+            if not tr.missing:
+                return [self._ack(d.trajectory, tr)]  # the first acknowledgement may have been lost
+            return []
+        tr.parts[d.block] = d
+        if not tr.missing:
+            return [self._ack(d.trajectory, tr)]
+        return []
+
+    def _ack(self, number: int, tr: _Trajectory) -> Datagram:
+        missing = tr.missing
+        return self._dg(MessageType.UPLOAD_ACK, trajectory=number, block=len(tr.parts), count=len(missing),
+                        flags=self.status, values=np.array(missing, dtype=np.int64))
+
+    def _start(self, d: Datagram, now: float) -> list[Datagram]:
+        tr = self._traj.get(d.trajectory)
+        if tr is None:
+            return self._nack(NackReason.UNKNOWN_TRAJECTORY)
+        if tr.started:
+            return [self._dg(MessageType.START, trajectory=d.trajectory, sample_index=d.sample_index,
+                             flags=self.status)]
+        if tr.missing:
+            return [self._ack(d.trajectory, tr)]
+        parts = [tr.parts[b] for b in range(tr.blocks)]
+        first = parts[0].sample_index
+        contiguous = all(b.sample_index == a.sample_index + a.count for a, b in zip(parts, parts[1:]))
+        queued_end = self.next_sample if self._player is None else self._player_end
+        if first != queued_end or not contiguous:
+            return self._nack(NackReason.GAP)
+        blocks = [self._as_setpoints(p) for p in parts]
+        try:
+            for sp in blocks:
+                self.hw.check(sp)
+        except SafetyError as exc:
+            self.abort(f'limit: {exc}', now)
+            return self._nack(NackReason.ABORTED)
+        tr.started = True
+        self.stats.trajectories += 1
+        out = [self._dg(MessageType.START, trajectory=d.trajectory, sample_index=first, flags=self.status)]
+        if self.clock == 'accelerated':
+            for sp in blocks:
+                out += self._play_now(sp)
+            return out
+        if self._player is None or self._player.stopped:
+            self._player = Player(self.hw, self.buffer_depth, self.starvation_limit, self.stop,
+                                  first_sample=self.next_sample, held_command=self._last_command)
+            self._player_end = self.next_sample
+        try:
+            for sp in blocks:
+                self._player.push(sp)
+                self._player_end += sp.count
+        except SafetyError as exc:
+            self.abort(f'limit: {exc}', now)
+            return self._nack(NackReason.ABORTED)
+        return out
+
+    # -- clock and watchdog ---------------------------------------------------------------------------
+    def tick(self, now: float) -> list[Datagram]:
+        """Real time: one tick of the controller's 1 kHz clock (a trajectory sample, a ramp sample or
+        nothing); returns the feedback of a block when its last sample has been played."""
+        if self._ramp is not None:
+            u = float(self._ramp[self._ramp_pos])
+            self.hw.apply(Setpoints(0, 1, Phase.RESET, self.next_sample, 0, 1, False, False, False, np.array([u])))
+            self.next_sample += 1
+            self._ramp_pos += 1
+            self._prev_command, self._last_command = self._last_command, u
+            if self._ramp_pos == len(self._ramp):
+                self._ramp = None
+            return []
+        p = self._player
+        if p is None or p.stopped or not p.started:
+            return []
+        before = p.stats.underruns
+        m = p.tick()
+        self.underrun = p.stats.underruns > before
+        self.stats.underruns += p.stats.underruns - before
+        self._last_command = p.last_command
+        if p.abort_reason:
+            # starved: the player ramps to rest itself; stop following commands
+            if not self.aborted:
+                self.aborted, self.abort_reason = True, p.abort_reason
+                self.stats.aborts += 1
+            if p.stopped:  # back at the initial state: hold it until the actuator is at rest
+                self.next_sample = self.hw.samples_played
+                self._ramp, self._ramp_pos = np.full(self.settle, self.hw.initial_position), 0
+                return []
+        if m is None:
+            return []
+        self._store(m)
+        sp = m.setpoints
+        self.next_sample = sp.sample_index + sp.count
+        self.stats.samples_played += sp.count
+        return self._feedback(sp.sample_index + sp.count - 1, 1) if sp.held else self._feedback(sp.sample_index,
+                                                                                              sp.count)
+
+    @property
+    def moving(self) -> bool:
+        """A trajectory or an abort ramp is being played on the clock."""
+        return self._ramp is not None or (self._player is not None and not self._player.stopped
+                                          and self._player.started)
+
+    def watchdog(self, now: float) -> list[Datagram]:
+        """Heartbeats out, and an abort when the bridge has been silent for ``heartbeat_timeout``."""
+        out: list[Datagram] = []
+        if not self.active:
+            return out
+        if not self.aborted and now - self._last_heard > self.heartbeat_timeout:
+            self.abort(f'no datagram from the bridge for {now - self._last_heard:.3f} s (heartbeat_timeout '
+                       f'{self.heartbeat_timeout} s)', now)
+        if now - self._last_beat >= self.heartbeat_period:
+            self._last_beat = now
+            out.append(self._dg(MessageType.HEARTBEAT, sample_index=self.next_sample, flags=self.status))
+        return out
+
+    def abort(self, reason: str, now: float) -> None:
+        """Drop what is queued and return to the initial state along the quadratic ramp, then rest."""
+        if self.aborted or not self.active:
+            return
+        self.aborted, self.abort_reason = True, reason
+        self.stats.aborts += 1
+        print(f'controller_emulator: abort: {reason}', file=sys.stderr, flush=True)
+        if self._player is not None and not self._player.stopped:
+            self._player.abort(reason)  # ramps from its last command; played by tick()
+            return
+        d0 = self.hw.initial_position
+        ramp = np.concatenate((self.stop(self._last_command, self._prev_command), np.full(self.settle, d0)))
+        if self.clock == 'accelerated':
+            sp = Setpoints(0, 1, Phase.RESET, self.next_sample, 0, len(ramp), False, False, False, ramp)
+            self._store(self.hw.apply(sp))
+            self.next_sample += len(ramp)
+            self._last_command = d0
+        else:
+            self._ramp, self._ramp_pos = ramp, 0
+
+
+def serve(core: ControllerCore, channel: Channel, stop: 'callable[[], bool]' = lambda: False,
+          once: bool = False) -> None:
+    """Run ``core`` on ``channel`` until ``stop()`` (or, with ``once``, until a session has ended).
+
+    Real time: ticks at ``t0 + k Ts`` while a trajectory or ramp plays (late ticks run back to back);
+    datagrams are handled between ticks.
+    """
+    Ts = core.hw.actuator.sample_period
+    next_tick = time.monotonic()
+    had_session = False
+    while not stop():
+        now = time.monotonic()
+        if core.clock == 'realtime' and core.moving:
+            wait = max(0.0, next_tick - now)
+        else:
+            wait = 0.02
+            next_tick = now + Ts
+        got = channel.receive(wait)
+        now = time.monotonic()
+        if got is not None:
+            data, sender = got
+            if data[5:6] == bytes([MessageType.HELLO]):
+                channel.peer = sender  # the bridge that opened the session is the one answered
+            for r in core.handle(data, now):
+                channel.send(pr.encode(r))
+        if core.clock == 'realtime':
+            while core.moving and now >= next_tick:
+                for r in core.tick(now):
+                    channel.send(pr.encode(r))
+                next_tick += Ts
+                now = time.monotonic()
+        for r in core.watchdog(now):
+            channel.send(pr.encode(r))
+        channel.release_held()
+        had_session = had_session or core.active
+        if once and had_session and not core.active and not core.moving:
+            return
+
+
+def _model_params(path: Path | None) -> Mapping[str, object]:
+    from rlt_actuator_sim.params import PARAMETERS
+    from rlt_common.params import validate
+    values: dict[str, object] = {}
+    if path is not None:
+        import yaml
+        try:
+            doc = yaml.safe_load(path.read_text()) or {}
+        except (OSError, yaml.YAMLError) as exc:
+            raise ConfigError(str(path), '', f'cannot read: {exc}') from None
+        node = doc.get('actuator_node', doc) if isinstance(doc, dict) else {}
+        values = dict((node or {}).get('ros__parameters', node) or {})
+        values.pop('hardware', None)
+    return validate(PARAMETERS, {k: v for k, v in values.items()}, str(path or 'defaults'))
+
+
+def main(argv: list[str] | None = None, prog: str = 'controller_emulator') -> int:
+    """``rlt emulator`` / ``ros2 run rlt_actuator_sim controller_emulator``."""
+    ap = argparse.ArgumentParser(prog=prog, description='Emulated real-time actuator controller on UDP.')
+    ap.add_argument('--bind', default='127.0.0.1', help='address to listen on (default 127.0.0.1)')
+    ap.add_argument('--port', type=int, default=47000, help='UDP port (default 47000; 0 picks a free one)')
+    ap.add_argument('--params-file', type=Path, default=None,
+                    help="actuator_node parameters (YAML) for the model: the node's, or a run's params file")
+    ap.add_argument('--clock', choices=('accelerated', 'realtime'), default=None,
+                    help='play uploaded trajectories unpaced or on a 1 kHz clock (default: the params file clock)')
+    ap.add_argument('--heartbeat-timeout', type=float, default=1.0, help='abort after this silence of the bridge (s)')
+    ap.add_argument('--abort-velocity', type=float, default=None,
+                    help='speed bound of the return to rest on an abort (m/s; default: the params file)')
+    ap.add_argument('--abort-acceleration', type=float, default=None,
+                    help='acceleration bound of that return (m/s^2; default: the params file)')
+    ap.add_argument('--max-datagram', type=int, default=pr.DEFAULT_MAX_DATAGRAM, help='largest datagram sent (bytes)')
+    ap.add_argument('--drop', type=float, default=0.0, help='fault injection: probability of dropping a datagram')
+    ap.add_argument('--duplicate', type=float, default=0.0, help='fault injection: probability of duplicating one')
+    ap.add_argument('--reorder', type=float, default=0.0, help='fault injection: probability of reordering one')
+    ap.add_argument('--delay', type=float, default=0.0, help='fault injection: added latency (s)')
+    ap.add_argument('--fault-seed', type=int, default=0, help='seed of the fault pattern')
+    ap.add_argument('--once', action='store_true', help='exit when the first session has ended')
+    ap.add_argument('--port-file', type=Path, default=None, help='write the bound port here once listening')
+    args = ap.parse_args(argv)
+    stopping = []
+    signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
+    signal.signal(signal.SIGINT, lambda *_: stopping.append(1))
+    try:
+        p = _model_params(args.params_file)
+        Ts = float(p['sample_period'])  # type: ignore[arg-type]
+        core = ControllerCore(simulated_from_params(p), args.clock or str(p['clock']), args.heartbeat_timeout,
+                              abort_velocity=args.abort_velocity or float(p['abort_velocity']),  # type: ignore[arg-type]
+                              abort_acceleration=args.abort_acceleration or float(p['abort_acceleration']),  # type: ignore[arg-type]
+                              settle=round(0.2 / Ts), max_datagram=args.max_datagram)
+        ch = Channel((args.bind, args.port), faults=Faults(args.drop, args.duplicate, args.reorder, args.delay,
+                                                           args.fault_seed))
+    except RltError as exc:
+        print(f'{prog}: error: {exc}', file=sys.stderr)
+        return 2
+    host, port = ch.address
+    if args.port_file is not None:
+        args.port_file.write_text(f'{port}\n')
+    print(f'{prog}: listening on {host}:{port} (clock {core.clock}, model wn {p["natural_frequency"]} rad/s, '
+          f'c {p["damper_coefficient"]}, alpha {p["damper_exponent"]})', file=sys.stderr, flush=True)
+    try:
+        serve(core, ch, stop=lambda: bool(stopping), once=args.once)
+    finally:
+        # never leave the model moving: finish an abort ramp that is under way
+        while core.moving and core.clock == 'realtime':
+            core.tick(time.monotonic())
+        ch.close()
+        s = core.stats
+        print(f'{prog}: {s.sessions} sessions, {s.samples_played} samples played, {s.trajectories} trajectories, '
+              f'{s.duplicates} duplicates, {s.nacks} nacks, {s.resends} resends, {s.malformed} malformed, '
+              f'{s.aborts} aborts' + (f' (last: {core.abort_reason})' if core.abort_reason else ''),
+              file=sys.stderr, flush=True)
+    return 1 if core.aborted else 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,185 @@
+"""Safety interlocks, pure Python: limits checked on every command and measurement, and the controlled
+stop that brings the command back to the initial state with bounded velocity and acceleration.
+
+Nothing here knows about ROS or the hardware: the actuator node checks every block with
+:meth:`SafetyLimits.check_commands` before it leaves the software and every measurement with
+:meth:`SafetyLimits.check_measurements`; any node that must stop the specimen plays
+:func:`stop_profile` from the last command.
+
+Velocity and acceleration of a command are its backward differences at the sample period ``Ts``
+(``v_k = (u_k - u_{k-1}) / Ts``, ``a_k = (v_k - v_{k-1}) / Ts``), continued across blocks from the last
+commands played, so a step between two blocks is caught like one inside a block.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rlt_common.errors import ConfigError, SafetyError
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Limits of one loading system (all > 0; SI).
+
+    Attributes:
+        stroke: Largest |command| and |measured displacement| (m).
+        velocity: Largest |command velocity| (m/s).
+        acceleration: Largest |command acceleration| (m/s^2).
+        jump: Largest |change| between consecutive setpoints, whatever the time between them (m).
+        force: Largest |measured force| (N).
+        sample_period: Ts (s).
+    """
+
+    stroke: float
+    velocity: float
+    acceleration: float
+    jump: float
+    force: float
+    sample_period: float
+
+    def __post_init__(self) -> None:
+        for name in ('stroke', 'velocity', 'acceleration', 'jump', 'force', 'sample_period'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError('safety', name, f'must be a finite number > 0, got {v!r}')
+
+
+class LimitChecker:
+    """Checks a stream of commands and measurements against :class:`SafetyLimits`, carrying the last two
+    commands across blocks.
+
+    Args:
+        limits: The limits.
+        initial_position: d_0 (m): the stream starts at rest there.
+    """
+
+    def __init__(self, limits: SafetyLimits, initial_position: float) -> None:
+        self.limits = limits
+        self._prev = np.array([initial_position, initial_position])  # u_{k-2}, u_{k-1}
+
+    def check_commands(self, command: np.ndarray, count: int, held: bool, where: str) -> None:
+        """Refuse commands that are not finite or break a limit; nothing is changed then.
+
+        Args:
+            command: Shape ``(count,)``, or ``(1,)`` when ``held`` (m).
+            count: Samples covered.
+            held: One value kept for ``count`` samples.
+            where: Names the block in the message (cycle, sample).
+
+        Raises:
+            SafetyError: naming the limit, the value and the sample.
+        """
+        lim = self.limits
+        u = np.asarray(command, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(u)):
+            raise SafetyError(f'non-finite command ({where})')
+        if held and count > 1:
+            u = np.array([u[0], u[0]])  # a hold: the step onto it, then no motion
+        seq = np.concatenate((self._prev, u))
+        peak = np.abs(u)
+        if peak.max(initial=0.0) > lim.stroke:
+            j = int(np.argmax(peak))
+            raise SafetyError(f'command {u[j]:.6g} m exceeds the stroke limit {lim.stroke:.6g} m ({where}, +{j})')
+        du = np.diff(seq[1:])
+        if np.abs(du).max(initial=0.0) > lim.jump:
+            j = int(np.argmax(np.abs(du)))
+            raise SafetyError(f'setpoint jump {du[j]:.6g} m exceeds the jump limit {lim.jump:.6g} m ({where}, +{j})')
+        v = np.diff(seq) / lim.sample_period
+        if np.abs(v[1:]).max(initial=0.0) > lim.velocity:
+            j = int(np.argmax(np.abs(v[1:])))
+            raise SafetyError(f'command velocity {v[1 + j]:.6g} m/s exceeds the velocity limit {lim.velocity:.6g} m/s '
+                              f'({where}, +{j})')
+        a = np.diff(v) / lim.sample_period
+        if np.abs(a).max(initial=0.0) > lim.acceleration:
+            j = int(np.argmax(np.abs(a)))
+            raise SafetyError(f'command acceleration {a[j]:.6g} m/s^2 exceeds the acceleration limit '
+                              f'{lim.acceleration:.6g} m/s^2 ({where}, +{j})')
+        self._prev = seq[-2:].copy()
+
+    def check_measurements(self, displacement: np.ndarray, force: np.ndarray, where: str) -> None:
+        """Refuse measurements that are not finite or beyond the stroke or the force limit.
+
+        Raises:
+            SafetyError: naming the limit, the value and the sample.
+        """
+        lim = self.limits
+        d = np.asarray(displacement, dtype=float)
+        f = np.asarray(force, dtype=float)
+        if not (np.all(np.isfinite(d)) and np.all(np.isfinite(f))):
+            raise SafetyError(f'non-finite measurement ({where})')
+        if len(d) and np.abs(d).max() > lim.stroke:
+            j = int(np.argmax(np.abs(d)))
+            raise SafetyError(f'measured displacement {d[j]:.6g} m exceeds the stroke limit {lim.stroke:.6g} m '
+                              f'({where}, +{j})')
+        if len(f) and np.abs(f).max() > lim.force:
+            j = int(np.argmax(np.abs(f)))
+            raise SafetyError(f'measured force {f[j]:.6g} N exceeds the force limit {lim.force:.6g} N ({where}, +{j})')
+
+    @property
+    def last_command(self) -> float:
+        return float(self._prev[1])
+
+    @property
+    def last_velocity(self) -> float:
+        return float((self._prev[1] - self._prev[0]) / self.limits.sample_period)
+
+
+def stop_profile(position: float, velocity: float, target: float, max_velocity: float, max_acceleration: float,
+                 sample_period: float, max_samples: int = 100_000_000) -> np.ndarray:
+    """Commands that bring a moving command to rest at ``target`` with bounded velocity and acceleration.
+
+    The continuous profile first brakes to a stop at ``max_acceleration`` (the motion under way is never
+    carried on), then travels rest to rest to ``target``: a trapezoid (accelerate, cruise at
+    ``max_velocity``, decelerate) or, for a short distance, a triangle. It is sampled every ``Ts``. Its
+    acceleration is piecewise constant and bounded and its velocity continuous, so the sampled commands'
+    second differences are bounded by ``max_acceleration`` too (each is an average of the acceleration), and
+    their first differences by ``max(max_velocity, |velocity|)``.
+
+    Args:
+        position: Last command u_k (m).
+        velocity: Its velocity (u_k - u_{k-1}) / Ts (m/s).
+        target: Where to stop (m), the initial state.
+        max_velocity: Speed bound of the return (m/s), > 0.
+        max_acceleration: Acceleration bound (m/s^2), > 0.
+        sample_period: Ts (s), > 0.
+        max_samples: Refuse (ValueError) a longer profile.
+
+    Returns:
+        Shape ``(n,)``, n >= 1: the commands u_{k+1} .. u_{k+n}, the last exactly ``target`` and at rest.
+    """
+    for name, x in (('max_velocity', max_velocity), ('max_acceleration', max_acceleration),
+                    ('sample_period', sample_period)):
+        if not (math.isfinite(x) and x > 0):
+            raise ValueError(f'stop_profile: {name} must be finite and > 0, got {x!r}')
+    A, V, Ts = max_acceleration, max_velocity, sample_period
+    p0, v0 = float(position), float(velocity)
+    segments: list[tuple[float, float]] = []  # (duration s, acceleration m/s^2)
+    if v0:
+        segments.append((abs(v0) / A, -math.copysign(A, v0)))
+    p1 = p0 + v0 * abs(v0) / (2.0 * A)  # where the braking ends
+    dist = target - p1
+    if dist:
+        sgn = math.copysign(1.0, dist)
+        if abs(dist) >= V * V / A:
+            t_a, t_c = V / A, (abs(dist) - V * V / A) / V
+        else:
+            t_a, t_c = math.sqrt(abs(dist) / A), 0.0
+        segments += [(t_a, sgn * A), (t_c, 0.0), (t_a, -sgn * A)]
+    total = sum(t for t, _ in segments)
+    n = max(1, math.ceil(total / Ts - 1e-9))
+    if n > max_samples:
+        raise ValueError(f'stop profile from {position} m at {velocity} m/s needs {n} samples (> {max_samples})')
+    t = np.arange(1, n + 1) * Ts
+    u = np.full(n, float(target))
+    ts, ps, vs = 0.0, p0, v0
+    for dur, acc in segments:
+        inside = (t > ts) & (t <= ts + dur)
+        tau = t[inside] - ts
+        u[inside] = ps + vs * tau + 0.5 * acc * tau * tau
+        ps, vs, ts = ps + vs * dur + 0.5 * acc * dur * dur, vs + acc * dur, ts + dur
+    u[-1] = target
+    return u
