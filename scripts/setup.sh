@@ -69,7 +69,10 @@ if [ "$(cat "$WS/install/.rlt-src-hash" 2>/dev/null)" != "$src_hash" ]; then
     cd "$WS"
     export AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH"
     export PYTHONDONTWRITEBYTECODE=1
-    "$VENV/bin/colcon" --log-base "$WS/log" build --merge-install --event-handlers console_cohesion- summary- \
+    # One package at a time: with a merged install, a package's setup.py scans the shared site-packages
+    # while a parallel one rewrites its egg-info there (seen here once: FileNotFoundError on *.egg-info).
+    "$VENV/bin/colcon" --log-base "$WS/log" build --merge-install --executor sequential \
+        --event-handlers console_cohesion- summary- \
         --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" >"$WS/log/last-build.txt" 2>&1 \
       || { mkdir -p "$WS/log"; tail -40 "$WS/log/last-build.txt" >&2; die "colcon build failed (full log: $WS/log/last-build.txt)"; }
   )

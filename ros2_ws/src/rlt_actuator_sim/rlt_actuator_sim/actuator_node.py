@@ -23,7 +23,7 @@ measurement after it (finite; stroke and force limits). A violation, a refused c
 heartbeat lost for ``heartbeat_timeout``, its (or any node's, in real time) ABORTED status, or the node
 being stopped (Ctrl-C) makes a **controlled abort**: the command returns from where it is to the initial
 state within ``abort_velocity`` and ``abort_acceleration`` (:func:`~rlt_common.safety.stop_profile`),
-the measurements of that return are published on ``rlt/abort_measurements``, and the status goes to
+its commands and measurements are published on ``rlt/abort_setpoints`` and ``rlt/abort_measurements``, and the status goes to
 ABORTED with the reason (exit code 1). A hardware that can no longer be commanded (a lost controller) is
 told to return to rest on its own (``HardwareInterface.abort``).
 """
@@ -37,6 +37,8 @@ import threading
 import time
 from collections import deque
 
+import numpy as np
+
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.task import Future
 from rlt_msgs.msg import MeasurementBlock, SetpointBlock, TestStatus
@@ -45,9 +47,9 @@ from rlt_actuator_sim.hardware import HardwareInterface, create_hardware
 from rlt_actuator_sim.params import PARAMETERS
 from rlt_actuator_sim.playback import Player, PlayerStats, bounded_stop
 from rlt_common import qos, topics
-from rlt_common.convert import measurements_to_msg, setpoints_from_msg
+from rlt_common.convert import measurements_to_msg, setpoints_from_msg, setpoints_to_msg
 from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
-from rlt_common.errors import RltError
+from rlt_common.errors import ConfigError, RltError
 from rlt_common.looptiming import LoopStats, encode_histogram, sleep_until
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.safety import LimitChecker, SafetyLimits, stop_profile
@@ -55,6 +57,8 @@ from rlt_common.stream import Measurements, Phase, Setpoints
 from rlt_common.timebase import seconds_to_samples
 
 NODE_NAME = 'actuator_node'
+#: Hold at the initial state after an accelerated abort's return (s): the actuator's lag settles in it.
+SETTLE_S = 0.2
 
 
 class ActuatorNode(LifecycleNode):
@@ -74,6 +78,7 @@ class ActuatorNode(LifecycleNode):
         self.ledger = PublicationLedger(self)
         self.status = StatusReporter(self, '', p['clock'], self.ledger)
         self.pub_meas = self.ledger.publisher(MeasurementBlock, topics.MEASUREMENTS, qos.stream(p['clock']))
+        self.pub_abort_sp = self.ledger.publisher(SetpointBlock, topics.ABORT_SETPOINTS, qos.RECORD)
         self.pub_abort = self.ledger.publisher(MeasurementBlock, topics.ABORT_MEASUREMENTS, qos.RECORD)
         self.sub_sp = None
         self.sub_status = self.create_subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
@@ -87,6 +92,10 @@ class ActuatorNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         p = self.p
         try:
+            if p['hardware'] == 'udp' and p['bridge_mode'] == 'upload' and self.realtime:
+                raise ConfigError(NODE_NAME, 'bridge_mode', "upload plays each block on the controller's clock, "
+                                  'driven by an accelerated graph (the controller is the only real-time part); a '
+                                  'real-time graph plays on its own clock and streams: use bridge_mode stream')
             self.hw = create_hardware(p)
             lim = SafetyLimits(p['stroke_limit'], p['velocity_limit'], p['acceleration_limit'], p['jump_limit'],
                                p['force_limit'], self.Ts)
@@ -236,15 +245,24 @@ class ActuatorNode(LifecycleNode):
         lim = self.limits
         note = 'specimen returned to the initial state and at rest'
         try:
-            u = stop_profile(lim.last_command, lim.last_velocity, self.hw.initial_position, self.p['abort_velocity'],
+            d0 = self.hw.initial_position
+            u = stop_profile(lim.last_command, lim.last_velocity, d0, self.p['abort_velocity'],
                              self.p['abort_acceleration'], self.Ts)
+            # then held at d_0 for SETTLE_S, so the record shows the actuator at rest there, not still settling
+            u = np.concatenate((u, np.full(max(1, round(SETTLE_S / self.Ts)), d0)))
             sp = Setpoints(0, 1, Phase.RESET, self.hw.samples_played, 0, len(u), False, False, True, u)
             m = self.hw.apply(sp)
-            self.pub_abort.publish(measurements_to_msg(m, sp.sample_index * self.Ts))
+            self._publish_abort(m)
         except RltError as exc:
             self.hw.abort()
             note = f'the return to rest failed ({exc}); the hardware was told to return on its own'
         self._finish(False, f'{reason}; {note}')
+
+    def _publish_abort(self, m: Measurements) -> None:
+        """The return to rest after an abort, for the record: its commands and what was measured."""
+        stamp = m.setpoints.sample_index * self.Ts
+        self.pub_abort_sp.publish(setpoints_to_msg(m.setpoints, self.Ts))
+        self.pub_abort.publish(measurements_to_msg(m, stamp))
 
     # -- real time: the playback clock ----------------------------------------------------------------
     def _start_playback(self) -> None:
@@ -360,7 +378,6 @@ class ActuatorNode(LifecycleNode):
         st = player.stats
         self._snapshot = copy.copy(st)
         if ramp:
-            import numpy as np
             u = np.array([r[0] for r in ramp])
             sp = Setpoints(0, 1, Phase.RESET, ramp_start, 0, len(ramp), False, False, True, u)
             arr = np.array([r[1:] for r in ramp])
@@ -384,8 +401,7 @@ class ActuatorNode(LifecycleNode):
         if self._outcome is not None and not self.done.done():
             self._publish_diagnostics()
             if self._abort_block is not None and self.context.ok():
-                self.pub_abort.publish(measurements_to_msg(self._abort_block,
-                                                           self._abort_block.setpoints.sample_index * self.Ts))
+                self._publish_abort(self._abort_block)
             self._finish(*self._outcome)
 
     def _publish_diagnostics(self) -> None:

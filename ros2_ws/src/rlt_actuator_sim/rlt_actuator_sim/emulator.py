@@ -110,6 +110,7 @@ class ControllerCore:
         self._hist_n = history
         self._hist_idx = np.full(history, -1, dtype=np.int64)
         self._hist = np.zeros((history, 3))
+        self._hist_held = np.zeros(history, dtype=bool)  # the controller held before this sample (underrun)
         self._seq = 0
         self.active = False
         self.aborted = False
@@ -159,6 +160,9 @@ class ControllerCore:
         slot = idx % self._hist_n
         self._hist_idx[slot] = idx
         self._hist[slot, 0], self._hist[slot, 1], self._hist[slot, 2] = m.displacement, m.velocity, m.force
+        self._hist_held[slot] = False
+        if m.underruns:
+            self._hist_held[slot[0]] = True
 
     def _feedback(self, first: int, count: int) -> list[Datagram]:
         """FEEDBACK datagrams for the stored samples among ``first .. first + count - 1``."""
@@ -174,8 +178,9 @@ class ControllerCore:
         for run in np.split(pos, breaks):
             for j in range(0, len(run), self.fb_cap):
                 part = run[j:j + self.fb_cap]
+                flags = self.status | (int(Flag.UNDERRUN) if self._hist_held[slot[part]].any() else 0)
                 out.append(self._dg(MessageType.FEEDBACK, sample_index=int(idx[part[0]]), count=len(part),
-                                    flags=self.status, values=self._hist[slot[part]].copy()))
+                                    flags=flags, values=self._hist[slot[part]].copy()))
         return out
 
     def _play_now(self, sp: Setpoints) -> list[Datagram]:

@@ -68,7 +68,8 @@ class Flag(IntFlag):
     END = 0x0002         # upload: the last block of the test (the controller stops at rest after it)
     ACTIVE = 0x0100      # a session is open; the controller follows commands
     PLAYING = 0x0200     # a trajectory is being played on the controller's clock
-    UNDERRUN = 0x0400    # the controller held its last command because the next one was not there in time
+    UNDERRUN = 0x0400    # the controller held its last command because the next one was not there in time;
+    #                      on feedback: at least once before the first sample of a block in this datagram
     ABORTING = 0x0800    # returning to the initial state after an abort
     ABORTED = 0x1000     # stopped at rest after an abort (a new HELLO is needed)
     LIMIT = 0x2000       # a controller-side limit tripped (the reason of the abort)
@@ -246,7 +247,7 @@ def decode(data: bytes) -> Datagram:
     elif t is MessageType.HELLO:
         d.values = np.array(_HELLO.unpack_from(body))
         if not (math.isfinite(d.values[0]) and d.values[0] > 0):
-            raise ProtocolError(f'HELLO: sample period {d.values[0]!r} must be a finite number > 0')
+            raise ProtocolError(f'HELLO: sample period {float(d.values[0])!r} must be a finite number > 0')
     elif t is MessageType.WELCOME:
         d.values = np.array(_WELCOME.unpack_from(body))
         if not np.all(np.isfinite(d.values)):

@@ -114,6 +114,7 @@ class UdpHardware(HardwareInterface):
         self._last_heard = 0.0
         self.controller_status = 0
         self._trajectory = 0
+        self._held_before = 0  # feedback datagrams of the block awaited that report a controller hold
 
     # -- link ---------------------------------------------------------------------------------------
     def _send(self, d: Datagram) -> None:
@@ -293,6 +294,8 @@ class UdpHardware(HardwareInterface):
         """Enter one FEEDBACK datagram's samples that belong to the awaited range."""
         idx = d.sample_index + np.arange(d.count) - first
         inside = (idx >= 0) & (idx < len(have))
+        if d.flags & Flag.UNDERRUN and inside.any():
+            self._held_before += 1  # the controller held before this block's samples: it was disturbed
         self.stats.stale += int(np.count_nonzero(~inside))
         j = idx[inside]
         dup = have[j]
@@ -311,6 +314,7 @@ class UdpHardware(HardwareInterface):
         return d
 
     def _stream(self, block: Setpoints) -> Measurements:
+        self._held_before = 0
         chunks = self._chunks(block, self.cmd_cap)
         first, n, vals, have = self._collector(block)
         flags = int(Flag.HOLD) if block.held else 0
@@ -358,6 +362,7 @@ class UdpHardware(HardwareInterface):
         return Measurements(block, vals[:, 0].copy(), vals[:, 1].copy(), vals[:, 2].copy())
 
     def _upload(self, block: Setpoints) -> Measurements:
+        self._held_before = 0
         self._trajectory += 1
         tid = self._trajectory
         chunks = self._chunks(block, self.up_cap)
@@ -435,7 +440,9 @@ class UdpHardware(HardwareInterface):
         if time.monotonic() - self._last_heard > self.heartbeat_timeout:
             raise SafetyError(f'controller {self._where} silent for more than heartbeat_timeout '
                               f'{self.heartbeat_timeout} s')
-        return Measurements(block, vals[:, 0].copy(), vals[:, 1].copy(), vals[:, 2].copy())
+        # Held by the controller before this block (it arrived late on the controller's clock): reported as
+        # underruns, so the restart core repeats a load disturbed this way.
+        return Measurements(block, vals[:, 0].copy(), vals[:, 1].copy(), vals[:, 2].copy(), self._held_before)
 
 
 def _runs(first: int, mask: np.ndarray) -> list[tuple[int, int]]:

@@ -1,0 +1,134 @@
+"""The graph through the UDP bridge and the controller emulator (separate processes), and the controlled
+aborts that lost peers cause across processes, each leaving a readable bag."""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rlt_cli import RLT, rlt
+
+from rlt_analysis.bag import BagSource
+
+FAULTS = '--drop 0.03 --duplicate 0.03 --reorder 0.03 --fault-seed 7'
+
+
+def _history(out: Path, run: str = 'rlt') -> dict[str, np.ndarray]:
+    import csv
+    rows = list(csv.DictReader((out / 'histories' / f'{run}.csv').open()))
+    return {k: np.array([float(r[k]) for r in rows]) for k in ('target', 'force', 'measured_displacement')}
+
+
+def test_the_paper_case_through_bridge_and_emulator_equals_the_simulated_backend(tmp_path):
+    """A short record of the paper case, through the UDP bridge and the emulator process with 3 % of the
+    emulator's datagrams lost, duplicated and reordered, in both loading modes: the simulated result to
+    rounding, and the recording lossless."""
+    base = ['run', 'paper-simulation', '--method', 'rlt', '--duration', '0.5', '--quiet']
+    r = rlt(*base, '--out', str(tmp_path / 'sim'))
+    assert r.returncode == 0, r.stderr
+    ref = _history(tmp_path / 'sim')
+    for mode in ('stream', 'upload'):
+        out = tmp_path / mode
+        r = rlt(*base, '--out', str(out), '--backend', 'udp', '--bridge-mode', mode, '--emulator-args', FAULTS)
+        assert r.returncode == 0, r.stderr
+        assert 'no loss on the topics announced by 4 nodes' in r.stderr
+        got = _history(out)
+        np.testing.assert_array_equal(got['target'], ref['target'])
+        np.testing.assert_allclose(got['force'], ref['force'], rtol=0, atol=1e-12 * np.abs(ref['force']).max())
+        log = (out / 'logs' / 'rlt-controller_emulator.log').read_text()
+        assert '1 sessions' in log and '0 aborts' in log
+        counts = {k: int(v) for v, k in re.findall(r'(\d+) (duplicates|nacks|resends)', log)}
+        assert sum(counts.values()) > 0, log  # the injected faults were met and overcome
+        info = json.loads((out / 'metrics.json').read_text())['runs']['rlt']
+        assert info['controller_emulator']['exit_code'] == 0
+
+
+def _pid_of(exe: str, marker: str, proc: subprocess.Popen, timeout: float = 60.0) -> int:
+    deadline = time.monotonic() + timeout
+    while True:
+        for p in Path('/proc').iterdir():
+            if not p.name.isdigit():
+                continue
+            try:
+                cmd = (p / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
+            except OSError:
+                continue
+            if exe in cmd and marker in cmd:
+                return int(p.name)
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f'{exe} did not start'
+        time.sleep(0.05)
+
+
+def _start(out: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen([str(RLT), 'run', 'paper-simulation', '--method', 'rlt', '--duration', '8', '--quiet',
+                             '--out', str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ))
+
+
+def _wait_bag(out: Path, proc: subprocess.Popen, size: int = 2_000_000) -> None:
+    mcap = out / 'bags' / 'rlt' / 'rlt.mcap'
+    deadline = time.monotonic() + 90
+    while not (mcap.exists() and mcap.stat().st_size > size):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, 'the run did not start recording'
+        time.sleep(0.05)
+
+
+def _statuses(bag: Path) -> list:
+    return [m for _t, _ts, m in BagSource(bag).messages({'/rlt/status'})]
+
+
+def test_a_hung_numerical_node_is_lost_by_heartbeat_and_the_test_stops_at_rest(tmp_path):
+    out = tmp_path / 'hang'
+    p = _start(out, '--set', 'restart_node.heartbeat_timeout=1.0')
+    pid = _pid_of('rlt_numerical/numerical_node', str(out), p)
+    _wait_bag(out, p)
+    os.kill(pid, signal.SIGSTOP)  # hung: alive for DDS, silent for its peers
+    try:
+        time.sleep(3.0)
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 1, err
+    bag = out / 'bags' / 'rlt'
+    st = _statuses(bag)  # the bag is readable and holds the whole story
+    restart = [s for s in st if s.source == 'restart_node' and s.state == 4]
+    assert restart and 'numerical_node lost: no heartbeat for' in restart[-1].message
+    act = [s for s in st if s.source == 'actuator_node']
+    assert act[-1].state == 3  # the actuator played the return and the end block: at rest at d_0
+    beats = [m for _t, _ts, m in BagSource(bag).messages({'/rlt/heartbeat'})]
+    assert {m.source for m in beats} == {'numerical_node', 'restart_node', 'actuator_node'}
+    run = json.loads((out / 'report' / 'metrics.json').read_text())['runs']['rlt']
+    assert run['ended'] == 'aborted' and 0 < run['completed_steps'] < 800
+
+
+@pytest.mark.parametrize('how', ['kill', 'hang'])
+def test_a_lost_controller_aborts_the_test_and_the_bag_is_closed(tmp_path, how):
+    out = tmp_path / how
+    p = _start(out, '--backend', 'udp', '--set', 'actuator_node.controller_heartbeat_timeout=0.5')
+    pid = _pid_of('controller_emulator', '--params-file', p)
+    _wait_bag(out, p)
+    os.kill(pid, signal.SIGKILL if how == 'kill' else signal.SIGSTOP)
+    try:
+        _, err = p.communicate(timeout=120)
+    finally:
+        if how == 'hang':
+            try:
+                os.kill(pid, signal.SIGCONT)
+            except ProcessLookupError:
+                pass  # the runner has stopped it already (SIGINT, then SIGKILL after its grace)
+    assert p.returncode == 1, err
+    st = _statuses(out / 'bags' / 'rlt')
+    act = [s for s in st if s.source == 'actuator_node' and s.state == 4]
+    assert act, [s.message for s in st]
+    msg = act[-1].message
+    assert ('silent for' in msg or 'did not answer' in msg) and 'controller 127.0.0.1:' in msg, msg
+    assert 'return' in msg  # the controller was told to return to rest on its own
+    restart = [s for s in st if s.source == 'restart_node' and s.state == 4]
+    assert restart and 'actuator' in restart[-1].message

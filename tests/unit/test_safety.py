@@ -1,0 +1,124 @@
+"""Interlocks without ROS: the limit checker, the bounded stop profile, peer liveness, the core's abort."""
+
+import math
+
+import numpy as np
+import pytest
+
+from rlt_common.errors import ConfigError, SafetyError
+from rlt_common.liveness import PeerWatch
+from rlt_common.safety import LimitChecker, SafetyLimits, stop_profile
+from rlt_restart_module.core import RestartLoadingCore, StreamConfig
+
+TS = 0.001
+LIMITS = SafetyLimits(stroke=0.05, velocity=0.2, acceleration=50.0, jump=0.0005, force=5000.0, sample_period=TS)
+
+
+def checker() -> LimitChecker:
+    return LimitChecker(LIMITS, 0.0)
+
+
+@pytest.mark.parametrize('command, message', [
+    ([0.0, np.nan], 'non-finite command'),
+    ([0.0001 * k for k in range(1, 5)] + [0.0601], r'command 0.0601 m exceeds the stroke limit 0.05 m \(here, \+4\)'),
+    (np.cumsum(np.full(40, 0.00025)), 'command velocity 0.25 m/s exceeds the velocity limit 0.2 m/s'),
+    (np.cumsum(np.arange(1, 4) * 0.00006), r'command acceleration 60 m/s\^2 exceeds the acceleration limit 50'),
+    ([0.0004, 0.0011], r'setpoint jump 0.0007 m exceeds the jump limit 0.0005 m \(here, \+1\)'),
+])
+def test_each_command_limit_refuses_with_the_value_and_the_sample(command, message):
+    with pytest.raises(SafetyError, match=message):
+        checker().check_commands(np.asarray(command, dtype=float), len(command), False, 'here')
+
+
+def test_stroke_limit_and_continuity_across_blocks():
+    c = LimitChecker(SafetyLimits(0.05, 10.0, 1e6, 0.1, 5000.0, TS), 0.0)
+    with pytest.raises(SafetyError, match='command 0.06 m exceeds the stroke limit 0.05 m'):
+        c.check_commands(np.array([0.06]), 1, False, 'b')
+    c = LimitChecker(SafetyLimits(0.05, 0.2, 120.0, 0.0005, 5000.0, TS), 0.0)
+    ramp = np.arange(1, 11) * 0.0001  # 0.1 m/s from rest (100 m/s^2 at its start), within every limit
+    c.check_commands(ramp, 10, False, 'b1')
+    assert c.last_command == pytest.approx(0.001) and c.last_velocity == pytest.approx(0.1)
+    with pytest.raises(SafetyError, match='jump'):  # the step from the previous block's last command
+        c.check_commands(np.array([0.002]), 1, False, 'b2')
+    c.check_commands(np.array([0.0011]), 1000, True, 'hold')  # one more step at 0.1 m/s, then it stops
+    with pytest.raises(SafetyError, match=r'acceleration 150 m/s\^2 exceeds .* \(b3, \+0\)'):  # from rest at once
+        c.check_commands(np.array([0.00125]), 1, False, 'b3')
+
+
+def test_measurement_limits():
+    c = checker()
+    c.check_measurements(np.array([0.01, -0.02]), np.array([100.0, -4999.0]), 'ok')
+    with pytest.raises(SafetyError, match='measured force -5001 N exceeds the force limit 5000 N'):
+        c.check_measurements(np.array([0.0]), np.array([-5001.0]), 'm')
+    with pytest.raises(SafetyError, match='measured displacement 0.051 m exceeds the stroke limit'):
+        c.check_measurements(np.array([0.051]), np.array([0.0]), 'm')
+    with pytest.raises(SafetyError, match='non-finite measurement'):
+        c.check_measurements(np.array([0.0]), np.array([math.inf]), 'm')
+    with pytest.raises(ConfigError, match='safety: velocity: must be a finite number > 0'):
+        SafetyLimits(0.05, 0.0, 1.0, 1.0, 1.0, TS)
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_stop_profile_never_exceeds_its_bounds_and_ends_at_rest_on_target(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(300):
+        p, v = rng.uniform(-0.05, 0.05), rng.uniform(-0.3, 0.3) * (rng.random() < 0.7)
+        vmax, amax, target = rng.uniform(0.005, 0.2), rng.uniform(0.1, 20.0), rng.uniform(-0.01, 0.01)
+        u = stop_profile(p, v, target, vmax, amax, TS)
+        seq = np.concatenate(([p - v * TS, p], u, [target, target]))
+        vel = np.diff(seq) / TS
+        acc = np.diff(vel) / TS
+        assert u[-1] == target
+        # second differences average the piecewise-constant acceleration, so they keep its bound (to rounding)
+        assert np.abs(acc).max() <= amax * (1 + 1e-6) + 1e-9
+        assert np.abs(vel[1:]).max() <= max(vmax, abs(v)) * (1 + 1e-9) + 1e-12
+
+
+def test_stop_profile_durations():
+    # from rest, 20 mm at 0.05 m/s and 1 m/s^2: accelerate 0.05 s, cruise 0.35 s, brake 0.05 s
+    assert len(stop_profile(0.02, 0.0, 0.0, 0.05, 1.0, TS)) == 450
+    # moving away at 0.1 m/s: brake first (0.1 s, 5 mm further), then return the 25 mm
+    u = stop_profile(0.02, 0.1, 0.0, 0.05, 1.0, TS)
+    assert u.max() == pytest.approx(0.025, abs=1e-6) and len(u) == 100 + 550
+    assert np.array_equal(stop_profile(0.0, 0.0, 0.0, 0.05, 1.0, TS), [0.0])  # already at rest there
+    with pytest.raises(ValueError, match='max_velocity must be finite and > 0'):
+        stop_profile(0.0, 0.0, 0.0, 0.0, 1.0, TS)
+
+
+def test_peer_watch_loses_a_silent_peer_only_after_the_timeout():
+    w = PeerWatch(('restart_node',), timeout=1.0)
+    assert w.lost(0.0) == []              # never seen: not its business
+    w.observe('restart_node', 0.0)
+    w.observe('stranger', 0.0)            # not watched
+    assert w.lost(0.4) == [] and w.lost(0.8) == [] and w.lost(1.0) == []
+    assert w.lost(1.3) == [('restart_node', pytest.approx(1.3))]
+    w.observe('restart_node', 1.4, finished=True)  # its last heartbeat says it ended: no longer watched
+    assert w.lost(1.8) == [] and w.lost(2.2) == [] and w.lost(2.6) == []
+
+
+def test_peer_watch_rearms_after_a_late_check_of_its_own():
+    w = PeerWatch(('numerical_node',), timeout=1.0)
+    w.observe('numerical_node', 0.0)
+    assert w.lost(0.1) == []
+    assert w.lost(5.0) == []              # this node stalled 4.9 s: heartbeats may be queued, count from now
+    assert w.lost(5.4) == []
+    assert w.lost(5.8)[0][0] == 'numerical_node'  # still silent one timeout after the late check
+
+
+def test_core_abort_returns_within_its_bounds_from_a_moving_load():
+    cfg = StreamConfig(reset_duration=0.05, abort_velocity=0.02, abort_acceleration=3.0)
+    core = RestartLoadingCore(cfg, paced=False)
+    for i in range(1, 4):
+        core.add_target(i, 0.004 * i, 0.0, 10)
+    sent = []
+    while len(sent) < 25:  # part-way through the load of the first cycle (0 -> 4 mm in 10 samples)
+        sent.extend(core.next_block(1).command)
+    core.abort('operator stop')
+    rest = []
+    while (sp := core.next_block(64)) is not None:
+        rest.extend(sp.command)
+    u = np.array(sent[-2:] + rest)
+    v = np.diff(u) / TS
+    a = np.diff(v) / TS
+    assert rest[-1] == 0.0 and core.abort_reason == 'operator stop'
+    assert np.abs(a).max() <= 3.0 * (1 + 1e-6) and np.abs(v[1:]).max() <= max(0.02, abs(v[0])) * (1 + 1e-9)
