@@ -2,6 +2,7 @@
 #   docker build -f docker/Dockerfile -t rtht-rlt .
 #   docker run --rm -v "$PWD/results:/opt/rtht-rlt/results" rtht-rlt   # the paper's case; bags + report in ./results
 #   docker run --rm rtht-rlt bash scripts/test.sh # the test suite
+#   docker run --rm --network host rtht-rlt .venv/bin/rlt emulator --bind 0.0.0.0   # a controller emulator host
 # Several containers on one host form one graph with --network host and the same ROS_DOMAIN_ID
 # (set ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET to reach other hosts).
 FROM debian:12-slim

@@ -84,18 +84,24 @@ def _statuses(bag: Path) -> list:
     return [m for _t, _ts, m in BagSource(bag).messages({'/rlt/status'})]
 
 
-def test_a_hung_numerical_node_is_lost_by_heartbeat_and_the_test_stops_at_rest(tmp_path):
-    out = tmp_path / 'hang'
-    p = _start(out, '--set', 'restart_node.heartbeat_timeout=1.0')
-    pid = _pid_of('rlt_numerical/numerical_node', str(out), p)
+def _hang_run(out: Path, exe: str, *settings: str) -> None:
+    """A run during which the node ``exe`` hangs for 3 s (SIGSTOP: alive for DDS, silent for its peers);
+    it must end as aborted (exit code 1)."""
+    p = _start(out, *settings)
+    pid = _pid_of(exe, str(out), p)
     _wait_bag(out, p)
-    os.kill(pid, signal.SIGSTOP)  # hung: alive for DDS, silent for its peers
+    os.kill(pid, signal.SIGSTOP)
     try:
         time.sleep(3.0)
     finally:
         os.kill(pid, signal.SIGCONT)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 1, err
+
+
+def test_a_hung_numerical_node_is_lost_by_heartbeat_and_the_test_stops_at_rest(tmp_path):
+    out = tmp_path / 'hang'
+    _hang_run(out, 'rlt_numerical/numerical_node', '--set', 'restart_node.heartbeat_timeout=1.0')
     bag = out / 'bags' / 'rlt'
     st = _statuses(bag)  # the bag is readable and holds the whole story
     restart = [s for s in st if s.source == 'restart_node' and s.state == 4]
@@ -132,3 +138,22 @@ def test_a_lost_controller_aborts_the_test_and_the_bag_is_closed(tmp_path, how):
     assert 'return' in msg  # the controller was told to return to rest on its own
     restart = [s for s in st if s.source == 'restart_node' and s.state == 4]
     assert restart and 'actuator' in restart[-1].message
+
+
+@pytest.mark.parametrize('node, watchers', [
+    ('rlt_actuator_sim/actuator_node', {'restart_node': 'actuator_node lost: no heartbeat for'}),
+    ('rlt_restart_module/restart_node', {'actuator_node': 'restart_node lost: no heartbeat for',
+                                         'numerical_node': 'restart_node lost: no heartbeat for'}),
+], ids=['actuator', 'restart'])
+def test_a_hung_node_is_lost_by_the_heartbeats_of_its_watchers(tmp_path, node, watchers):
+    out = tmp_path / 'hang'
+    _hang_run(out, node, *(f'--set={n}.heartbeat_timeout=1.0' for n in ('restart_node', 'actuator_node',
+                                                                         'numerical_node')))
+    st = _statuses(out / 'bags' / 'rlt')
+    for watcher, text in watchers.items():
+        aborted = [s for s in st if s.source == watcher and s.state == 4]
+        assert aborted and text in aborted[-1].message, [s.message for s in st if s.source == watcher]
+    if 'actuator_node' in watchers:  # it returned to rest on its own, within the bounds, and recorded it
+        ret = [m for _t, _ts, m in BagSource(out / 'bags' / 'rlt').messages({'/rlt/abort_setpoints'})]
+        u = np.array(ret[-1].command)
+        assert u[-1] == 0.0 and np.abs(np.diff(u, 2)).max() / 1e-6 <= 10.0 * (1 + 1e-6)

@@ -175,6 +175,24 @@ def test_bridge_and_emulator_equal_the_simulated_backend(mode, faulty):
         assert st.resent == st.timeouts == st.duplicates == 0
 
 
+def test_delayed_datagrams_only_slow_the_exchange():
+    """5 ms more latency each way (longer than the bridge's 2-ms resend timeout): answers come late and are
+    resent for, duplicates are discarded, the measurements are unchanged."""
+    link = Link('stream', Faults(delay=0.005), Faults(delay=0.005), timeout=0.002, max_retries=200)
+    ref = sim()
+    ref.activate()
+    try:
+        link.bridge.activate()
+        for sp in list(_blocks())[:3]:
+            t0 = time.monotonic()
+            a, b = link.bridge.apply(sp), ref.apply(sp)
+            assert time.monotonic() - t0 >= 0.010  # one round trip at least
+            np.testing.assert_allclose(a.force, b.force, rtol=0, atol=1e-9 * 1600)
+    finally:
+        link.close()
+    assert link.bridge.stats.timeouts > 0 and link.bridge.stats.duplicates + link.bridge.stats.stale > 0
+
+
 def test_realtime_streaming_plays_one_setpoint_per_call():
     link = Link('stream')
     ref = sim()

@@ -211,6 +211,9 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
     pfile.write_text(yaml.safe_dump(params, sort_keys=False))
 
     domain = pick_domain_id()
+    if show_progress:
+        print(f'rlt: {rc.label}: ROS domain {domain} (operator stop: ROS_DOMAIN_ID={domain} rlt stop)',
+              file=sys.stderr, flush=True)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env['PYTHONUNBUFFERED'] = '1'
