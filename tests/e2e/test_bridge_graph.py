@@ -157,3 +157,25 @@ def test_a_hung_node_is_lost_by_the_heartbeats_of_its_watchers(tmp_path, node, w
         ret = [m for _t, _ts, m in BagSource(out / 'bags' / 'rlt').messages({'/rlt/abort_setpoints'})]
         u = np.array(ret[-1].command)
         assert u[-1] == 0.0 and np.abs(np.diff(u, 2)).max() / 1e-6 <= 10.0 * (1 + 1e-6)
+
+
+def test_a_realtime_graph_uploading_to_the_controller_clock_equals_the_accelerated_run(tmp_path):
+    """Real time with the controller's clock playing (upload mode): each 10-ms block forwarded as a trajectory
+    as it arrives, the emulator playing them from its queue at 1 kHz; no underrun, so the histories are the
+    accelerated simulated run's to rounding."""
+    settings = ['--set', 'restart_node.cycle_period=1.4', '--set', 'restart_node.reset_duration=1.2',
+                '--set', 'restart_node.stream_lead=1.0', '--set', 'restart_node.hold_lead=1.0',
+                '--set', 'actuator_node.buffer_depth=1.2']
+    base = ['run', 'paper-simulation', '--method', 'rlt', '--duration', '0.05', '--quiet', *settings]
+    r = rlt(*base, '--out', str(tmp_path / 'acc'), '--clock', 'accelerated')
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / 'rt'
+    r = rlt(*base, '--out', str(out), '--clock', 'realtime', '--backend', 'udp', '--bridge-mode', 'upload')
+    assert r.returncode == 0, r.stderr
+    ref, got = _history(tmp_path / 'acc'), _history(out)
+    np.testing.assert_allclose(got['force'], ref['force'], rtol=0, atol=1e-9 * np.abs(ref['force']).max())
+    play = json.loads((out / 'report' / 'metrics.json').read_text())['runs']['rlt']['realtime']['playback']
+    assert play['underruns'] == 0 and play['samples_played'] > 9000 and play['buffer_level_min_s'] > 0.5
+    log = (out / 'logs' / 'rlt-controller_emulator.log').read_text()
+    assert 'clock realtime' in log and ' 0 aborts' in log
+    assert int(re.search(r'(\d+) trajectories', log).group(1)) > 900  # one per 10-ms block

@@ -5,7 +5,7 @@ actuator_node:
     hardware: simulated                         # Hardware backend playing the setpoints: the simulated actuator and damper, or a UDP bridge to an external real-time controller (or rlt emulator). (simulated | udp)
     controller_host: "127.0.0.1"                # udp: address of the controller.
     controller_port: 47000                      # udp: UDP port of the controller. (>= 1, <= 65535)
-    bridge_mode: stream                         # udp: stream (each setpoint played on arrival) or upload (each block sent as a numbered trajectory, acknowledged, then played on the controller clock; accelerated only). (stream | upload)
+    bridge_mode: stream                         # udp: stream (each setpoint played on arrival; in real time one per tick of this node) or upload (each block sent as a numbered trajectory, acknowledged, then played on the controller's clock; in real time the controller's queue is the look-ahead buffer). (stream | upload)
     bridge_timeout: 0.02                        # udp: wait for an answer before resending. [s] (> 0.0, <= 10.0)
     bridge_retries: 50                          # udp: resends of one request before the controller counts as lost. (>= 0, <= 100000)
     controller_heartbeat_period: 0.1            # udp: heartbeat to the controller when nothing else is sent. [s] (>= 0.001, <= 10.0)

@@ -11,7 +11,10 @@ subscribes to the setpoints. ``deactivate`` returns the specimen to rest and dis
 the transitions; on a ROS install ``ros2 lifecycle set /actuator_node configure`` / ``activate`` do.
 
 * Accelerated clock: each block is played when it arrives (the sample index is the only clock).
-* Real-time clock: blocks go into a look-ahead buffer (:class:`~rlt_actuator_sim.playback.Player`) and a
+* Real-time clock with a controller that plays on its own clock (``hardware: udp``, ``bridge_mode: upload``):
+  a forwarding thread uploads each checked block as it arrives and publishes the controller's feedback;
+  the controller's queue is the look-ahead buffer (started once ``start_depth`` is uploaded).
+* Real-time clock otherwise: blocks go into a look-ahead buffer (:class:`~rlt_actuator_sim.playback.Player`) and a
   dedicated thread plays one sample per tick of this node's own 1 kHz clock, on deadlines, measuring its
   lateness; an empty buffer holds the last command (an underrun, counted), and a stream that stays empty
   for ``starvation_limit`` makes the node return the specimen to its initial state and abort by itself.
@@ -49,7 +52,7 @@ from rlt_actuator_sim.playback import Player, PlayerStats, bounded_stop
 from rlt_common import qos, topics
 from rlt_common.convert import measurements_to_msg, setpoints_from_msg, setpoints_to_msg
 from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
-from rlt_common.errors import ConfigError, RltError
+from rlt_common.errors import RltError
 from rlt_common.looptiming import LoopStats, encode_histogram, sleep_until
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.safety import LimitChecker, SafetyLimits, stop_profile
@@ -73,6 +76,7 @@ class ActuatorNode(LifecycleNode):
         self.hw: HardwareInterface | None = None
         self.limits: LimitChecker | None = None
         self.armed = False
+        self.forwarding = False
         self.done: Future = Future()
         self.exit_code = 0
         self.ledger = PublicationLedger(self)
@@ -92,10 +96,6 @@ class ActuatorNode(LifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         p = self.p
         try:
-            if p['hardware'] == 'udp' and p['bridge_mode'] == 'upload' and self.realtime:
-                raise ConfigError(NODE_NAME, 'bridge_mode', "upload plays each block on the controller's clock, "
-                                  'driven by an accelerated graph (the controller is the only real-time part); a '
-                                  'real-time graph plays on its own clock and streams: use bridge_mode stream')
             self.hw = create_hardware(p)
             lim = SafetyLimits(p['stroke_limit'], p['velocity_limit'], p['acceleration_limit'], p['jump_limit'],
                                p['force_limit'], self.Ts)
@@ -118,9 +118,13 @@ class ActuatorNode(LifecycleNode):
         self.limits = LimitChecker(self._safety, self.hw.initial_position)
         self._stop_profile = bounded_stop(self.hw.initial_position, p['abort_velocity'], p['abort_acceleration'],
                                           self.Ts)
-        if self.realtime:
+        self.forwarding = self.realtime and bool(getattr(self.hw, 'plays_on_own_clock', False))
+        if self.forwarding:
+            self._start_forwarding()  # the controller's clock plays; its thread owns the link
+        elif self.realtime:
             self._start_playback()
-        self._service_timer = self.create_timer(0.05, self._service)
+        if not self.forwarding:
+            self._service_timer = self.create_timer(0.05, self._service)
         self.sub_sp = self.create_subscription(SetpointBlock, topics.SETPOINTS, self._on_setpoints,
                                                qos.stream(p['clock']))
         self.status.publish(TestStatus.STATE_READY, message=f'armed: {p["hardware"]} hardware active, at rest at '
@@ -392,6 +396,116 @@ class ActuatorNode(LifecycleNode):
             self._outcome = (True, f'end of test after {st.samples} samples ({st.underruns} underruns); specimen at '
                                    'rest')
 
+    # -- real time on the controller's clock: forward the stream, collect the feedback ------------------
+    def _start_forwarding(self) -> None:
+        p, Ts = self.p, self.Ts
+        self._inbox = deque()
+        self._abort_request = ''
+        self._hw_failed = ''
+        self._outcome = None
+        self._abort_block = None
+        self._first_block = threading.Event()
+        self._stop = threading.Event()
+        self.loop_stats = LoopStats(Ts, window=max(10, round(p['diagnostics_period'] / Ts)))
+        self._link = {'samples_played': 0, 'blocks_received': 0, 'underruns': 0, 'buffer_level_samples': 0,
+                      'buffer_level_min_samples': math.inf, 'buffer_level_max_samples': 0}
+        self._t_start = 0.0
+        self._thread_cpu = 0.0
+        self.diag = DiagnosticsPublisher(self, self.ledger)
+        self._diag_timer = self.create_timer(p['diagnostics_period'], self._publish_link_diagnostics)
+        self._outcome_timer = self.create_timer(0.02, self._check_outcome)
+        self._thread = threading.Thread(target=self._forward, name='rlt-forward', daemon=True)
+        self._thread.start()
+
+    def _forward(self) -> None:
+        """Every tick: checked blocks to the controller as trajectories, its feedback back as measurements.
+        The controller starts once ``start_depth`` is uploaded (or that long after the first block)."""
+        Ts, hw, link, stats = self.Ts, self.hw, self._link, self.loop_stats
+        start_level = seconds_to_samples(self.p['start_depth'], Ts)
+        reason, ok = '', False
+        try:
+            while not self._first_block.wait(0.05):
+                hw.poll()  # heartbeats both ways while armed and waiting for the stream
+        except RltError as exc:
+            reason = str(exc)
+        t_first = time.monotonic()
+        gc.freeze()
+        t0 = time.monotonic()
+        self._t_start = t0
+        k, started, draining, msg = 0, False, False, MeasurementBlock()
+        try:
+            while not self._stop.is_set() and not reason:
+                deadline = t0 + k * Ts
+                wake = sleep_until(deadline, self.p['loop_spin'])
+                stats.add(wake - deadline, wake)
+                k += 1
+                if self._abort_request:
+                    reason = self._abort_request
+                    break
+                while self._inbox:
+                    sp = self._inbox.popleft()
+                    self.limits.check_commands(sp.command, sp.count, sp.held,
+                                               f'cycle {sp.cycle}, sample {sp.sample_index}')
+                    hw.submit(sp)
+                    link['blocks_received'] += 1
+                    draining = draining or sp.end_of_test
+                if not started and (hw.uploaded_ahead >= start_level or time.monotonic() - t_first >= self.p[
+                        'start_depth']):
+                    hw.start()
+                    started = True
+                level = hw.uploaded_ahead
+                link['buffer_level_samples'] = level
+                if started and not draining:
+                    link['buffer_level_min_samples'] = min(link['buffer_level_min_samples'], level)
+                link['buffer_level_max_samples'] = max(link['buffer_level_max_samples'], level)
+                for m in hw.poll():
+                    link['samples_played'] += m.setpoints.count
+                    link['underruns'] += m.underruns
+                    self.pub_meas.publish(measurements_to_msg(m, m.setpoints.sample_index * Ts, msg))
+                    self.limits.check_measurements(m.displacement, m.force, f'sample {m.setpoints.sample_index}')
+                    if m.setpoints.end_of_test:
+                        ok = True
+                        self._stop.set()
+                if k % 1000 == 0:
+                    self._thread_cpu = time.thread_time()
+        except RltError as exc:
+            reason = str(exc)
+        if ok:
+            self._outcome = (True, f'end of test after {link["samples_played"]} samples played by the controller '
+                                   f'({link["underruns"]} blocks it held before); specimen at rest')
+        else:
+            hw.abort()  # the controller drops its queue and returns to the initial state on its own clock
+            self._hw_failed = reason or 'actuator_node stopped'
+            self._outcome = (False, f'{self._hw_failed}; the controller was told to return the specimen to the '
+                                    'initial state on its own clock')
+
+    def _publish_link_diagnostics(self) -> None:
+        link = dict(self._link)
+        st = self.hw.stats if self.hw is not None else None
+        values: dict[str, float | int | str] = {
+            'clock': 'controller', 'samples_played': link['samples_played'], 'blocks_received':
+            link['blocks_received'], 'underruns': link['underruns'], 'underrun_events': link['underruns'],
+            'buffer_capacity_samples': seconds_to_samples(self.p['buffer_depth'], self.Ts),
+            'buffer_level_samples': link['buffer_level_samples'],
+            'buffer_level_min_samples': _finite(link['buffer_level_min_samples']),
+            'buffer_level_max_samples': link['buffer_level_max_samples'], 'inbox_blocks': len(self._inbox)}
+        if st is not None:
+            values.update({'datagrams_sent': st.sent, 'datagrams_received': st.received, 'resent': st.resent,
+                           'timeouts': st.timeouts, 'duplicates': st.duplicates, 'reordered': st.reordered,
+                           'sequence_gaps': st.seq_gaps, 'nacks': st.nacks, 'malformed': st.malformed,
+                           'trajectories': st.trajectories})
+        values.update(self.loop_stats.summary())
+        values['deadline_misses'] = values.pop('misses')
+        values['elapsed_s'] = time.monotonic() - self._t_start if self._t_start else 0.0
+        values['thread_cpu_s'] = self._thread_cpu
+        values['process_cpu_s'] = time.process_time()
+        values['lateness_histogram'] = encode_histogram(self.loop_stats.hist)
+        reason = self._hw_failed or self._abort_request
+        level = ERROR if reason else WARN if link['underruns'] else OK
+        self.diag.publish('playback', level, f'aborted: {reason}' if reason else
+                          f'controller clock: {link["samples_played"]} samples back, {link["buffer_level_samples"]} '
+                          'uploaded ahead', values)
+
     @property
     def hw_last(self) -> tuple[float, float, float, float]:
         """Playback thread: (command, measured d, v, f) of the latest tick, for the abort record."""
@@ -399,7 +513,7 @@ class ActuatorNode(LifecycleNode):
 
     def _check_outcome(self) -> None:
         if self._outcome is not None and not self.done.done():
-            self._publish_diagnostics()
+            (self._publish_link_diagnostics if self.forwarding else self._publish_diagnostics)()
             if self._abort_block is not None and self.context.ok():
                 self._publish_abort(self._abort_block)
             self._finish(*self._outcome)

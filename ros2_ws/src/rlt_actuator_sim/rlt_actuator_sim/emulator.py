@@ -30,7 +30,7 @@ import argparse
 import signal
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
@@ -43,6 +43,10 @@ from rlt_actuator_sim.playback import Player, bounded_stop
 from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
 from rlt_common.errors import ConfigError, ProtocolError, RltError, SafetyError
 from rlt_common.stream import Measurements, Phase, Setpoints
+
+
+#: Trajectories the emulator keeps uploaded and not yet started (a whole second of 10-ms blocks, and more).
+MAX_TRAJECTORIES = 4096
 
 
 @dataclass
@@ -59,6 +63,7 @@ class ControllerStats:
     malformed: int = 0
     aborts: int = 0
     underruns: int = 0
+    nack_reasons: dict = field(default_factory=dict)
 
 
 class _Trajectory:
@@ -151,6 +156,7 @@ class ControllerCore:
 
     def _nack(self, reason: NackReason) -> list[Datagram]:
         self.stats.nacks += 1
+        self.stats.nack_reasons[reason.name] = self.stats.nack_reasons.get(reason.name, 0) + 1
         return [self._dg(MessageType.NACK, sample_index=self.next_sample, reason=int(reason), flags=self.status)]
 
     def _store(self, m: Measurements) -> None:
@@ -278,9 +284,12 @@ class ControllerCore:
     def _upload(self, d: Datagram) -> list[Datagram]:
         tr = self._traj.get(d.trajectory)
         if tr is None:
-            if len(self._traj) > 64:  # forget the oldest (started ones are never asked for again)
-                for k in sorted(self._traj)[:32]:
+            started = [k for k, t in self._traj.items() if t.started]
+            if len(started) > 64:  # forget old started ones (kept a while to answer a repeated START)
+                for k in sorted(started)[:-32]:
                     del self._traj[k]
+            if len(self._traj) >= MAX_TRAJECTORIES:
+                return self._nack(NackReason.BUSY)  # the bridge uploads far ahead of what it starts
             tr = self._traj[d.trajectory] = _Trajectory(d.blocks)
         if d.block in tr.parts or d.blocks != tr.blocks:
             self.stats.duplicates += d.block in tr.parts
@@ -525,7 +534,8 @@ def main(argv: list[str] | None = None, prog: str = 'controller_emulator') -> in
         ch.close()
         s = core.stats
         print(f'{prog}: {s.sessions} sessions, {s.samples_played} samples played, {s.trajectories} trajectories, '
-              f'{s.duplicates} duplicates, {s.nacks} nacks, {s.resends} resends, {s.malformed} malformed, '
+              f'{s.duplicates} duplicates, {s.nacks} nacks{" " + str(s.nack_reasons) if s.nack_reasons else ""}, '
+              f'{s.resends} resends, {s.malformed} malformed, '
               f'{s.aborts} aborts' + (f' (last: {core.abort_reason})' if core.abort_reason else ''),
               file=sys.stderr, flush=True)
     return 1 if core.aborted else 0

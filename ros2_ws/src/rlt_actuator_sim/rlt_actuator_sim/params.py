@@ -10,8 +10,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               choices=('simulated', 'udp')),
     ParamSpec('controller_host', str, '127.0.0.1', 'udp: address of the controller.'),
     ParamSpec('controller_port', int, 47000, 'udp: UDP port of the controller.', '', 1, 65535),
-    ParamSpec('bridge_mode', str, 'stream', 'udp: stream (each setpoint played on arrival) or upload (each block '
-              'sent as a numbered trajectory, acknowledged, then played on the controller clock; accelerated only).',
+    ParamSpec('bridge_mode', str, 'stream', 'udp: stream (each setpoint played on arrival; in real time one per '
+              'tick of this node) or upload (each block sent as a numbered trajectory, acknowledged, then played on '
+              "the controller's clock; in real time the controller's queue is the look-ahead buffer).",
               choices=('stream', 'upload')),
     ParamSpec('bridge_timeout', float, 0.02, 'udp: wait for an answer before resending.', 's', 0.0, 10.0,
               exclusive_minimum=True),

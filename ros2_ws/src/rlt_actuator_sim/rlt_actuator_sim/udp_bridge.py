@@ -9,7 +9,10 @@ displacement, velocity and force. Two ways to load (``bridge_mode``):
   feedback (:meth:`UdpHardware.play`).
 * ``upload``: each block is a trajectory: its numbered UPLOAD blocks are sent, acknowledged complete
   (missing ones are sent again), then started; the controller plays it on its own clock and returns
-  the feedback (missing feedback is asked for again with RESEND).
+  the feedback (missing feedback is asked for again with RESEND). Accelerated: one block at a time
+  (:meth:`UdpHardware.apply`). Real time: the actuator node forwards each block as it arrives
+  (:meth:`UdpHardware.submit`, started once ``start_depth`` is uploaded) and collects the feedback
+  (:meth:`UdpHardware.poll`); the controller's queue is then the look-ahead buffer.
 
 Every exchange is keyed by the sample index, so a lost, duplicated or reordered datagram in either
 direction is recovered by resending: the controller plays each sample once, answers a repeat with the
@@ -115,6 +118,10 @@ class UdpHardware(HardwareInterface):
         self.controller_status = 0
         self._trajectory = 0
         self._held_before = 0  # feedback datagrams of the block awaited that report a controller hold
+        self._pending: list[_Pending] = []  # real-time upload: trajectories not yet measured in full
+        self._go = False                    # real-time upload: trajectories start as they are submitted
+        self._uploaded = 0
+        self._measured = 0
 
     # -- link ---------------------------------------------------------------------------------------
     def _send(self, d: Datagram) -> None:
@@ -443,6 +450,169 @@ class UdpHardware(HardwareInterface):
         # Held by the controller before this block (it arrived late on the controller's clock): reported as
         # underruns, so the restart core repeats a load disturbed this way.
         return Measurements(block, vals[:, 0].copy(), vals[:, 1].copy(), vals[:, 2].copy(), self._held_before)
+
+
+    # -- real time on the controller's clock (upload mode, asynchronous) ------------------------------
+    @property
+    def plays_on_own_clock(self) -> bool:
+        """Upload mode: in a real-time test the controller's clock plays, from its own look-ahead queue."""
+        return self.mode == 'upload'
+
+    def submit(self, block: Setpoints) -> None:
+        """Upload ``block`` as the next trajectory, without waiting; started at once once :meth:`start` was
+        called (before that, held back so the controller begins with a margin queued).
+
+        Raises:
+            SafetyError: If the block is refused (stream gap, not finite, beyond the stroke).
+        """
+        with self._lock:
+            if not self._active:
+                raise SafetyError('actuator is not active')
+            if block.sample_index != self._next_sample:
+                raise SafetyError(f'setpoint stream gap: expected sample {self._next_sample}, got {block.sample_index}')
+            self.check(block)
+            self._trajectory += 1
+            first, n, vals, have = self._collector(block)
+            pend = _Pending(self._trajectory, block, self._chunks(block, self.up_cap), first, vals, have)
+            self._pending.append(pend)
+            self._next_sample += block.count
+            self._uploaded += block.count
+            for b in range(len(pend.chunks)):
+                self._send_block(pend, b)
+            if self._go:
+                self._send_start(pend)
+
+    @property
+    def uploaded_ahead(self) -> int:
+        """Samples uploaded whose feedback has not come back yet (the controller's look-ahead, at most)."""
+        return self._uploaded - self._measured
+
+    def start(self) -> None:
+        """Start the trajectories held back so far, in order; later ones start as they are submitted."""
+        with self._lock:
+            self._go = True
+            for pend in self._pending:
+                if not pend.started:
+                    self._send_start(pend)
+
+    def poll(self) -> list[Measurements]:
+        """Take what the controller sent (without waiting), recover what was lost, and return the
+        measurements of the blocks now complete, in stream order.
+
+        Raises:
+            SafetyError: If the controller reports an abort or is silent for ``heartbeat_timeout``.
+        """
+        with self._lock:
+            now = time.monotonic()
+            if now - self._last_sent >= self.heartbeat_period:
+                self._send(Datagram(MessageType.HEARTBEAT, sample_index=self._next_sample))
+            while (d := self._receive(0.0)) is not None:
+                self._route(d)
+            now = time.monotonic()
+            first_unstarted = True
+            for pend in self._pending:
+                if not pend.started and not first_unstarted:
+                    break  # later trajectories start after this one (the controller queues them in order)
+                if now - pend.last_action < self.timeout:
+                    first_unstarted = first_unstarted and pend.started
+                    continue
+                if self._go and not pend.started:
+                    self._send_start(pend)  # also asks which blocks are missing
+                    first_unstarted = False
+                elif pend.started and not (self.controller_status & Flag.PLAYING) and not pend.have.all():
+                    for s0, c in _runs(pend.first, ~pend.have):
+                        self.stats.resent += 1
+                        self._send(Datagram(MessageType.RESEND, sample_index=s0, count=c))
+                    pend.last_action = now
+            if now - self._last_heard > self.heartbeat_timeout:
+                raise SafetyError(f'controller {self._where} silent for {now - self._last_heard:.3f} s '
+                                  f'(heartbeat_timeout {self.heartbeat_timeout} s)')
+            out: list[Measurements] = []
+            while self._pending and self._pending[0].have.all():
+                pend = self._pending.pop(0)
+                v = pend.vals
+                out.append(Measurements(pend.block, v[:, 0].copy(), v[:, 1].copy(), v[:, 2].copy(), pend.held))
+                self._measured += pend.block.count
+            return out
+
+    def _send_block(self, pend: '_Pending', b: int) -> None:
+        s0, c, v = pend.chunks[b]
+        blk = pend.block
+        f = (int(Flag.HOLD) if blk.held else 0) | (int(Flag.END) if blk.end_of_test and b == len(pend.chunks) - 1
+                                                   else 0)
+        self._send(Datagram(MessageType.UPLOAD, sample_index=s0, count=c, flags=f, values=v, trajectory=pend.tid,
+                            block=b, blocks=len(pend.chunks)))
+
+    def _send_start(self, pend: '_Pending') -> None:
+        self._send(Datagram(MessageType.START, sample_index=pend.block.sample_index, trajectory=pend.tid))
+        pend.last_action = time.monotonic()
+
+    def _route(self, d: Datagram) -> None:
+        """One datagram of the asynchronous exchange."""
+        by_tid = {p.tid: p for p in self._pending}
+        if d.type is MessageType.FEEDBACK:
+            for pend in self._pending:
+                if pend.first <= d.sample_index + d.count - 1 and d.sample_index < pend.first + len(pend.have):
+                    self._held_before = 0
+                    self._take(d, pend.first, pend.vals, pend.have)
+                    pend.held += self._held_before
+        elif d.type is MessageType.START and d.trajectory in by_tid:
+            pend = by_tid[d.trajectory]
+            if not pend.started:
+                pend.started = True
+                self.stats.trajectories += 1
+                nxt = next((p for p in self._pending if not p.started), None)
+                if nxt is not None and self._go and nxt.tid > pend.tid and nxt.refused:
+                    self._send_start(nxt)  # it was refused while this one was not queued yet
+        elif d.type is MessageType.UPLOAD_ACK and d.trajectory in by_tid:
+            pend = by_tid[d.trajectory]
+            for b in d.values:
+                self.stats.resent += 1
+                self._send_block(pend, int(b))
+            if self._go and not pend.started and self._is_next(pend):
+                self._send_start(pend)
+        elif d.type is MessageType.NACK:
+            self.stats.nacks += 1
+            if d.reason == NackReason.GAP:  # a START overtook an earlier one: it is retried after that one
+                for pend in self._pending:
+                    if not pend.started and pend.block.sample_index > d.sample_index:
+                        pend.refused = True
+                    elif not pend.started and pend.block.sample_index == d.sample_index and self._go:
+                        self._send_start(pend)
+            elif d.reason == NackReason.UNKNOWN_TRAJECTORY:  # every block of it lost: all again
+                for pend in self._pending:
+                    if not pend.started:
+                        for b in range(len(pend.chunks)):
+                            self.stats.resent += 1
+                            self._send_block(pend, b)
+                        break
+            else:
+                raise SafetyError(f'controller {self._where} refused a trajectory: {_reason(d.reason)}')
+
+    def _is_next(self, pend: '_Pending') -> bool:
+        """Every trajectory before ``pend`` has started (the controller queues them in order)."""
+        for p in self._pending:
+            if p is pend:
+                return True
+            if not p.started:
+                return False
+        return True
+
+
+@dataclass
+class _Pending:
+    """A trajectory uploaded and not yet measured in full."""
+
+    tid: int
+    block: Setpoints
+    chunks: list
+    first: int
+    vals: np.ndarray
+    have: np.ndarray
+    started: bool = False
+    last_action: float = 0.0
+    held: int = 0
+    refused: bool = False  # its START came before the trajectory ahead of it was queued
 
 
 def _runs(first: int, mask: np.ndarray) -> list[tuple[int, int]]:
