@@ -206,6 +206,46 @@ def test_realtime_streaming_plays_one_setpoint_per_call():
     assert link.core.stats.commands == 300
 
 
+@pytest.mark.parametrize('faulty', [False, True], ids=['clean', 'lossy'])
+def test_realtime_upload_feeds_the_controller_clock_ahead(faulty):
+    """Real time in upload mode: 10-ms blocks submitted 0.3 s ahead of the controller's 1-kHz clock (as the
+    actuator node forwards them), started once 0.2 s is queued; with 5 % of the datagrams lost, duplicated and
+    reordered both ways the lost ones are recovered well within the lead: no hold, and the measurements are
+    the simulated backend's playing the same commands back to back."""
+    f = Faults(0.05, 0.05, 0.05, seed=8) if faulty else None
+    link = Link('upload', f, Faults(0.05, 0.05, 0.05, seed=9) if faulty else None, clock='realtime')
+    link.core.starvation_limit = 100_000  # a hold would show in the comparison; do not also abort on it
+    n = 3000
+    cmd = 0.01 * np.sin(np.arange(n) * 0.004)
+    ref = sim()
+    ref.activate()
+    expect = ref.apply(Setpoints(1, 1, Phase.LOAD, 0, 0, n, False, False, True, cmd))
+    got, held = {}, 0
+    try:
+        br = link.bridge
+        br.activate()
+        t0, k = time.monotonic(), 0
+        deadline = t0 + 30.0
+        while len(got) < n:
+            assert time.monotonic() < deadline, f'{len(got)} of {n} samples back'
+            while k < n and k < (time.monotonic() - t0) * 1000 + 300:
+                br.submit(Setpoints(1, 1, Phase.LOAD, k, k, 10, False, False, k + 10 == n, cmd[k:k + 10]))
+                k += 10
+            if k >= 200 and not br._go:
+                br.start()
+            for m in br.poll():
+                held += m.underruns
+                for j, idx in enumerate(range(m.setpoints.sample_index, m.setpoints.sample_index + 10)):
+                    got[idx] = m.force[j]
+            time.sleep(0.0005)
+    finally:
+        link.close()
+    assert held == 0 and link.core.stats.underruns == 0
+    np.testing.assert_allclose([got[i] for i in range(n)], expect.force, rtol=0, atol=1e-9 * 300)
+    if faulty:
+        assert link.bridge.stats.resent > 0 and link.bridge.stats.trajectories == n // 10
+
+
 def test_bridge_refuses_what_must_not_leave_and_a_controller_that_is_not_there():
     link = Link('stream')
     port = link.ch.address[1]
