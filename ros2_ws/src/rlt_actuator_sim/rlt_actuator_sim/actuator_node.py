@@ -118,7 +118,7 @@ class ActuatorNode(LifecycleNode):
         self.limits = LimitChecker(self._safety, self.hw.initial_position)
         self._stop_profile = bounded_stop(self.hw.initial_position, p['abort_velocity'], p['abort_acceleration'],
                                           self.Ts)
-        self.forwarding = self.realtime and bool(getattr(self.hw, 'plays_on_own_clock', False))
+        self.forwarding = self.realtime and self.hw.plays_on_own_clock
         if self.forwarding:
             self._start_forwarding()  # the controller's clock plays; its thread owns the link
         elif self.realtime:

@@ -85,6 +85,31 @@ class HardwareInterface(ABC):
         """Make the hardware return to the initial state on its own and stop (a controller that can; the
         simulated backend is returned by the node's own abort ramp instead)."""
 
+    # -- hardware with a clock of its own (a controller that plays queued trajectories) ---------------
+    @property
+    def plays_on_own_clock(self) -> bool:
+        """True when, in real time, the hardware plays queued blocks on its own clock: the node then
+        forwards blocks (:meth:`submit`, :meth:`start`) and collects measurements (:meth:`poll`) instead of
+        calling :meth:`play` every tick."""
+        return False
+
+    def submit(self, block: Setpoints) -> None:
+        """Queue a checked block on the hardware's clock (only when :attr:`plays_on_own_clock`)."""
+        raise NotImplementedError(f'{type(self).__name__} does not play on a clock of its own')
+
+    def start(self) -> None:
+        """Start playing what was submitted, and what will be, in order."""
+        raise NotImplementedError(f'{type(self).__name__} does not play on a clock of its own')
+
+    def poll(self) -> list[Measurements]:
+        """Measurements of the blocks played in full since the last call, in stream order (never waits)."""
+        raise NotImplementedError(f'{type(self).__name__} does not play on a clock of its own')
+
+    @property
+    def uploaded_ahead(self) -> int:
+        """Samples submitted and not yet measured (the hardware's look-ahead, at most)."""
+        return 0
+
 
 class SimulatedHardware(HardwareInterface):
     """The paper's loading system in software: a second-order actuator driving a viscous damper.
