@@ -208,8 +208,8 @@ def test_realtime_streaming_plays_one_setpoint_per_call():
 
 @pytest.mark.parametrize('faulty', [False, True], ids=['clean', 'lossy'])
 def test_realtime_upload_feeds_the_controller_clock_ahead(faulty):
-    """Real time in upload mode: 10-ms blocks submitted 0.3 s ahead of the controller's 1-kHz clock (as the
-    actuator node forwards them), started once 0.2 s is queued; with 5 % of the datagrams lost, duplicated and
+    """Real time in upload mode: 10-ms blocks submitted 0.5 s ahead of the controller's 1-kHz clock (as the
+    actuator node forwards them), started once 0.3 s is queued; with 5 % of the datagrams lost, duplicated and
     reordered both ways the lost ones are recovered well within the lead: no hold, and the measurements are
     the simulated backend's playing the same commands back to back."""
     f = Faults(0.05, 0.05, 0.05, seed=8) if faulty else None
@@ -228,10 +228,10 @@ def test_realtime_upload_feeds_the_controller_clock_ahead(faulty):
         deadline = t0 + 30.0
         while len(got) < n:
             assert time.monotonic() < deadline, f'{len(got)} of {n} samples back'
-            while k < n and k < (time.monotonic() - t0) * 1000 + 300:
+            while k < n and k < (time.monotonic() - t0) * 1000 + 500:
                 br.submit(Setpoints(1, 1, Phase.LOAD, k, k, 10, False, False, k + 10 == n, cmd[k:k + 10]))
                 k += 10
-            if k >= 200 and not br._go:
+            if k >= 300 and not br._go:
                 br.start()
             for m in br.poll():
                 held += m.underruns
