@@ -179,3 +179,22 @@ def test_a_realtime_graph_uploading_to_the_controller_clock_equals_the_accelerat
     log = (out / 'logs' / 'rlt-controller_emulator.log').read_text()
     assert 'clock realtime' in log and ' 0 aborts' in log
     assert int(re.search(r'(\d+) trajectories', log).group(1)) > 900  # one per 10-ms block
+
+
+def test_no_controller_is_a_one_line_error_and_nothing_moves(tmp_path):
+    from rlt_bringup.graph import free_udp_port
+    port = free_udp_port()  # nobody listens there
+    r = rlt('run', 'paper-simulation', '--method', 'rlt', '--duration', '0.1', '--quiet', '--out', str(tmp_path / 'x'),
+            '--controller', f'127.0.0.1:{port}', '--set', 'actuator_node.bridge_retries=3')
+    assert r.returncode == 2, r.stderr
+    err = [line for line in r.stderr.splitlines() if 'error' in line]
+    assert err == [f'rlt: error: actuator_node: activate failed: cannot arm: no controller answers at 127.0.0.1:{port} '
+                   '(HELLO sent 4 times); start it first (rlt emulator, or the lab controller)'], r.stderr
+
+
+def test_rlt_emulator_takes_its_own_options(tmp_path):
+    """``rlt emulator`` passes every option to the emulator; a bad one is its one-line error."""
+    r = rlt('emulator', '--port', '0', '--params-file', str(tmp_path / 'missing.yaml'))
+    assert r.returncode == 2 and r.stderr.strip().startswith('rlt emulator: error: ') and 'missing.yaml' in r.stderr
+    r = rlt('emulator', '--help')
+    assert r.returncode == 0 and r.stdout.startswith('usage: rlt emulator') and '--reorder' in r.stdout

@@ -136,10 +136,11 @@ def _operator_stop(timeout: float) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    if args.command == 'emulator':
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ['emulator']:  # its options are the emulator's own (argparse would take them as rlt's)
         from rlt_actuator_sim.emulator import main as emulator_main
-        return emulator_main(args.args, prog='rlt emulator')
+        return emulator_main(argv[1:], prog='rlt emulator')
+    args = _parser().parse_args(argv)
     if args.command == 'stop':
         return _operator_stop(args.timeout)
     signal.signal(signal.SIGTERM, _terminate)

@@ -85,7 +85,8 @@ def _transition(node, executor, target: str, transition: int, timeout: float) ->
             if time.monotonic() > deadline:
                 raise RltError(f'{target}: lifecycle transition {transition} not answered within {timeout:.0f} s')
         if not fut.result().success:
-            raise RltError(f'{target}: lifecycle transition {transition} failed (see its log)')
+            names = {1: 'configure', 2: 'cleanup', 3: 'activate', 4: 'deactivate'}
+            raise RltError(f'{target}: {names.get(transition, f"lifecycle transition {transition}")} failed')
     finally:
         node.destroy_client(client)
 
@@ -305,10 +306,11 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
                 break
             try:
                 _transition(node, executor, 'actuator_node', tr, 60.0)
-            except RltError:
+            except RltError as exc:
                 spin_for(0.5)
                 if not dead():
-                    raise
+                    why = mon.states.get('actuator_node', (0, ''))[1]  # its one-line refusal, e.g. not at rest
+                    raise RltError(f'{exc}: {why}' if why else str(exc)) from None
 
         # Start once every node is up and the monitor has matched each publisher.
         deadline = time.monotonic() + 60.0
