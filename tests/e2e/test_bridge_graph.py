@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rlt_cli import RLT, rlt
+from rlt_cli import RLT, node_pid, rlt
 
 from rlt_analysis.bag import BagSource
 
@@ -48,23 +48,6 @@ def test_the_paper_case_through_bridge_and_emulator_equals_the_simulated_backend
         assert info['controller_emulator']['exit_code'] == 0
 
 
-def _pid_of(exe: str, marker: str, proc: subprocess.Popen, timeout: float = 60.0) -> int:
-    deadline = time.monotonic() + timeout
-    while True:
-        for p in Path('/proc').iterdir():
-            if not p.name.isdigit():
-                continue
-            try:
-                cmd = (p / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
-            except OSError:
-                continue
-            if exe in cmd and marker in cmd:
-                return int(p.name)
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, f'{exe} did not start'
-        time.sleep(0.05)
-
-
 def _start(out: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen([str(RLT), 'run', 'paper-simulation', '--method', 'rlt', '--duration', '8', '--quiet',
                              '--out', str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -88,7 +71,7 @@ def _hang_run(out: Path, exe: str, *settings: str) -> None:
     """A run during which the node ``exe`` hangs for 3 s (SIGSTOP: alive for DDS, silent for its peers);
     it must end as aborted (exit code 1)."""
     p = _start(out, *settings)
-    pid = _pid_of(exe, str(out), p)
+    pid = node_pid(exe, str(out), p)
     _wait_bag(out, p)
     os.kill(pid, signal.SIGSTOP)
     try:
@@ -118,7 +101,7 @@ def test_a_hung_numerical_node_is_lost_by_heartbeat_and_the_test_stops_at_rest(t
 def test_a_lost_controller_aborts_the_test_and_the_bag_is_closed(tmp_path, how):
     out = tmp_path / how
     p = _start(out, '--backend', 'udp', '--set', 'actuator_node.controller_heartbeat_timeout=0.5')
-    pid = _pid_of('controller_emulator', '--params-file', p)
+    pid = node_pid('controller_emulator', '--params-file', p)
     _wait_bag(out, p)
     os.kill(pid, signal.SIGKILL if how == 'kill' else signal.SIGSTOP)
     try:

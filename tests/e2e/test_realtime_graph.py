@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from rlt_cli import RLT, rlt
+from rlt_cli import RLT, node_pid, rlt
 
 from rlt_analysis.bag import BagSource
 
@@ -26,23 +26,6 @@ def _start(out: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen([str(RLT), 'run', 'paper-simulation', '--method', 'rlt', '--clock', 'realtime',
                              *DURATION, '--quiet', '--out', str(out), *extra],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
-
-
-def _node_pid(out: Path, exe: str, proc: subprocess.Popen, timeout: float = 60.0) -> int:
-    deadline = time.monotonic() + timeout
-    while True:
-        for p in Path('/proc').iterdir():
-            if not p.name.isdigit():
-                continue
-            try:
-                cmd = (p / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
-            except OSError:
-                continue
-            if exe in cmd and str(out) in cmd:
-                return int(p.name)
-        assert proc.poll() is None, proc.communicate()
-        assert time.monotonic() < deadline, f'{exe} did not start'
-        time.sleep(0.05)
 
 
 def _wait_streaming(proc: subprocess.Popen, samples: int = 1500, timeout: float = 60.0) -> None:
@@ -96,7 +79,7 @@ def _diagnostics(bag: Path) -> dict[str, list[dict[str, str]]]:
 def test_realtime_run_rides_out_a_stalled_restart_node_and_equals_accelerated(tmp_path):
     out = tmp_path / 'rt'
     p = _start(out, *PERIOD_SETTINGS)
-    pid = _node_pid(out, 'rlt_restart_module/restart_node', p)
+    pid = node_pid('rlt_restart_module/restart_node', str(out), p)
     _wait_streaming(p)
     _stall(pid, STALL_S)
     _, err = p.communicate(timeout=120)
@@ -135,7 +118,7 @@ def test_starved_stream_makes_the_actuator_abort_safely(tmp_path):
     lead, limit = 0.2, 0.3
     p = _start(out, *PERIOD_SETTINGS, '--set', f'restart_node.stream_lead={lead}', '--set',
                f'restart_node.hold_lead={lead}', '--set', f'actuator_node.starvation_limit={limit}')
-    pid = _node_pid(out, 'rlt_restart_module/restart_node', p)
+    pid = node_pid('rlt_restart_module/restart_node', str(out), p)
     _wait_streaming(p)
     _stall(pid, lead + limit + 1.0)  # longer than the lead plus the starvation limit
     _, err = p.communicate(timeout=120)

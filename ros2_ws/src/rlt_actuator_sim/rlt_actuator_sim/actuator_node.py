@@ -53,7 +53,7 @@ from rlt_common import qos, topics
 from rlt_common.convert import measurements_to_msg, setpoints_from_msg, setpoints_to_msg
 from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
 from rlt_common.errors import RltError
-from rlt_common.looptiming import LoopStats, encode_histogram, sleep_until
+from rlt_common.looptiming import LoopStats, loop_values, sleep_until
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.safety import LimitChecker, SafetyLimits, stop_profile
 from rlt_common.stream import Measurements, Phase, Setpoints
@@ -193,7 +193,7 @@ class ActuatorNode(LifecycleNode):
             self._first_block.set()
             return
         try:
-            self.limits.check_commands(sp.command, sp.count, sp.held, f'cycle {sp.cycle}, sample {sp.sample_index}')
+            self.limits.check_setpoints(sp)
             m = self.hw.apply(sp)
         except RltError as exc:
             self._safe_stop(str(exc))
@@ -309,8 +309,7 @@ class ActuatorNode(LifecycleNode):
             sp = inbox.popleft()
             try:
                 if not player.abort_reason:
-                    self.limits.check_commands(sp.command, sp.count, sp.held,
-                                               f'cycle {sp.cycle}, sample {sp.sample_index}')
+                    self.limits.check_setpoints(sp)
                 player.push(sp)
             except RltError as exc:
                 player.abort(str(exc))
@@ -444,8 +443,7 @@ class ActuatorNode(LifecycleNode):
                     break
                 while self._inbox:
                     sp = self._inbox.popleft()
-                    self.limits.check_commands(sp.command, sp.count, sp.held,
-                                               f'cycle {sp.cycle}, sample {sp.sample_index}')
+                    self.limits.check_setpoints(sp)
                     hw.submit(sp)
                     link['blocks_received'] += 1
                     draining = draining or sp.end_of_test
@@ -494,12 +492,7 @@ class ActuatorNode(LifecycleNode):
                            'timeouts': st.timeouts, 'duplicates': st.duplicates, 'reordered': st.reordered,
                            'sequence_gaps': st.seq_gaps, 'nacks': st.nacks, 'malformed': st.malformed,
                            'trajectories': st.trajectories})
-        values.update(self.loop_stats.summary())
-        values['deadline_misses'] = values.pop('misses')
-        values['elapsed_s'] = time.monotonic() - self._t_start if self._t_start else 0.0
-        values['thread_cpu_s'] = self._thread_cpu
-        values['process_cpu_s'] = time.process_time()
-        values['lateness_histogram'] = encode_histogram(self.loop_stats.hist)
+        values.update(loop_values(self.loop_stats, self._t_start, self._thread_cpu))
         reason = self._hw_failed or self._abort_request
         level = ERROR if reason else WARN if link['underruns'] else OK
         self.diag.publish('playback', level, f'aborted: {reason}' if reason else
@@ -533,12 +526,7 @@ class ActuatorNode(LifecycleNode):
         }
         self._level_window[:] = [math.inf, -math.inf]
         reason = self.player.abort_reason or self._abort_request
-        values.update(self.loop_stats.summary())
-        values['deadline_misses'] = values.pop('misses')
-        values['elapsed_s'] = time.monotonic() - self._t_start if self._t_start else 0.0
-        values['thread_cpu_s'] = self._thread_cpu
-        values['process_cpu_s'] = time.process_time()
-        values['lateness_histogram'] = encode_histogram(self.loop_stats.hist)
+        values.update(loop_values(self.loop_stats, self._t_start, self._thread_cpu))
         level = ERROR if reason else WARN if st.underruns else OK
         msg = (f'aborted: {reason}' if reason else
                f'{st.underruns} underruns, {int(values["deadline_misses"])} late ticks, buffer {st.level} samples')

@@ -42,6 +42,7 @@ from rlt_actuator_sim.hardware import SimulatedHardware, simulated_from_params
 from rlt_actuator_sim.playback import Player, bounded_stop
 from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
 from rlt_common.errors import ConfigError, ProtocolError, RltError, SafetyError
+from rlt_common.safety import command_before_last
 from rlt_common.stream import Measurements, Phase, Setpoints
 
 
@@ -189,18 +190,20 @@ class ControllerCore:
                                     flags=flags, values=self._hist[slot[part]].copy()))
         return out
 
+    def _block_feedback(self, first: int, count: int, held: bool) -> list[Datagram]:
+        """The feedback of a block of ``count`` samples from ``first``: its last sample only if held."""
+        return self._feedback(first + count - 1, 1) if held else self._feedback(first, count)
+
     def _play_now(self, sp: Setpoints) -> list[Datagram]:
         """Play a block at once (streaming, or an accelerated trajectory) and return its feedback."""
         self.hw.check(sp)
         m = self.hw.apply(sp)
         self._store(m)
         self.next_sample += sp.count
-        self._prev_command = (float(sp.command[-2]) if len(sp.command) >= 2 else
-                              self._last_command if sp.count == 1 else float(sp.command[-1]))
+        self._prev_command = command_before_last(sp.command, sp.count, self._last_command)
         self._last_command = float(sp.command[-1])
         self.stats.samples_played += sp.count
-        return self._feedback(sp.sample_index + sp.count - 1, 1) if sp.held else self._feedback(sp.sample_index,
-                                                                                              sp.count)
+        return self._block_feedback(sp.sample_index, sp.count, sp.held)
 
     # -- input --------------------------------------------------------------------------------------
     def handle(self, data: bytes, now: float) -> list[Datagram]:
@@ -272,7 +275,7 @@ class ControllerCore:
         end = d.sample_index + d.count
         if end <= self.next_sample:  # played already: the feedback was lost, or this is a duplicate
             self.stats.duplicates += 1
-            return (self._feedback(end - 1, 1) if d.held else self._feedback(d.sample_index, d.count))
+            return self._block_feedback(d.sample_index, d.count, d.held)
         if d.sample_index != self.next_sample:
             return self._nack(NackReason.GAP)  # skipped ahead (an earlier command lost or reordered)
         try:
@@ -384,8 +387,7 @@ class ControllerCore:
         sp = m.setpoints
         self.next_sample = sp.sample_index + sp.count
         self.stats.samples_played += sp.count
-        return self._feedback(sp.sample_index + sp.count - 1, 1) if sp.held else self._feedback(sp.sample_index,
-                                                                                              sp.count)
+        return self._block_feedback(sp.sample_index, sp.count, sp.held)
 
     @property
     def moving(self) -> bool:

@@ -21,6 +21,21 @@ from rlt_common.errors import ConfigError, SafetyError
 from rlt_common.stream import Measurements, Setpoints
 
 
+def check_stroke(block: Setpoints, stroke_limit: float) -> None:
+    """The check every backend makes before playing or sending a block.
+
+    Raises:
+        SafetyError: If a command is not finite or beyond ``stroke_limit`` (m), naming the block.
+    """
+    cmd = np.asarray(block.command, dtype=float)
+    if not np.all(np.isfinite(cmd)):
+        raise SafetyError(f'non-finite command in cycle {block.cycle} near sample {block.sample_index}')
+    peak = float(np.max(np.abs(cmd))) if len(cmd) else 0.0
+    if peak > stroke_limit:
+        raise SafetyError(f'command {peak:.6g} m exceeds the stroke limit {stroke_limit:.6g} m '
+                          f'(cycle {block.cycle}, sample {block.sample_index})')
+
+
 class HardwareInterface(ABC):
     """An actuator loading a specimen, sample by sample.
 
@@ -176,13 +191,7 @@ class SimulatedHardware(HardwareInterface):
         return Measurements(block, d, v, f)
 
     def check(self, block: Setpoints) -> None:
-        cmd = np.asarray(block.command, dtype=float)
-        if not np.all(np.isfinite(cmd)):
-            raise SafetyError(f'non-finite command in cycle {block.cycle} near sample {block.sample_index}')
-        peak = float(np.max(np.abs(cmd))) if len(cmd) else 0.0
-        if peak > self.stroke_limit:
-            raise SafetyError(f'command {peak:.6g} m exceeds the stroke limit {self.stroke_limit:.6g} m '
-                              f'(cycle {block.cycle}, sample {block.sample_index})')
+        check_stroke(block, self.stroke_limit)
 
     def play(self, command: float) -> tuple[float, float, float]:
         if not self._active:

@@ -39,7 +39,7 @@ import numpy as np
 
 from rlt_actuator_sim import protocol as pr
 from rlt_actuator_sim.channel import Channel, Faults
-from rlt_actuator_sim.hardware import HardwareInterface
+from rlt_actuator_sim.hardware import HardwareInterface, check_stroke
 from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
 from rlt_common.errors import ProtocolError, SafetyError
 from rlt_common.stream import Measurements, Setpoints
@@ -117,7 +117,6 @@ class UdpHardware(HardwareInterface):
         self._last_heard = 0.0
         self.controller_status = 0
         self._trajectory = 0
-        self._held_before = 0  # feedback datagrams of the block awaited that report a controller hold
         self._pending: list[_Pending] = []  # real-time upload: trajectories not yet measured in full
         self._go = False                    # real-time upload: trajectories start as they are submitted
         self._uploaded = 0
@@ -245,21 +244,22 @@ class UdpHardware(HardwareInterface):
                 self._send(Datagram(MessageType.HEARTBEAT, sample_index=self._next_sample))
             while self._receive(0.0) is not None:
                 pass
-            silent = time.monotonic() - self._last_heard
-            if silent > self.heartbeat_timeout:
+            try:
+                self._check_alive()
+            except SafetyError:
                 self._active = False
-                raise SafetyError(f'controller {self._where} silent for {silent:.3f} s (heartbeat_timeout '
-                                  f'{self.heartbeat_timeout} s)')
+                raise
+
+    def _check_alive(self) -> None:
+        """Raise SafetyError when the controller has been silent for longer than ``heartbeat_timeout``."""
+        silent = time.monotonic() - self._last_heard
+        if silent > self.heartbeat_timeout:
+            raise SafetyError(f'controller {self._where} silent for {silent:.3f} s (heartbeat_timeout '
+                              f'{self.heartbeat_timeout} s)')
 
     # -- commands -----------------------------------------------------------------------------------
     def check(self, block: Setpoints) -> None:
-        cmd = np.asarray(block.command, dtype=float)
-        if not np.all(np.isfinite(cmd)):
-            raise SafetyError(f'non-finite command in cycle {block.cycle} near sample {block.sample_index}')
-        peak = float(np.max(np.abs(cmd))) if len(cmd) else 0.0
-        if peak > self.stroke_limit:
-            raise SafetyError(f'command {peak:.6g} m exceeds the stroke limit {self.stroke_limit:.6g} m '
-                              f'(cycle {block.cycle}, sample {block.sample_index})')
+        check_stroke(block, self.stroke_limit)
 
     def apply(self, block: Setpoints) -> Measurements:
         with self._lock:
@@ -292,25 +292,6 @@ class UdpHardware(HardwareInterface):
             return [(block.sample_index, block.count, cmd[:1])]
         return [(block.sample_index + j, min(cap, block.count - j), cmd[j:j + cap]) for j in range(0, block.count, cap)]
 
-    def _collector(self, block: Setpoints) -> tuple[int, int, np.ndarray, np.ndarray]:
-        """First sample and number of samples whose feedback is awaited, values and a have-mask."""
-        first, n = ((block.sample_index + block.count - 1, 1) if block.held else (block.sample_index, block.count))
-        return first, n, np.full((n, 3), np.nan), np.zeros(n, dtype=bool)
-
-    def _take(self, d: Datagram, first: int, vals: np.ndarray, have: np.ndarray) -> None:
-        """Enter one FEEDBACK datagram's samples that belong to the awaited range."""
-        idx = d.sample_index + np.arange(d.count) - first
-        inside = (idx >= 0) & (idx < len(have))
-        if d.flags & Flag.UNDERRUN and inside.any():
-            self._held_before += 1  # the controller held before this block's samples: it was disturbed
-        self.stats.stale += int(np.count_nonzero(~inside))
-        j = idx[inside]
-        dup = have[j]
-        self.stats.duplicates += int(np.count_nonzero(dup))
-        j_new = j[~dup]
-        vals[j_new] = d.values[inside][~dup]
-        have[j_new] = True
-
     def _wait(self) -> Datagram | None:
         """One datagram within ``timeout``, keeping the controller's watchdog fed meanwhile."""
         if time.monotonic() - self._last_sent >= self.heartbeat_period:
@@ -321,9 +302,8 @@ class UdpHardware(HardwareInterface):
         return d
 
     def _stream(self, block: Setpoints) -> Measurements:
-        self._held_before = 0
         chunks = self._chunks(block, self.cmd_cap)
-        first, n, vals, have = self._collector(block)
+        fb = _Awaited(block)
         flags = int(Flag.HOLD) if block.held else 0
         resent_from = (-1, 0.0)  # the last resend: from which sample, when
 
@@ -334,7 +314,7 @@ class UdpHardware(HardwareInterface):
 
         send(block.sample_index)
         retries = 0
-        while not have.all():
+        while not fb.complete:
             d = self._wait()
             if d is None:
                 retries += 1
@@ -343,15 +323,13 @@ class UdpHardware(HardwareInterface):
                                      f'{block.sample_index + block.count - 1}')
                 # What is not answered yet, again: played samples are answered from the controller's store,
                 # the next one is played, later ones are played or refused naming the sample expected.
-                start = block.sample_index if block.held else first + int(np.argmin(have))
+                start = block.sample_index if block.held else fb.first + int(np.argmin(fb.have))
                 self.stats.resent += 1
                 send(start)
                 resent_from = (start, time.monotonic())
                 continue
             if d.type is MessageType.FEEDBACK:
-                before = int(np.count_nonzero(have))
-                self._take(d, first, vals, have)
-                if np.count_nonzero(have) > before:
+                if fb.take(d, self.stats):
                     retries = 0
             elif d.type is MessageType.NACK:
                 self.stats.nacks += 1
@@ -366,10 +344,9 @@ class UdpHardware(HardwareInterface):
                     self.stats.resent += 1
                     send(e)
                     resent_from = (e, time.monotonic())
-        return Measurements(block, vals[:, 0].copy(), vals[:, 1].copy(), vals[:, 2].copy())
+        return fb.measurements()
 
     def _upload(self, block: Setpoints) -> Measurements:
-        self._held_before = 0
         self._trajectory += 1
         tid = self._trajectory
         chunks = self._chunks(block, self.up_cap)
@@ -388,7 +365,7 @@ class UdpHardware(HardwareInterface):
         # acknowledgement did not come.
         complete = started = False
         retries = 0
-        first, n, vals, have = self._collector(block)
+        fb = _Awaited(block)
         while not started:
             d = self._wait()
             if d is None:
@@ -410,7 +387,7 @@ class UdpHardware(HardwareInterface):
             elif d.type is MessageType.START and d.trajectory == tid:
                 started = True
             elif d.type is MessageType.FEEDBACK:
-                self._take(d, first, vals, have)  # START's echo may be overtaken by feedback
+                fb.take(d, self.stats)  # START's echo may be overtaken by feedback
             elif d.type is MessageType.NACK and d.reason == NackReason.UNKNOWN_TRAJECTORY:
                 self.stats.nacks += 1  # START overtook every block, or they were all lost: all again
                 for b in range(nb):
@@ -425,7 +402,7 @@ class UdpHardware(HardwareInterface):
         # Played on the controller's clock, the feedback comes as it is measured: silence while the controller
         # says it is playing is not loss (its watchdog and ours still run on the heartbeats).
         retries = 0
-        while not have.all():
+        while not fb.complete:
             d = self._wait()
             if d is None:
                 if self.controller_status & Flag.PLAYING:
@@ -433,23 +410,17 @@ class UdpHardware(HardwareInterface):
                 retries += 1
                 if retries > self.max_retries:
                     raise self._lost(f'the feedback of trajectory {tid}')
-                for s0, c in _runs(first, ~have):
+                for s0, c in fb.missing():
                     self.stats.resent += 1
                     self._send(Datagram(MessageType.RESEND, sample_index=s0, count=c))
                 continue
             if d.type is MessageType.FEEDBACK:
-                before = int(np.count_nonzero(have))
-                self._take(d, first, vals, have)
-                if np.count_nonzero(have) > before:
+                if fb.take(d, self.stats):
                     retries = 0
             elif d.type is MessageType.NACK:
                 self.stats.nacks += 1
-        if time.monotonic() - self._last_heard > self.heartbeat_timeout:
-            raise SafetyError(f'controller {self._where} silent for more than heartbeat_timeout '
-                              f'{self.heartbeat_timeout} s')
-        # Held by the controller before this block (it arrived late on the controller's clock): reported as
-        # underruns, so the restart core repeats a load disturbed this way.
-        return Measurements(block, vals[:, 0].copy(), vals[:, 1].copy(), vals[:, 2].copy(), self._held_before)
+        self._check_alive()
+        return fb.measurements()
 
 
     # -- real time on the controller's clock (upload mode, asynchronous) ------------------------------
@@ -472,8 +443,7 @@ class UdpHardware(HardwareInterface):
                 raise SafetyError(f'setpoint stream gap: expected sample {self._next_sample}, got {block.sample_index}')
             self.check(block)
             self._trajectory += 1
-            first, n, vals, have = self._collector(block)
-            pend = _Pending(self._trajectory, block, self._chunks(block, self.up_cap), first, vals, have)
+            pend = _Pending(self._trajectory, self._chunks(block, self.up_cap), _Awaited(block))
             self._pending.append(pend)
             self._next_sample += block.count
             self._uploaded += block.count
@@ -519,53 +489,49 @@ class UdpHardware(HardwareInterface):
                 if self._go and not pend.started:
                     self._send_start(pend)  # also asks which blocks are missing
                     first_unstarted = False
-                elif pend.started and not (self.controller_status & Flag.PLAYING) and not pend.have.all():
-                    for s0, c in _runs(pend.first, ~pend.have):
+                elif pend.started and not (self.controller_status & Flag.PLAYING) and not pend.fb.complete:
+                    for s0, c in pend.fb.missing():
                         self.stats.resent += 1
                         self._send(Datagram(MessageType.RESEND, sample_index=s0, count=c))
                     pend.last_action = now
-            if now - self._last_heard > self.heartbeat_timeout:
-                raise SafetyError(f'controller {self._where} silent for {now - self._last_heard:.3f} s '
-                                  f'(heartbeat_timeout {self.heartbeat_timeout} s)')
+            self._check_alive()
             out: list[Measurements] = []
-            while self._pending and self._pending[0].have.all():
-                pend = self._pending.pop(0)
-                v = pend.vals
-                out.append(Measurements(pend.block, v[:, 0].copy(), v[:, 1].copy(), v[:, 2].copy(), pend.held))
-                self._measured += pend.block.count
+            while self._pending and self._pending[0].fb.complete:
+                fb = self._pending.pop(0).fb
+                out.append(fb.measurements())
+                self._measured += fb.block.count
             return out
 
     def _send_block(self, pend: '_Pending', b: int) -> None:
         s0, c, v = pend.chunks[b]
-        blk = pend.block
+        blk = pend.fb.block
         f = (int(Flag.HOLD) if blk.held else 0) | (int(Flag.END) if blk.end_of_test and b == len(pend.chunks) - 1
                                                    else 0)
         self._send(Datagram(MessageType.UPLOAD, sample_index=s0, count=c, flags=f, values=v, trajectory=pend.tid,
                             block=b, blocks=len(pend.chunks)))
 
     def _send_start(self, pend: '_Pending') -> None:
-        self._send(Datagram(MessageType.START, sample_index=pend.block.sample_index, trajectory=pend.tid))
+        self._send(Datagram(MessageType.START, sample_index=pend.fb.block.sample_index, trajectory=pend.tid))
         pend.last_action = time.monotonic()
 
     def _route(self, d: Datagram) -> None:
         """One datagram of the asynchronous exchange."""
-        by_tid = {p.tid: p for p in self._pending}
         if d.type is MessageType.FEEDBACK:
-            for pend in self._pending:
-                if pend.first <= d.sample_index + d.count - 1 and d.sample_index < pend.first + len(pend.have):
-                    self._held_before = 0
-                    self._take(d, pend.first, pend.vals, pend.have)
-                    pend.held += self._held_before
-        elif d.type is MessageType.START and d.trajectory in by_tid:
-            pend = by_tid[d.trajectory]
+            for pend in self._pending:  # in stream order: stop past the datagram's last sample
+                if pend.fb.first > d.sample_index + d.count - 1:
+                    break
+                if pend.fb.overlaps(d):
+                    pend.fb.take(d, self.stats)
+            return
+        pend = next((p for p in self._pending if p.tid == d.trajectory), None)
+        if d.type is MessageType.START and pend is not None:
             if not pend.started:
                 pend.started = True
                 self.stats.trajectories += 1
                 nxt = next((p for p in self._pending if not p.started), None)
                 if nxt is not None and self._go and nxt.tid > pend.tid and nxt.refused:
                     self._send_start(nxt)  # it was refused while this one was not queued yet
-        elif d.type is MessageType.UPLOAD_ACK and d.trajectory in by_tid:
-            pend = by_tid[d.trajectory]
+        elif d.type is MessageType.UPLOAD_ACK and pend is not None:
             for b in d.values:
                 self.stats.resent += 1
                 self._send_block(pend, int(b))
@@ -574,17 +540,17 @@ class UdpHardware(HardwareInterface):
         elif d.type is MessageType.NACK:
             self.stats.nacks += 1
             if d.reason == NackReason.GAP:  # a START overtook an earlier one: it is retried after that one
-                for pend in self._pending:
-                    if not pend.started and pend.block.sample_index > d.sample_index:
-                        pend.refused = True
-                    elif not pend.started and pend.block.sample_index == d.sample_index and self._go:
-                        self._send_start(pend)
+                for p in self._pending:
+                    if not p.started and p.fb.block.sample_index > d.sample_index:
+                        p.refused = True
+                    elif not p.started and p.fb.block.sample_index == d.sample_index and self._go:
+                        self._send_start(p)
             elif d.reason == NackReason.UNKNOWN_TRAJECTORY:  # every block of it lost: all again
-                for pend in self._pending:
-                    if not pend.started:
-                        for b in range(len(pend.chunks)):
+                for p in self._pending:
+                    if not p.started:
+                        for b in range(len(p.chunks)):
                             self.stats.resent += 1
-                            self._send_block(pend, b)
+                            self._send_block(p, b)
                         break
             else:
                 raise SafetyError(f'controller {self._where} refused a trajectory: {_reason(d.reason)}')
@@ -599,16 +565,63 @@ class UdpHardware(HardwareInterface):
         return True
 
 
+class _Awaited:
+    """The feedback awaited for one block (its last sample only if held): what has come so far.
+
+    Attributes:
+        first: Stream index of the first sample awaited.
+        vals: Shape ``(n, 3)``: d, v, f per sample awaited (NaN until it comes).
+        have: Shape ``(n,)``: which have come.
+        held: Feedback datagrams for it that report a controller hold before its samples (an underrun).
+    """
+
+    def __init__(self, block: Setpoints) -> None:
+        self.block = block
+        self.first, n = ((block.sample_index + block.count - 1, 1) if block.held else (block.sample_index, block.count))
+        self.vals = np.full((n, 3), np.nan)
+        self.have = np.zeros(n, dtype=bool)
+        self.held = 0
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.have.all())
+
+    def overlaps(self, d: Datagram) -> bool:
+        return self.first <= d.sample_index + d.count - 1 and d.sample_index < self.first + len(self.have)
+
+    def take(self, d: Datagram, stats: BridgeStats) -> int:
+        """Enter one FEEDBACK datagram's samples that belong here; return how many were new."""
+        idx = d.sample_index + np.arange(d.count) - self.first
+        inside = (idx >= 0) & (idx < len(self.have))
+        if d.flags & Flag.UNDERRUN and inside.any():
+            self.held += 1  # the controller held before this block's samples: it was disturbed
+        stats.stale += int(np.count_nonzero(~inside))
+        j = idx[inside]
+        dup = self.have[j]
+        stats.duplicates += int(np.count_nonzero(dup))
+        j_new = j[~dup]
+        self.vals[j_new] = d.values[inside][~dup]
+        self.have[j_new] = True
+        return len(j_new)
+
+    def missing(self) -> list[tuple[int, int]]:
+        """``(first sample, count)`` of each run of samples still awaited."""
+        return _runs(self.first, ~self.have)
+
+    def measurements(self) -> Measurements:
+        """The block's measurements, with the controller's holds before it reported as underruns (the restart
+        core repeats a load disturbed this way)."""
+        v = self.vals
+        return Measurements(self.block, v[:, 0].copy(), v[:, 1].copy(), v[:, 2].copy(), self.held)
+
+
 @dataclass
 class _Pending:
     """A trajectory uploaded and not yet measured in full."""
 
     tid: int
-    block: Setpoints
     chunks: list
-    first: int
-    vals: np.ndarray
-    have: np.ndarray
+    fb: _Awaited
     started: bool = False
     last_action: float = 0.0
     held: int = 0

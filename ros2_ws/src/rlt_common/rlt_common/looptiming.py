@@ -176,3 +176,16 @@ def sleep_until(deadline: float, spin: float = 0.0, clock: Callable[[], float] =
     while now < deadline:
         now = clock()
     return now
+
+
+def loop_values(stats: LoopStats, t_start: float, thread_cpu: float) -> dict[str, float | str]:
+    """What a loop reports on ``/diagnostics``: :meth:`LoopStats.summary` (``misses`` as ``deadline_misses``),
+    ``elapsed_s`` since ``t_start`` (monotonic s; 0 before the loop started), the loop thread's CPU
+    ``thread_cpu_s`` (as last sampled by the thread), the process CPU, and the lateness histogram as text."""
+    values: dict[str, float | str] = dict(stats.summary())
+    values['deadline_misses'] = values.pop('misses')
+    values['elapsed_s'] = time.monotonic() - t_start if t_start else 0.0
+    values['thread_cpu_s'] = thread_cpu
+    values['process_cpu_s'] = time.process_time()
+    values['lateness_histogram'] = encode_histogram(stats.hist)
+    return values

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rlt_common.errors import ConfigError, SafetyError
+from rlt_common.stream import Setpoints
 
 
 @dataclass(frozen=True)
@@ -100,6 +101,10 @@ class LimitChecker:
                               f'{lim.acceleration:.6g} m/s^2 ({where}, +{j})')
         self._prev = seq[-2:].copy()
 
+    def check_setpoints(self, sp: Setpoints) -> None:
+        """:meth:`check_commands` for a setpoint block, named by its cycle and first sample."""
+        self.check_commands(sp.command, sp.count, sp.held, f'cycle {sp.cycle}, sample {sp.sample_index}')
+
     def check_measurements(self, displacement: np.ndarray, force: np.ndarray, where: str) -> None:
         """Refuse measurements that are not finite or beyond the stroke or the force limit.
 
@@ -126,6 +131,19 @@ class LimitChecker:
     @property
     def last_velocity(self) -> float:
         return float((self._prev[1] - self._prev[0]) / self.limits.sample_period)
+
+
+def command_before_last(command: np.ndarray, count: int, last: float) -> float:
+    """The next-to-last command once a block has been played (m): the one before its last sample.
+
+    Args:
+        command: The block's commands, shape ``(count,)``, or ``(1,)`` when held.
+        count: Samples the block covers.
+        last: The last command before the block (m).
+    """
+    if len(command) >= 2:
+        return float(command[-2])
+    return float(last) if count == 1 else float(command[-1])  # one sample after ``last``, or a hold
 
 
 def stop_profile(position: float, velocity: float, target: float, max_velocity: float, max_acceleration: float,

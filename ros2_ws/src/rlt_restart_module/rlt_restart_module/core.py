@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rlt_common.errors import ConfigError, ProtocolError, SafetyError
-from rlt_common.safety import stop_profile
+from rlt_common.safety import command_before_last, stop_profile
 from rlt_common.stream import Measurements, Phase, Setpoints
 from rlt_common.timebase import samples_per_step, samples_until, seconds_to_samples
 from rlt_restart_module.cycle_builder import CycleBuilder, check_period, fixed_period_wait
@@ -251,8 +251,7 @@ class StreamCore:
             self._queue.popleft()
         self._clock += k
         self._cycle_used = seg.cycle_sample + seg.emitted
-        self._prev_command = (float(command[-2]) if len(command) >= 2 else
-                              self._last_command if k == 1 else float(command[-1]))
+        self._prev_command = command_before_last(command, k, self._last_command)
         self._last_command = float(command[-1])
         self.stats.samples += k
         self.stats.blocks += 1

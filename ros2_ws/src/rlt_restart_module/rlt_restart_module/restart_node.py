@@ -34,7 +34,7 @@ from rlt_common import qos, topics
 from rlt_common.convert import from_time, measurements_from_msg, setpoints_to_msg, to_time
 from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
 from rlt_common.errors import ConfigError, RltError
-from rlt_common.looptiming import LoopStats, encode_histogram
+from rlt_common.looptiming import LoopStats, loop_values
 from rlt_common.qos import STREAM_REALTIME
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.stream import Setpoints
@@ -383,16 +383,11 @@ class RestartNode(Node):
                 'repeats': st.repeats,
             }
             self._lead_window = math.inf
-        values.update(self.loop_stats.summary())
-        values['deadline_misses'] = values.pop('misses')
+        values.update(loop_values(self.loop_stats, self._t_start, self._thread_cpu))
         lat = self.latency
         values.update({'latency_p50_s': lat.percentile(50.0), 'latency_p99_s': lat.percentile(99.0),
                        'latency_max_s': lat.max if lat.ticks else float('nan')})
-        values['elapsed_s'] = time.monotonic() - self._t_start if self._t_start else 0.0
-        values['thread_cpu_s'] = self._thread_cpu
-        values['process_cpu_s'] = time.process_time()
         values['final'] = int(final)
-        values['lateness_histogram'] = encode_histogram(self.loop_stats.hist)
         aborted = bool(self.core.abort_reason) or not ok
         level = ERROR if aborted else WARN if st.underruns else OK
         self.diag.publish('setpoint stream', level, f'{st.underruns} underruns reported by the actuator, '
