@@ -87,7 +87,7 @@ def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path
         assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 5000, f
     assert set(m['report']['figures']) == {'fig5_restart_period.png', 'fig6_command_stream.png',
                                            'fig7_displacement.png', 'fig11_hysteresis.png', 'repeatability.png',
-                                           'tracking.png'}
+                                           'tracking.png', 'compute_time.png'}
     page = (rep / 'report.html').read_text()
     cells = re.findall(r'data-key="([^"]+)" data-value="([^"]*)"', page)
     values = flat(m)

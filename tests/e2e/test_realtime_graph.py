@@ -108,7 +108,9 @@ def test_realtime_run_rides_out_a_stalled_restart_node_and_equals_accelerated(tm
     assert o.returncode == 0, o.stderr
     a = np.genfromtxt(out / 'histories' / 'rlt.csv', delimiter=',', names=True)
     b = np.genfromtxt(tmp_path / 'o' / 'histories' / 'rlt.csv', delimiter=',', names=True)
-    assert np.array_equal(a['target'], b['target'])
+    # Not bitwise: the real-time playback evaluates the damper sample by sample, the accelerated one in blocks,
+    # so forces differ in their last bits (1e-13 N seen) and targets by that over the frame's stiffness.
+    assert np.max(np.abs(a['target'] - b['target'])) <= 1e-12 * np.max(np.abs(b['target']))
     assert np.max(np.abs(a['force'] - b['force'])) <= 1e-9 * np.max(np.abs(b['force']))
     np.testing.assert_allclose(np.diff(a['force_test_time'][1:]), np.diff(b['force_test_time'][1:]), atol=1e-9)
 

@@ -116,6 +116,21 @@ def test_graph_in_one_process_equals_offline(method):
         assert all(m.attempts == 1 for m in forces)
 
 
+@pytest.mark.parametrize('case_name', ['frame-mdof', 'frame-opensees-nonlinear'])
+def test_refined_model_in_the_node_equals_offline(case_name):
+    """The numerical node carrying the CR shear building / the OpenSees fibre frame, in one process with the
+    other two: the forces equal the offline run's; with delay_includes_compute the stamps charge each step
+    its real computation, so the test clock (not the histories) depends on the host."""
+    rc = load_case(str(CASE.with_name(f'{case_name}.yaml'))).run_config('rlt', duration=0.5)
+    rc.restart.update(cycle_period=0.0, settle_time=0.3)  # the case's 1-s reset: a 0.2-s one would exceed 0.5 m/s
+    seen, restart = run_in_process(rc)
+    offline = run_offline(rc)
+    f = np.array([m.force for m in seen['force']])
+    assert [m.step for m in seen['force']] == list(range(1, 51))
+    assert np.allclose(f, offline.force[1:], rtol=1e-9, atol=1e-9 * np.max(np.abs(f)))
+    assert np.max(np.abs(f)) > 1.0 and seen['status']['numerical_node'].state == TestStatus.STATE_FINISHED
+
+
 def test_bad_target_aborts_and_leaves_the_specimen_at_rest():
     rc = load_case(str(CASE)).run_config('rlt', duration=0.1)
     rc.restart['cycle_period'] = 0.0

@@ -87,8 +87,8 @@ def test_paper_experiment_case_has_the_papers_three_runs():
     # The lead plus the emulated computation fits in the reset: every cycle keeps its period in real time.
     assert r1.restart['stream_lead'] + r1.numerical['compute_delay'] < r1.restart['reset_duration']
     assert r1.restart['stream_lead'] + r1.restart['stream_period'] <= r1.actuator['buffer_depth']
-    frame = r1.frame()
-    assert frame.damping / (2 * (frame.stiffness * frame.mass) ** 0.5) == pytest.approx(0.020, abs=5e-4)
+    n = r1.numerical
+    assert n['damping'] / (2 * (n['stiffness'] * n['mass']) ** 0.5) == pytest.approx(0.020, abs=5e-4)
     assert case.run_config('rlt-1', clock='accelerated').clock == 'accelerated'
 
 
@@ -127,3 +127,39 @@ def test_progress_line_gives_an_eta_and_the_playback_figures():
     assert line == ('rlt: rlt-1 step 60/600 (10.0 %)  elapsed 0:07:00  ETA 1:03:00  underruns 0  buffer min 512 '
                     'samples  playback p99 52.10 ms')
     assert progress_line('rlt', 0, 10, 1.0, {}).endswith('ETA --:--:--')
+
+
+@pytest.mark.parametrize('name, model, integrator', [('frame-mdof', 'shear_building', 'cr'),
+                                                     ('frame-opensees', 'opensees', 'alpha_os'),
+                                                     ('frame-opensees-nonlinear', 'opensees', 'alpha_os')])
+def test_refined_model_cases_are_valid(name, model, integrator):
+    case = load_case(str(SRC / f'rlt_bringup/cases/{name}.yaml'))
+    for method in ('rlt', 'rtht'):
+        rc = case.run_config(method)
+        assert (rc.numerical['model'], rc.numerical['integrator']) == (model, integrator)
+        assert rc.numerical['dt'] == rc.restart['dt'] == 0.01 and len(rc.ground_motion().acceleration) == 3700
+        integ = rc.substructure()
+        assert integ.total_steps == 3700
+    if name == 'frame-mdof':
+        desc = integ.describe()
+        assert desc['dofs'] == 5 and desc['integrator'] == 'cr'
+
+
+def test_model_file_relative_to_the_case_and_errors_name_it(tmp_path):
+    import numpy as np
+    np.savez(tmp_path / 'two.npz', M=np.diag([1.0e5, 1.0e5]), K=np.array([[4.0e7, -2.0e7], [-2.0e7, 2.0e7]]))
+    src = (SRC / 'rlt_bringup/cases/frame-mdof.yaml').read_text()
+    case = tmp_path / 'c.yaml'
+    case.write_text(src.replace('model: shear_building', 'model: matrices\n      model_file: two.npz'))
+    rc = load_case(str(case)).run_config('rlt')
+    assert rc.numerical['model_file'] == str(tmp_path / 'two.npz')  # absolute for the node processes
+    assert rc.substructure().describe()['dofs'] == 2
+    case.write_text(src.replace('model: shear_building', 'model: matrices\n      model_file: none.npz'))
+    with pytest.raises(ConfigError, match=f'{tmp_path / "none.npz"}: model file not found'):
+        load_case(str(case)).run_config('rlt')
+    case.write_text(src.replace('model: shear_building', 'model: matrices'))
+    with pytest.raises(ConfigError, match=r'c\.yaml: nodes\.numerical_node: model_file: model matrices needs a model_file'):
+        load_case(str(case)).run_config('rlt')
+    case.write_text(src.replace('integrator: cr ', 'integrator: newmark '))
+    with pytest.raises(ConfigError, match="integrator: 'newmark' is not one of central_difference, cr, alpha_os"):
+        load_case(str(case)).run_config('rlt')

@@ -44,6 +44,8 @@ DEFINITIONS = {
                            'history (the judgment); max and mean over the judged cycles',
     'timing.test_duration_s': 'samples streamed x sample period: the test time from the first to the last sample',
     'timing.time_lost_waiting_s': 'samples in wait phases x sample period (the specimen held at its initial state)',
+    'timing.compute_time_mean_s': "mean of the numerical node's measured computation time per step (compute_time "
+                                  'of the targets; the emulated delay not included); _max_s: the longest step',
     'timing.time_factor': 'test duration / duration of the excitation (1 = a conventional real-time test)',
     'realtime.*.lateness_*_s': 'wake-up time minus deadline of a periodic loop (restart_node: the stream thread, '
                                'every stream_period; actuator_node: the 1 kHz playback clock), whole run; '
@@ -71,12 +73,10 @@ def reference_from_config(cfg: dict[str, Any]) -> dict[str, np.ndarray]:
     """The pure-numerical reference d_0..d_N (m), R_0..R_N (N) from a recorded run configuration."""
     from rlt_actuator_sim.specimen import ViscousDamper
     from rlt_analysis.reference import reference_histories
-    from rlt_numerical.structure import SdofFrame
     try:
         n, a = cfg['parameters']['numerical_node'], cfg['parameters']['actuator_node']
         ag = np.asarray(cfg['ground_motion']['acceleration_m_s2'], dtype=float)
-        d, r = reference_histories(SdofFrame(n['mass'], n['damping'], n['stiffness']), float(n['dt']), ag,
-                                   ViscousDamper(a['damper_coefficient'], a['damper_exponent']),
+        d, r = reference_histories(n, ag, ViscousDamper(a['damper_coefficient'], a['damper_exponent']),
                                    cfg.get('reference_velocity', 'implicit'))
     except (KeyError, TypeError) as exc:
         raise BagError('rlt.run_config', f'incomplete run configuration (missing {exc})') from exc
@@ -85,7 +85,9 @@ def reference_from_config(cfg: dict[str, Any]) -> dict[str, np.ndarray]:
 
 def _ref_key(cfg: dict[str, Any]) -> tuple:
     n, a, g = cfg['parameters']['numerical_node'], cfg['parameters']['actuator_node'], cfg['ground_motion']
-    return (n['mass'], n['damping'], n['stiffness'], n['dt'], a['damper_coefficient'], a['damper_exponent'],
+    model = tuple(sorted((k, v) for k, v in n.items() if isinstance(v, (int, float, str, bool))
+                         and k not in ('clock', 'compute_delay', 'wait_for_start', 'exit_on_finish')))
+    return (model, a['damper_coefficient'], a['damper_exponent'],
             g['sha256'], g['steps'], g.get('scale'), cfg.get('reference_velocity'))
 
 
@@ -417,6 +419,22 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, di
     a1.set_ylim(0, min(100.0, a1.get_ylim()[1]))
     save(fig, 'tracking.png', 'Actuator tracking error: per restart cycle (normalised RMS and peak over its load '
          'phase, percent of the command; short early cycles exceed the 100 % shown), and along the longest cycle.')
+    # Computation time of the numerical substructure per step (from the targets' compute_time).
+    fig, ax = plt.subplots(figsize=(9, 3.2))
+    dt_num = None
+    for lb, r in zip(labels, records):
+        n = r.completed_steps
+        ct = r.steps['compute_time'][1:n + 1]
+        if np.any(np.isfinite(ct) & (ct > 0)):
+            ax.semilogy(np.arange(1, n + 1), np.where(ct > 0, ct * 1e3, np.nan), '.', ms=2, label=lb)
+        dt_num = (r.config or {}).get('parameters', {}).get('numerical_node', {}).get('dt', dt_num)
+    if dt_num:
+        ax.axhline(dt_num * 1e3, color='k', ls=':', lw=1, label=f'dt = {dt_num * 1e3:g} ms')
+    ax.set_xlabel('step')
+    ax.set_ylabel('compute time (ms)')
+    ax.legend(fontsize=8)
+    save(fig, 'compute_time.png', 'Computation time of each step of the numerical substructure (measured in the '
+         'numerical node, without the emulated delay); a conventional real-time test needs it below dt.')
     timed = [(lb, r) for lb, r in zip(labels, records) if r.diagnostics.get(PLAYBACK_DIAG)]
     if timed:
         _timing_figure(plt, timed, Ts)

@@ -37,7 +37,6 @@ from rlt_common.params import ParamSpec, validate
 from rlt_common.timebase import samples_per_step
 from rlt_numerical.ground_motion import GroundMotion, load_ground_motion
 from rlt_numerical.params import PARAMETERS as NUMERICAL_PARAMETERS
-from rlt_numerical.structure import SdofFrame
 from rlt_restart_module.cycle_builder import check_period
 from rlt_restart_module.params import PARAMETERS as RESTART_PARAMETERS
 
@@ -106,9 +105,11 @@ class RunConfig:
     def actuator(self) -> dict[str, Any]:
         return self.params['actuator_node']
 
-    def frame(self) -> SdofFrame:
-        n = self.numerical
-        return SdofFrame(n['mass'], n['damping'], n['stiffness'])
+    def substructure(self):
+        """The numerical substructure's integrator, built from the parameters (model, integrator, files)."""
+        from rlt_numerical.substructure import make_integrator
+        return make_integrator(self.numerical, self.ground_motion().acceleration, Path(self.case_path).parent,
+                               f'{self.case_path}: nodes.numerical_node')
 
     def ground_motion(self) -> GroundMotion:
         n = self.numerical
@@ -173,6 +174,10 @@ class Case:
                 raise ConfigError('--duration', '', f'must be > 0 s, got {duration!r}')
             raw['numerical_node']['duration'] = float(duration)
         params = {node: validate(specs, raw.get(node), f'{src}: nodes.{node}') for node, specs in NODE_SPECS.items()}
+        mf = params['numerical_node']['model_file']
+        if mf and not mf.startswith('package://') and not Path(mf).expanduser().is_absolute():
+            # The nodes run elsewhere: a path relative to the case file is made absolute here.
+            params['numerical_node']['model_file'] = str((self.path.parent / Path(mf).expanduser()).resolve())
         rc = RunConfig(self.name, src, method, clock, self.reference_velocity, params, run)
         num, rst, act = rc.numerical, rc.restart, rc.actuator
         if abs(num['dt'] - rst['dt']) > 1e-12:
@@ -181,8 +186,8 @@ class Case:
             raise ConfigError(src, 'nodes.actuator_node.sample_period',
                               f'{act["sample_period"]!r} s differs from restart_node.sample_period {rst["sample_period"]!r} s')
         samples_per_step(num['dt'], rst['sample_period'], f'{src}: nodes.numerical_node')
-        rc.frame()
         gm = rc.ground_motion()
+        rc.substructure()  # builds the model: a bad file or an unstable integrator is refused here
         if method == 'rlt':
             check_period(rst['cycle_period'], len(gm.acceleration), num['dt'], rst['reset_duration'],
                          f'{src}: nodes.restart_node')

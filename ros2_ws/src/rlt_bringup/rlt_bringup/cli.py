@@ -93,8 +93,9 @@ def _reference(rc: 'RunConfig') -> 'MethodHistory':
     from rlt_bringup.results import MethodHistory
     gm = rc.ground_motion()
     act = rc.actuator
-    d, r = reference_histories(rc.frame(), rc.numerical['dt'], gm.acceleration,
-                               ViscousDamper(act['damper_coefficient'], act['damper_exponent']), rc.reference_velocity)
+    d, r = reference_histories(rc.numerical, gm.acceleration,
+                               ViscousDamper(act['damper_coefficient'], act['damper_exponent']), rc.reference_velocity,
+                               Path(rc.case_path).parent)
     ref = MethodHistory.empty('reference', len(d) - 1, rc.numerical['dt'])
     ref.target[:] = d
     ref.force[:] = r

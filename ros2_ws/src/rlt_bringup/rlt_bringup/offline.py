@@ -15,7 +15,6 @@ from rlt_actuator_sim.hardware import create_hardware
 from rlt_bringup.case import RunConfig
 from rlt_bringup.results import MethodHistory
 from rlt_common.errors import ProtocolError, RltError
-from rlt_numerical.structure import CentralDifference
 from rlt_restart_module.core import ForceReady, TestEnded, config_from_params, make_core
 
 Progress = Callable[[int, int], None]
@@ -34,7 +33,7 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> MethodHistor
     t0 = time.perf_counter()
     gm = rc.ground_motion()
     num, rst = rc.numerical, rc.restart
-    cd = CentralDifference(rc.frame(), num['dt'], gm.acceleration)
+    cd = rc.substructure()
     n_steps = cd.total_steps
     hist = MethodHistory.empty(rc.label, n_steps, num['dt'])
     hw = create_hardware(rc.actuator)
@@ -42,6 +41,15 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> MethodHistor
     core = make_core(rc.method, config_from_params(rst), paced=False)
     delay = num['compute_delay']
     block = rst['block_size']
+    compute_times: list[float] = []
+
+    def timed(fn: Callable[[], float]) -> tuple[float, float]:
+        """The target and the test time the step took (as the node stamps it, see numerical_node)."""
+        t = time.perf_counter()
+        d = fn()
+        took = time.perf_counter() - t
+        compute_times.append(took)
+        return d, (max(delay, took) if num['delay_includes_compute'] else delay)
 
     def give_target(step: int, d: float, t_avail: float) -> None:
         hist.target[step] = d
@@ -51,7 +59,8 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> MethodHistor
             core.abort(str(exc))
 
     try:
-        give_target(1, cd.start(), delay)
+        d1, took = timed(cd.start)
+        give_target(1, d1, took)
     except RltError as exc:
         core.abort(str(exc))
     while not core.finished:
@@ -71,7 +80,8 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> MethodHistor
                     progress(ev.step, n_steps)
                 try:
                     if ev.step < n_steps:
-                        give_target(ev.step + 1, cd.step(ev.force), ev.test_time + delay)
+                        d_next, took = timed(lambda: cd.step(ev.force))
+                        give_target(ev.step + 1, d_next, ev.test_time + took)
                     else:
                         cd.finish(ev.force)
                 except RltError as exc:
@@ -86,5 +96,7 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> MethodHistor
         'test_duration_s': core.stats.samples * rst['sample_period'],
         'wait_samples': core.stats.wait_samples, 'attempts': core.stats.attempts, 'repeats': core.stats.repeats,
         'flagged': core.stats.flagged, 'wall_time_s': time.perf_counter() - t0, 'mode': 'offline',
+        'compute_time_mean_s': float(sum(compute_times) / max(len(compute_times), 1)),
+        'compute_time_max_s': max(compute_times, default=0.0),
     })
     return hist

@@ -78,6 +78,7 @@ def run_config_document(rc: RunConfig, parameters: dict[str, dict[str, Any]] | N
         'case': {'name': rc.case_name, 'path': str(case_path), 'sha256': case_sha},
         'run': rc.label, 'method': rc.method, 'clock': rc.clock, 'reference_velocity': rc.reference_velocity,
         'parameters': parameters if parameters is not None else rc.params,
+        'numerical_model': _model_facts(n),
         'ground_motion': {
             'file': gm.source, 'sha256': gm.sha256, 'parameter': n['ground_motion_file'],
             'units': n['ground_motion_units'], 'scale': gm.scale, 'target_pga_m_s2': n['target_pga'],
@@ -86,6 +87,17 @@ def run_config_document(rc: RunConfig, parameters: dict[str, dict[str, Any]] | N
             'acceleration_m_s2': [float(a) for a in gm.acceleration],
         },
     }
+
+
+def _model_facts(n: dict[str, Any]) -> dict[str, Any]:
+    """Model, integrator and the model file's SHA-256 (the file itself is not copied into the bag)."""
+    facts: dict[str, Any] = {'model': n['model'], 'integrator': n['integrator'], 'model_file': n['model_file']}
+    if n['model_file']:
+        from rlt_numerical.ground_motion import resolve_path
+        p = resolve_path(n['model_file'])
+        facts['model_file_resolved'] = str(p)
+        facts['model_file_sha256'] = hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else ''
+    return facts
 
 
 def write_run_config(rc: RunConfig, path: Path, parameters: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:

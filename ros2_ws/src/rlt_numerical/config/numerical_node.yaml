@@ -2,10 +2,23 @@
 # Units are SI; each value is the default declared by the node.
 numerical_node:
   ros__parameters:
-    mass: 1620000.0                             # Frame mass M. [kg] (> 0.0)
-    damping: 287900.0                           # Frame viscous damping C. [N*s/m] (>= 0.0)
-    stiffness: 32000000.0                       # Frame stiffness K. [N/m] (> 0.0)
-    dt: 0.01                                    # Integration time step of the central difference method. [s] (> 0.0, <= 10.0)
+    model: sdof                                 # Numerical model: sdof (mass, damping, stiffness), shear_building (stories of story_mass and story_stiffness, or model_file), matrices (M, K from model_file) or opensees (an OpenSeesPy model file). (sdof | shear_building | matrices | opensees)
+    integrator: central_difference              # Time integrator: central_difference (explicit, conditionally stable: refused above its dt limit), cr (Chen-Ricles, unconditionally stable explicit) or alpha_os (alpha operator splitting; OpenSees AlphaOS with model opensees). (central_difference | cr | alpha_os)
+    alpha: -0.05                                # HHT alpha of alpha_os (0: no numerical damping). (>= -0.3333333333333333, <= 0.0)
+    mass: 1620000.0                             # model sdof: frame mass M. [kg] (> 0.0)
+    damping: 287900.0                           # model sdof: frame viscous damping C. [N*s/m] (>= 0.0)
+    stiffness: 32000000.0                       # model sdof: frame stiffness K. [N/m] (> 0.0)
+    model_file: ""                              # Model file: .npz or NAME_K.mtx (shear_building, matrices), a Python file defining build(ops) (opensees); path relative to the case file, or a package:// URI.
+    stories: 5                                  # shear_building without model_file: number of stories. (>= 1, <= 1000000)
+    story_mass: 324000.0                        # shear_building without model_file: mass of each floor. [kg] (> 0.0)
+    story_stiffness: 100000000.0                # shear_building without model_file: stiffness of each story. [N/m] (> 0.0)
+    damping_ratio: 0.02                         # Rayleigh damping ratio at rayleigh_mode_1 and rayleigh_mode_2 (shear_building, and matrices without C). (>= 0.0, <= 1.0)
+    rayleigh_mode_1: 1                          # First mode given damping_ratio (1-based). (>= 1, <= 1000)
+    rayleigh_mode_2: 2                          # Second mode given damping_ratio; equal to rayleigh_mode_1: mass-proportional damping. (>= 1, <= 1000)
+    damper_dof: 1                               # DOF (1-based; floor for shear_building) the experimental damper acts on (shear_building, matrices). (>= 1, <= 100000000)
+    damper_reference_dof: 0                     # DOF at the damper's other end; 0: the ground. (>= 0, <= 100000000)
+    delay_includes_compute: false               # accelerated clock: a target is available after max(compute_delay, measured compute time) instead of compute_delay (realtime always is).
+    dt: 0.01                                    # Integration time step of the numerical substructure. [s] (> 0.0, <= 10.0)
     ground_motion_file: "package://rlt_numerical/ground_motions/RSN6_IMPVALL.I_I-ELC180.AT2"  # Ground-motion record: a PEER .AT2 file, a two-column time/acceleration file, or a package:// URI.
     ground_motion_units: auto                   # Units of the record values; auto reads them from the AT2 header. (auto | g | m/s2 | gal)
     target_pga: 0.3                             # Peak ground acceleration after scaling; 0 keeps the record amplitude. [m/s^2] (>= 0.0, <= 100.0)

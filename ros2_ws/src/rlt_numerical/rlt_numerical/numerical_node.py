@@ -23,7 +23,7 @@ from rlt_common.errors import RltError
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_numerical.ground_motion import load_ground_motion
 from rlt_numerical.params import PARAMETERS
-from rlt_numerical.structure import CentralDifference, SdofFrame
+from rlt_numerical.substructure import describe, make_integrator
 
 NODE_NAME = 'numerical_node'
 
@@ -41,7 +41,9 @@ class NumericalNode(Node):
         p = self.p
         self.gm = load_ground_motion(p['ground_motion_file'], units=p['ground_motion_units'], dt=p['dt'],
                                      target_pga=p['target_pga'], duration=p['duration'])
-        self.cd = CentralDifference(SdofFrame(p['mass'], p['damping'], p['stiffness']), p['dt'], self.gm.acceleration)
+        # The model (sdof, shear building, matrices, OpenSees) and its integrator; the rest is model-blind.
+        self.cd = make_integrator(p, self.gm.acceleration, source=NODE_NAME)
+        self.substructure = describe(self.cd)
         self.total = self.cd.total_steps
         self.realtime = p['clock'] == 'realtime'
         self.done: Future = Future()
@@ -64,8 +66,10 @@ class NumericalNode(Node):
                                      p['heartbeat_timeout'], self._on_peer_lost)
         self.status.publish(TestStatus.STATE_STARTING, total_steps=self.total,
                             message=f'{self.total} steps of {p["dt"]} s, PGA {self.gm.pga:.4g} m/s^2, '
-                                    f'record {self.gm.source}')
-        self.get_logger().info(f'{self.total} steps, dt {p["dt"]} s, PGA {self.gm.pga:.4g} m/s^2 from {self.gm.source}')
+                                    f'record {self.gm.source}, model {p["model"]} ({self.substructure.get("dofs", "?")} '
+                                    f'DOFs), integrator {p["integrator"]}')
+        self.get_logger().info(f'{self.total} steps, dt {p["dt"]} s, PGA {self.gm.pga:.4g} m/s^2 from {self.gm.source}; '
+                               f'substructure {self.substructure}')
 
     # -- start ------------------------------------------------------------------------------------
     def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -135,13 +139,16 @@ class NumericalNode(Node):
             self._finish(False, str(exc))
             return
         compute = time.perf_counter() - t0
-        delay = self.p['compute_delay']
+        delay = took = self.p['compute_delay']
         if self.realtime and delay > compute:
             time.sleep(delay - compute)  # the emulated slow model really takes this long
         step = self.cd.i
         if self.cd.last_state is not None:
             self._publish_state(self.cd.last_state, t_force)
-        t_avail = t_force + delay if not self.realtime else time.monotonic() - self._t_wall0
+        if not self.realtime:
+            # Test time the step took: the emulated delay, or the real computation when that is longer.
+            took = max(delay, compute) if self.p['delay_includes_compute'] else delay
+        t_avail = t_force + took if not self.realtime else time.monotonic() - self._t_wall0
         msg = LoadingTarget()
         msg.header.stamp = to_time(t_avail)
         msg.step, msg.total_steps = step, self.total

@@ -7,10 +7,35 @@ from rlt_common.params import ParamSpec
 DEFAULT_GROUND_MOTION = 'package://rlt_numerical/ground_motions/RSN6_IMPVALL.I_I-ELC180.AT2'
 
 PARAMETERS: tuple[ParamSpec, ...] = (
-    ParamSpec('mass', float, 1.62e6, 'Frame mass M.', 'kg', 0.0, exclusive_minimum=True),
-    ParamSpec('damping', float, 2.879e5, 'Frame viscous damping C.', 'N*s/m', 0.0),
-    ParamSpec('stiffness', float, 3.2e7, 'Frame stiffness K.', 'N/m', 0.0, exclusive_minimum=True),
-    ParamSpec('dt', float, 0.01, 'Integration time step of the central difference method.', 's', 0.0,
+    ParamSpec('model', str, 'sdof', 'Numerical model: sdof (mass, damping, stiffness), shear_building (stories of '
+              'story_mass and story_stiffness, or model_file), matrices (M, K from model_file) or opensees '
+              '(an OpenSeesPy model file).', choices=('sdof', 'shear_building', 'matrices', 'opensees')),
+    ParamSpec('integrator', str, 'central_difference', 'Time integrator: central_difference (explicit, '
+              'conditionally stable: refused above its dt limit), cr (Chen-Ricles, unconditionally stable '
+              'explicit) or alpha_os (alpha operator splitting; OpenSees AlphaOS with model opensees).',
+              choices=('central_difference', 'cr', 'alpha_os')),
+    ParamSpec('alpha', float, -0.05, 'HHT alpha of alpha_os (0: no numerical damping).', '', -1.0 / 3.0, 0.0),
+    ParamSpec('mass', float, 1.62e6, 'model sdof: frame mass M.', 'kg', 0.0, exclusive_minimum=True),
+    ParamSpec('damping', float, 2.879e5, 'model sdof: frame viscous damping C.', 'N*s/m', 0.0),
+    ParamSpec('stiffness', float, 3.2e7, 'model sdof: frame stiffness K.', 'N/m', 0.0, exclusive_minimum=True),
+    ParamSpec('model_file', str, '', 'Model file: .npz or NAME_K.mtx (shear_building, matrices), a Python file '
+              'defining build(ops) (opensees); path relative to the case file, or a package:// URI.'),
+    ParamSpec('stories', int, 5, 'shear_building without model_file: number of stories.', '', 1, 1_000_000),
+    ParamSpec('story_mass', float, 3.24e5, 'shear_building without model_file: mass of each floor.', 'kg', 0.0,
+              exclusive_minimum=True),
+    ParamSpec('story_stiffness', float, 1.0e8, 'shear_building without model_file: stiffness of each story.', 'N/m',
+              0.0, exclusive_minimum=True),
+    ParamSpec('damping_ratio', float, 0.02, 'Rayleigh damping ratio at rayleigh_mode_1 and rayleigh_mode_2 '
+              '(shear_building, and matrices without C).', '', 0.0, 1.0),
+    ParamSpec('rayleigh_mode_1', int, 1, 'First mode given damping_ratio (1-based).', '', 1, 1000),
+    ParamSpec('rayleigh_mode_2', int, 2, 'Second mode given damping_ratio; equal to rayleigh_mode_1: mass-proportional '
+              'damping.', '', 1, 1000),
+    ParamSpec('damper_dof', int, 1, 'DOF (1-based; floor for shear_building) the experimental damper acts on '
+              '(shear_building, matrices).', '', 1, 100_000_000),
+    ParamSpec('damper_reference_dof', int, 0, "DOF at the damper's other end; 0: the ground.", '', 0, 100_000_000),
+    ParamSpec('delay_includes_compute', bool, False, 'accelerated clock: a target is available after '
+              'max(compute_delay, measured compute time) instead of compute_delay (realtime always is).'),
+    ParamSpec('dt', float, 0.01, 'Integration time step of the numerical substructure.', 's', 0.0,
               10.0, exclusive_minimum=True),
     ParamSpec('ground_motion_file', str, DEFAULT_GROUND_MOTION,
               'Ground-motion record: a PEER .AT2 file, a two-column time/acceleration file, or a package:// URI.'),

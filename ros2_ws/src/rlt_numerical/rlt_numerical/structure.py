@@ -27,6 +27,20 @@ from scipy.optimize import brentq
 from rlt_common.errors import ConfigError, ModelError
 
 
+def check_step(i: int, n: int, force: float) -> None:
+    """The lock-step rule of every integrator's ``step(R_i)``: after ``start()``, before step N, a finite force.
+
+    Raises:
+        ModelError: naming the step.
+    """
+    if i < 1:
+        raise ModelError('step() before start()')
+    if i >= n:
+        raise ModelError(f'no excitation left after step {i}')
+    if not math.isfinite(force):
+        raise ModelError(f'restoring force at step {i} is not finite: {force!r}')
+
+
 @dataclass(frozen=True)
 class SdofFrame:
     """Linear single-degree-of-freedom frame.
@@ -135,12 +149,7 @@ class CentralDifference:
         Raises:
             ModelError: If the record is exhausted or the result is not finite.
         """
-        if self.i < 1:
-            raise ModelError('step() before start()')
-        if self.i >= len(self.ag):
-            raise ModelError(f'no excitation left after step {self.i}')
-        if not math.isfinite(force):
-            raise ModelError(f'restoring force at step {self.i} is not finite: {force!r}')
+        check_step(self.i, len(self.ag), force)
         return self._advance(force, float(self.ag[self.i]))
 
     def finish(self, force: float) -> tuple[int, float, float, float, float, float]:
