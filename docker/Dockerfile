@@ -5,9 +5,11 @@
 #   docker run --rm --network host rtht-rlt .venv/bin/rlt emulator --bind 0.0.0.0   # a controller emulator host
 # Several containers on one host form one graph with --network host and the same ROS_DOMAIN_ID
 # (set ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET to reach other hosts).
+# libblas3/liblapack3: OpenSeesPy links against them (its wheel also bundles copies, which scripts/env.sh
+# puts last on LD_LIBRARY_PATH for hosts without them).
 FROM debian:12-slim
 RUN apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
-        python3 python3-venv python3-dev cmake g++ make ca-certificates \
+        python3 python3-venv python3-dev cmake g++ make ca-certificates libblas3 liblapack3 \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /opt/rtht-rlt
 COPY . .
