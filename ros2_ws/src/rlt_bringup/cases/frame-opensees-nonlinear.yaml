@@ -3,7 +3,8 @@
 # experimental damper in the first story, El Centro N-S scaled to 3 m/s^2 so that the first-story column
 # bases yield (1.6 x the yield strain); OpenSees' AlphaOS integrator (alpha -0.05). The restart loading is as
 # in paper-simulation; the damper moves at up to 0.40 m/s, so the actuator's acceleration limit is raised:
-# the quadratic reset starts from rest velocity, a velocity step of up to 0.4 m/s over one 1-ms sample.
+# the quadratic reset starts with its own velocity (-2 d / T_reset), not the load's end velocity: a velocity
+# step of up to about 0.4 m/s over one 1-ms sample at the end of each load stage.
 name: frame-opensees-nonlinear
 description: >-
   OpenSees 3-story steel moment frame with fibre sections (Steel02, fy 345 MPa), AlphaOS alpha -0.05,
