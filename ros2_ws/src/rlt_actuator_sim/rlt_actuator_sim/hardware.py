@@ -36,6 +36,20 @@ def check_stroke(block: Setpoints, stroke_limit: float) -> None:
                           f'(cycle {block.cycle}, sample {block.sample_index})')
 
 
+def admit(block: Setpoints, active: bool, next_sample: int, stroke_limit: float) -> None:
+    """What every backend checks before a block leaves for the specimen: the hardware is active, the block is
+    the next in the stream, and its commands pass :func:`check_stroke`.
+
+    Raises:
+        SafetyError: naming what is wrong.
+    """
+    if not active:
+        raise SafetyError('actuator is not active')
+    if block.sample_index != next_sample:
+        raise SafetyError(f'setpoint stream gap: expected sample {next_sample}, got {block.sample_index}')
+    check_stroke(block, stroke_limit)
+
+
 class HardwareInterface(ABC):
     """An actuator loading a specimen, sample by sample.
 
@@ -171,11 +185,7 @@ class SimulatedHardware(HardwareInterface):
         return self._next_sample
 
     def apply(self, block: Setpoints) -> Measurements:
-        if not self._active:
-            raise SafetyError('actuator is not active')
-        if block.sample_index != self._next_sample:
-            raise SafetyError(f'setpoint stream gap: expected sample {self._next_sample}, got {block.sample_index}')
-        self.check(block)
+        admit(block, self._active, self._next_sample, self.stroke_limit)
         cmd = np.asarray(block.command, dtype=float)
         if block.held:
             d1, v1 = self.actuator.hold(float(cmd[0]), block.count)

@@ -39,7 +39,7 @@ import numpy as np
 
 from rlt_actuator_sim import protocol as pr
 from rlt_actuator_sim.channel import Channel, Faults
-from rlt_actuator_sim.hardware import HardwareInterface, check_stroke
+from rlt_actuator_sim.hardware import HardwareInterface, admit, check_stroke
 from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
 from rlt_common.errors import ProtocolError, SafetyError
 from rlt_common.stream import Measurements, Setpoints
@@ -263,11 +263,7 @@ class UdpHardware(HardwareInterface):
 
     def apply(self, block: Setpoints) -> Measurements:
         with self._lock:
-            if not self._active:
-                raise SafetyError('actuator is not active')
-            if block.sample_index != self._next_sample:
-                raise SafetyError(f'setpoint stream gap: expected sample {self._next_sample}, got {block.sample_index}')
-            self.check(block)
+            admit(block, self._active, self._next_sample, self.stroke_limit)
             t0 = time.monotonic()
             m = self._upload(block) if self.mode == 'upload' else self._stream(block)
             self.stats.round_trip_max_s = max(self.stats.round_trip_max_s, time.monotonic() - t0)
@@ -437,11 +433,7 @@ class UdpHardware(HardwareInterface):
             SafetyError: If the block is refused (stream gap, not finite, beyond the stroke).
         """
         with self._lock:
-            if not self._active:
-                raise SafetyError('actuator is not active')
-            if block.sample_index != self._next_sample:
-                raise SafetyError(f'setpoint stream gap: expected sample {self._next_sample}, got {block.sample_index}')
-            self.check(block)
+            admit(block, self._active, self._next_sample, self.stroke_limit)
             self._trajectory += 1
             pend = _Pending(self._trajectory, self._chunks(block, self.up_cap), _Awaited(block))
             self._pending.append(pend)

@@ -330,7 +330,7 @@ class AlphaOS(_LinearIntegrator):
         # Correct step i (= self.i) with R~_i measured at its predictor; ag is ag_i.
         dt, al = self.dt, self.alpha
         c, k, b = self.model.damping, self.model.stiffness, self.model.b
-        rhs = ((1 + al) * -ag - al * -self._ag_prev) * self._m_iota \
+        rhs = (al * self._ag_prev - (1 + al) * ag) * self._m_iota \
             - (1 + al) * (c @ self._v_pred + k @ self._u_pred + b * force) \
             + al * (c @ self.v + k @ self.u + b * self._force_prev)
         self.a = self._eff(rhs)

@@ -139,16 +139,17 @@ class NumericalNode(Node):
             self._finish(False, str(exc))
             return
         compute = time.perf_counter() - t0
-        delay = took = self.p['compute_delay']
+        delay = self.p['compute_delay']
         if self.realtime and delay > compute:
             time.sleep(delay - compute)  # the emulated slow model really takes this long
         step = self.cd.i
         if self.cd.last_state is not None:
             self._publish_state(self.cd.last_state, t_force)
-        if not self.realtime:
+        if self.realtime:
+            t_avail = time.monotonic() - self._t_wall0
+        else:
             # Test time the step took: the emulated delay, or the real computation when that is longer.
-            took = max(delay, compute) if self.p['delay_includes_compute'] else delay
-        t_avail = t_force + took if not self.realtime else time.monotonic() - self._t_wall0
+            t_avail = t_force + (max(delay, compute) if self.p['delay_includes_compute'] else delay)
         msg = LoadingTarget()
         msg.header.stamp = to_time(t_avail)
         msg.step, msg.total_steps = step, self.total
