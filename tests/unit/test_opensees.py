@@ -108,6 +108,25 @@ def test_central_difference_refusals(tmp_path):
     assert np.all(np.isfinite(d)) and np.max(np.abs(d)) < 2 * 1.0e6 * 0.45 / 1.0e14
 
 
+def test_central_difference_check_counts_tied_dofs_once(tmp_path):
+    """Three floor nodes tied by equalDOF are one equation: the eigen check asks for what exists, and the
+    limit is that of K over the three masses."""
+    tied = tmp_path / 'tied.py'
+    tied.write_text(
+        "def build(ops):\n"
+        "    ops.model('basic', '-ndm', 1, '-ndf', 1)\n"
+        "    for i in (1, 2, 3, 4): ops.node(i, 0.0)\n"
+        "    ops.fix(1, 1); ops.equalDOF(2, 3, 1); ops.equalDOF(2, 4, 1)\n"
+        "    for i in (2, 3, 4): ops.mass(i, 1.0e5)\n"
+        "    ops.uniaxialMaterial('Elastic', 1, 3.0e11)\n"
+        "    ops.element('zeroLength', 1, 1, 2, '-mat', 1, '-dir', 1)\n"
+        "    return {'interface_node': 2, 'interface_dof': 1, 'system': 'FullGeneral'}\n")
+    integ = OpenSeesIntegrator(tied, 'central_difference', 1.0e-3, np.zeros(10))
+    assert integ.omega_max == pytest.approx(1.0e3, rel=1e-9)  # sqrt(3e11 / 3e5)
+    with pytest.raises(ConfigError, match=r'stability limit 0\.002 s'):
+        OpenSeesIntegrator(tied, 'central_difference', 0.01, np.zeros(10))
+
+
 @pytest.mark.parametrize('text, message', [
     ('x = 1\n', r'bad\.py: build: the model file defines no build\(ops\) function'),
     ('def build(ops):\n    raise ValueError("no section 7")\n', r'build: build\(ops\) failed \(ValueError: no section 7\)'),

@@ -198,8 +198,14 @@ class OpenSeesIntegrator(Integrator):
 
     def _check_central_difference(self) -> None:
         ops = self.ops
-        n = sum(len(ops.nodeDisp(t)) for t in ops.getNodeTags()) - sum(len(ops.getFixedDOFs(t)) for t in ops.getFixedNodes())
-        masses = [m for t in ops.getNodeTags() for m, fixed in zip(ops.nodeMass(t), _fixed_mask(ops, t)) if not fixed]
+        fixed_nodes = set(ops.getFixedNodes())
+        # DOFs tied to another by equalDOF (and the like) are not equations of their own.
+        tied = {c: set(ops.getConstrainedDOFs(c)) for c in ops.getConstrainedNodes()}
+        masses = []  # of the DOFs that are equations
+        for t in ops.getNodeTags():
+            skip = (set(ops.getFixedDOFs(t)) if t in fixed_nodes else set()) | tied.get(t, set())
+            masses += [m for dof, m in enumerate(ops.nodeMass(t), start=1) if dof not in skip]
+        n = len(masses)
         if any(m <= 0.0 for m in masses):
             raise ConfigError(self.source, 'mass', f'{sum(m <= 0 for m in masses)} free DOFs have no mass: central '
                               'difference cannot be used (its step matrix M/dt^2 + C/(2 dt) is singular); '
@@ -288,21 +294,9 @@ class OpenSeesIntegrator(Integrator):
         return np.sqrt(np.asarray(self.ops.eigen('-fullGenLapack', k), dtype=float))
 
     def describe(self) -> dict[str, object]:
-        out: dict[str, object] = {**super().describe(), 'model': self.source, 'opensees_version': _version(self.ops),
+        out: dict[str, object] = {**super().describe(), 'model': self.source, 'opensees_version': str(self.ops.version()),
                                   'interface': f'node {self.node} dof {self.dof}'
                                                + (f' - node {self.ref_node} dof {self.ref_dof}' if self.ref_node else '')}
         if self.name == 'alpha_os':
             out['alpha'] = self.alpha
         return out
-
-
-def _fixed_mask(ops: ModuleType, tag: int) -> list[bool]:
-    fixed = set(ops.getFixedDOFs(tag)) if tag in set(ops.getFixedNodes()) else set()
-    return [d + 1 in fixed for d in range(len(ops.nodeDisp(tag)))]
-
-
-def _version(ops: ModuleType) -> str:
-    try:
-        return str(ops.version())
-    except Exception:  # older builds: no version command
-        return os.environ.get('OPENSEESPY_VERSION', 'unknown')
