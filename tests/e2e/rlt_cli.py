@@ -10,9 +10,33 @@ RLT = REPO / '.venv' / 'bin' / 'rlt'
 CASE = REPO / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml'
 
 
-def rlt(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
-    """``.venv/bin/rlt ARGS`` with this session's environment (its ROS domain)."""
-    return subprocess.run([str(RLT), *args], capture_output=True, text=True, timeout=timeout, env=dict(os.environ))
+def run_env(**extra: str) -> dict[str, str]:
+    """This session's environment without ``ROS_DOMAIN_ID``: each run picks and locks a free domain."""
+    env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    env.update(extra)
+    return env
+
+
+def rlt(*args: str, timeout: float = 240, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    """``.venv/bin/rlt ARGS`` (its own ROS domain and session)."""
+    return subprocess.run([str(RLT), *args], capture_output=True, text=True, timeout=timeout,
+                          env=run_env() if env is None else env)
+
+
+def run_domain(out: Path, proc: subprocess.Popen | None = None, timeout: float = 60.0) -> int:
+    """The ROS domain of the run writing ``out`` (from its results-folder lock), once it has one."""
+    import json
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            info = json.loads((Path(out) / '.rlt.lock').read_text() or '{}')
+        except (OSError, ValueError):
+            info = {}
+        if 'domain' in info:
+            return int(info['domain'])
+        assert proc is None or proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, f'no run took a domain for {out}'
+        time.sleep(0.05)
 
 
 def node_pid(exe: str, marker: str, proc: subprocess.Popen, timeout: float = 60.0) -> int:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from rlt_cli import CASE, RLT, rlt
+from rlt_cli import CASE, RLT, rlt, run_env
 
 GRAPH_TOPICS = {'/rlt/target', '/rlt/setpoints', '/rlt/measurements', '/rlt/restoring_force',
                 '/rlt/numerical_state', '/rlt/status', '/rlt/publication_counts', '/rlt/run_config',
@@ -73,6 +73,19 @@ def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path
         assert cfg['ground_motion']['sha256'].startswith('8d790c83') and cfg['ground_motion']['steps'] == 50
         assert len(cfg['ground_motion']['acceleration_m_s2']) == 50
         assert cfg['software']['rosbags'] == '0.11.9'
+        # Its session is in every message of the bag and in the configuration; nothing foreign was recorded.
+        session = int(cfg['parameters']['restart_node']['session'])
+        assert session > 0 and not acc['foreign_messages']
+        from rlt_analysis.bag import BagSource
+        src = BagSource(bag)
+        assert all(m.session == session for _t, _ts, m in src.messages({'/rlt/setpoints', '/rlt/status'}))
+        # Every chunk verified; the pre-start space estimate bounds the bag (within its 4-MB fixed part).
+        assert src.integrity['verified'] and not src.damage
+        from rlt_bringup.budget import FIXED_BYTES, estimate_bag_bytes
+        from rlt_bringup.case import load_case
+        est = estimate_bag_bytes(load_case('paper-simulation').run_config(method, duration=0.5))
+        size = (bag / f'{method}.mcap').stat().st_size
+        assert size < est < 1.3 * size + FIXED_BYTES, (size, est)
 
     # The report, from the bags alone, agrees with the live run's metrics and with its own HTML.
     rep = out / 'report'
@@ -126,9 +139,10 @@ def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path
 
 def _start_long_run(tmp_path, method='rlt'):
     out = tmp_path / 'long'
-    p = subprocess.Popen([str(RLT), 'run', 'paper-simulation', '--method', method, '--out', str(out), '--quiet'],
+    p = subprocess.Popen([str(RLT), 'run', 'paper-simulation', '--method', method, '--out', str(out), '--quiet',
+                          '--duration', '6'],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
-                         env=dict(os.environ))
+                         env=run_env())
     mcap = out / 'bags' / method / f'{method}.mcap'
     deadline = time.monotonic() + 90
     while not (mcap.exists() and mcap.stat().st_size > 4_000_000):
@@ -152,25 +166,6 @@ def _report_of(bag, out):
     return json.loads((out / 'metrics.json').read_text())['runs']['rlt']
 
 
-@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_bag_is_closed_and_reported_after_an_interrupt(tmp_path, sig):
-    p, out = _start_long_run(tmp_path)
-    os.killpg(p.pid, sig)  # as Ctrl-C (or a service manager) does: the whole process group
-    p.communicate(timeout=90)
-    bag = out / 'bags' / 'rlt'
-    acc = account(bag)  # metadata.yaml written: the bag was closed
-    assert acc['stopped_by'] == sig.name and acc['messages'] > 100
-    run = _report_of(bag, tmp_path / 'rep')
-    assert 0 < run['completed_steps'] < 3700
-    if sig == signal.SIGTERM and run['ended'] == 'aborted':
-        # A node killed by the SIGTERM before the runner stopped polling is reported by the monitor.
-        assert 'exited with code -15' in run['stop'], run['stop']
-    else:
-        assert run['ended'] == 'truncated'
-        assert re.match(r'the record stops at step \d+/3700, test time [\d.]+ s: no node reported the end',
-                        run['stop']), run['stop']
-
-
 def test_bag_is_closed_and_reported_after_a_node_crash(tmp_path):
     p, out = _start_long_run(tmp_path)
     pid = [p.name for p in Path('/proc').iterdir() if p.name.isdigit() and _cmdline_has(
@@ -181,11 +176,11 @@ def test_bag_is_closed_and_reported_after_a_node_crash(tmp_path):
     assert p.returncode == 1 and 'actuator_node exited with code -9' in err
     bag = out / 'bags' / 'rlt'
     acc = account(bag)
-    assert acc['stopped_by'] in ('SIGINT', 'test ended') and acc['messages'] > 100
+    assert acc['stopped_by'] in ('graph ended', 'test ended') and acc['messages'] > 100
     run = _report_of(bag, tmp_path / 'rep')
     assert run['ended'] == 'aborted'
     # The monitor's status comes first; a restart node relaying it ("rlt_monitor aborted: ...") may precede it.
-    assert re.match(r'the test was aborted at step \d+/3700, .*rlt_monitor( aborted)?: actuator_node exited with '
+    assert re.match(r'the test was aborted at step \d+/600, .*rlt_monitor( aborted)?: actuator_node exited with '
                     r'code -9', run['stop']), run['stop']
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rlt_cli import RLT, node_pid, rlt
+from rlt_cli import RLT, node_pid, rlt, run_domain, run_env
 
 from rlt_analysis.bag import BagSource
 
@@ -51,7 +51,7 @@ def test_the_paper_case_through_bridge_and_emulator_equals_the_simulated_backend
 def _start(out: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen([str(RLT), 'run', 'paper-simulation', '--method', 'rlt', '--duration', '8', '--quiet',
                              '--out', str(out), *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=dict(os.environ))
+                            env=run_env())
 
 
 def _wait_bag(out: Path, proc: subprocess.Popen, size: int = 2_000_000) -> None:
@@ -92,7 +92,7 @@ def test_a_hung_numerical_node_is_lost_by_heartbeat_and_the_test_stops_at_rest(t
     act = [s for s in st if s.source == 'actuator_node']
     assert act[-1].state == 3  # the actuator played the return and the end block: at rest at d_0
     beats = [m for _t, _ts, m in BagSource(bag).messages({'/rlt/heartbeat'})]
-    assert {m.source for m in beats} == {'numerical_node', 'restart_node', 'actuator_node'}
+    assert {m.source for m in beats} == {'numerical_node', 'restart_node', 'actuator_node', 'recorder_node'}
     run = json.loads((out / 'report' / 'metrics.json').read_text())['runs']['rlt']
     assert run['ended'] == 'aborted' and 0 < run['completed_steps'] < 800
 
@@ -171,7 +171,7 @@ def test_no_controller_is_a_one_line_error_and_nothing_moves(tmp_path):
             '--controller', f'127.0.0.1:{port}', '--set', 'actuator_node.bridge_retries=3')
     assert r.returncode == 2, r.stderr
     err = [line for line in r.stderr.splitlines() if 'error' in line]
-    assert err == [f'rlt: error: actuator_node: activate failed: cannot arm: no controller answers at 127.0.0.1:{port} '
+    assert err == [f'rlt: error: actuator_node: cannot arm: no controller answers at 127.0.0.1:{port} '
                    '(HELLO sent 4 times); start it first (rlt emulator, or the lab controller)'], r.stderr
 
 

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from rlt_cli import RLT, node_pid, rlt
+from rlt_cli import RLT, node_pid, rlt, run_domain, run_env
 
 from rlt_analysis.bag import BagSource
 
@@ -25,10 +25,10 @@ STALL_S = 0.4  # the restart node is stopped this long (SIGSTOP): the host stall
 def _start(out: Path, *extra: str) -> subprocess.Popen:
     return subprocess.Popen([str(RLT), 'run', 'paper-simulation', '--method', 'rlt', '--clock', 'realtime',
                              *DURATION, '--quiet', '--out', str(out), *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=run_env())
 
 
-def _wait_streaming(proc: subprocess.Popen, samples: int = 1500, timeout: float = 60.0) -> None:
+def _wait_streaming(proc: subprocess.Popen, out: Path, samples: int = 1500, timeout: float = 60.0) -> None:
     """Until the actuator's /diagnostics report ``samples`` played (the stream is in its steady state)."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -42,7 +42,7 @@ def _wait_streaming(proc: subprocess.Popen, samples: int = 1500, timeout: float 
             if st.name == 'actuator_node: playback':
                 played[0] = max(played[0], int(next(kv.value for kv in st.values if kv.key == 'samples_played')))
     ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=int(os.environ['ROS_DOMAIN_ID']))
+    rclpy.init(context=ctx, domain_id=run_domain(out, proc))
     node = rclpy.create_node('probe', context=ctx)
     node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diag, qos.DIAGNOSTICS)
     ex = EventsExecutor(context=ctx)
@@ -80,7 +80,7 @@ def test_realtime_run_rides_out_a_stalled_restart_node_and_equals_accelerated(tm
     out = tmp_path / 'rt'
     p = _start(out, *PERIOD_SETTINGS)
     pid = node_pid('rlt_restart_module/restart_node', str(out), p)
-    _wait_streaming(p)
+    _wait_streaming(p, out)
     _stall(pid, STALL_S)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 0, err
@@ -121,7 +121,7 @@ def test_starved_stream_makes_the_actuator_abort_safely(tmp_path):
     p = _start(out, *PERIOD_SETTINGS, '--set', f'restart_node.stream_lead={lead}', '--set',
                f'restart_node.hold_lead={lead}', '--set', f'actuator_node.starvation_limit={limit}')
     pid = node_pid('rlt_restart_module/restart_node', str(out), p)
-    _wait_streaming(p)
+    _wait_streaming(p, out)
     _stall(pid, lead + limit + 1.0)  # longer than the lead plus the starvation limit
     _, err = p.communicate(timeout=120)
     assert p.returncode == 1 and 'setpoint stream starved for 300 ticks' in err, err

@@ -11,7 +11,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RestoringForce, TestStatus
 
-from rlt_actuator_sim.actuator_node import ActuatorNode, arm
+from rlt_actuator_sim.actuator_node import SETTLE_S, ActuatorNode, arm
 from rlt_bringup.case import load_case
 from rlt_bringup.offline import run_offline
 from rlt_common import qos, topics
@@ -21,6 +21,7 @@ from rlt_restart_module.restart_node import RestartNode
 from std_srvs.srv import Trigger
 
 CASE = Path(__file__).resolve().parents[2] / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml'
+SETTLE = round(SETTLE_S / 0.001)  # samples held at d_0 after an abort's return (1 kHz)
 
 
 def ArmedActuator(**kwargs) -> ActuatorNode:
@@ -299,7 +300,8 @@ def test_starved_actuator_holds_counts_and_returns_to_rest_by_itself():
     st = act.player.stats
     assert act.exit_code == 1 and act.player.stopped
     assert st.samples == 200 and st.underruns == 200 and st.longest_starvation == 200  # 0.2 s at 1 kHz
-    assert act.player.last_command == 0.0 and abs(act.hw.actuator.state[0]) < 2e-3  # at d_0, settling
+    # back at d_0 and held there 0.2 s (SETTLE_S): the actuator (zeta wn = 80 1/s) at rest to a micrometre
+    assert act.player.last_command == 0.0 and abs(act.hw.actuator.state[0]) < 1e-6
     assert len(seen['meas']) == 20 and all(m.underruns == 0 for m in seen['meas'])
     aborted = [s for s in seen['status'] if s.state == TestStatus.STATE_ABORTED]
     assert aborted and 'starved for 200 ticks' in aborted[-1].message
@@ -307,7 +309,7 @@ def test_starved_actuator_holds_counts_and_returns_to_rest_by_itself():
     assert seen['diag'][-1].status[0].level == bytes([2])  # ERROR
     assert int(last['underruns']) == 200 and float(last['command_m']) == 0.0
     ramp = len(stop_profile(d, 0.0, 0.0, 0.05, 10.0, 0.001))  # from rest at d: 0.205 s
-    assert int(last['ticks']) == 200 + 200 + ramp  # stream, holds, abort ramp
+    assert int(last['ticks']) == 200 + 200 + ramp + SETTLE  # stream, holds, abort ramp, the hold at d_0
 
 
 def test_realtime_graph_in_one_process_equals_offline():
@@ -388,7 +390,8 @@ def test_abort_skips_the_buffered_stream_and_ramps_to_rest_at_once(how):
     st = act.player.stats
     assert act.player.stopped and act.player.last_command == 0.0
     ramp = len(stop_profile(0.01, 0.0, 0.0, 0.05, 10.0, 0.001))  # from rest at 10 mm, within the bounds
-    assert st.samples < 1000 and st.ticks == st.samples + st.underruns + ramp  # the ramp right after
+    # the ramp right after, then the hold at d_0 (SETTLE_S) in which the actuator comes to rest
+    assert st.samples < 1000 and st.ticks == st.samples + st.underruns + ramp + SETTLE
     if how == 'peer_aborted':
         assert act.exit_code == 1 and act.player.abort_reason == 'numerical_node aborted: diverged'
     else:

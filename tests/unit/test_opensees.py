@@ -1,6 +1,7 @@
 """The OpenSeesPy backend: the hybrid coupling against the project's own integrators, the shipped example
 models, the stability check and the model-file errors."""
 
+from pathlib import Path
 import math
 
 import numpy as np
@@ -13,7 +14,7 @@ from rlt_numerical.params import PARAMETERS
 from rlt_numerical.structure import CentralDifference, SdofFrame
 from rlt_numerical.substructure import make_integrator, reference_response, sdof_model
 
-from conftest import SRC
+SRC = Path(__file__).resolve().parents[2] / 'ros2_ws' / 'src'
 
 # No skip: scripts/setup.sh installs OpenSeesPy and CI must run these (an import failure fails the suite).
 from rlt_numerical.opensees_model import OpenSeesIntegrator, import_opensees  # noqa: E402

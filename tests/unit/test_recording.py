@@ -42,17 +42,18 @@ def header(ts, sec=0):
                                            frame_id='')
 
 
-def measurement(ts, k, n=5):
+def measurement(ts, k, n=5, session=0):
     x = np.arange(n, dtype=np.float64) * 1e-3 + k
     return ts.serialize_cdr(ts.types['rlt_msgs/msg/MeasurementBlock'](
-        header=header(ts, k), cycle=k, attempt=1, phase=0, sample_index=k * n, cycle_sample=0, sample_count=n,
+        session=session, header=header(ts, k), cycle=k, attempt=1, phase=0, sample_index=k * n, cycle_sample=0, sample_count=n,
         held=False, end_of_cycle=True, end_of_test=False, underruns=0, displacement=x, velocity=-x, force=2 * x),
         'rlt_msgs/msg/MeasurementBlock')
 
 
 def counts(ts, node, topics, values):
     return ts.serialize_cdr(ts.types['rlt_msgs/msg/PublicationCount'](
-        header=header(ts), node=node, topics=topics, counts=np.array(values, dtype=np.uint64), complete=True),
+        session=0, header=header(ts), node=node, topics=topics, counts=np.array(values, dtype=np.uint64),
+        complete=True, dropped_topics=[], dropped_counts=np.array([], dtype=np.uint64)),
         'rlt_msgs/msg/PublicationCount')
 
 
@@ -175,7 +176,7 @@ def test_damaged_bag_is_read_up_to_the_damage(tmp_path, ts):
     # Whole chunks before the cut are read, in order; the damaged chunk and everything after is not.
     assert 200 < len(cycles) < 360 and cycles == list(range(len(cycles)))
     assert src.truncated.startswith('metadata.yaml missing: the recorder did not close the bag; '
-                                    'the mcap file ends in a damaged record near byte')
+                                    'the mcap file ends in the middle of a record at byte')
     from rlt_analysis.record import read_run
     run = read_run(bag)
     assert run.ended == 'truncated' and 'the recorder did not close the bag' in run.stop

@@ -35,3 +35,5 @@ actuator_node:
     loop_spin: 0.0                              # Real time: busy-wait before each tick of the playback clock, for precision at the cost of CPU (0: sleep only). [s] (>= 0.0, <= 0.001)
     diagnostics_period: 1.0                     # Period of the playback timing published on /diagnostics. [s] (>= 0.05, <= 60.0)
     exit_on_finish: true                        # Exit once the end of the test has been played.
+    session: 0                                  # The run's session id (rlt run draws a random one): every rlt_msgs message this node publishes carries it, and messages of another session (another run in the same ROS domain, or stale samples of an earlier one) are dropped and counted. 0: a graph started by hand. (>= 0, <= 9223372036854775807)
+    recorded: false                             # The run is recorded by recorder_node: the restart node watches its heartbeat (a dead or hung recorder stops the test), and every node waits for it to subscribe to its topics before it ends.

@@ -47,7 +47,7 @@ from rclpy.task import Future
 from rlt_msgs.msg import MeasurementBlock, SetpointBlock, TestStatus
 
 from rlt_actuator_sim.hardware import HardwareInterface, create_hardware
-from rlt_actuator_sim.params import PARAMETERS
+from rlt_actuator_sim.params import PARAMETERS, check_abort_bounds
 from rlt_actuator_sim.playback import Player, PlayerStats, bounded_stop
 from rlt_common import qos, topics
 from rlt_common.convert import measurements_to_msg, setpoints_from_msg, setpoints_to_msg
@@ -60,7 +60,7 @@ from rlt_common.stream import Measurements, Phase, Setpoints
 from rlt_common.timebase import seconds_to_samples
 
 NODE_NAME = 'actuator_node'
-#: Hold at the initial state after an accelerated abort's return (s): the actuator's lag settles in it.
+#: Hold at the initial state after an abort's return (s): the actuator's lag settles in it.
 SETTLE_S = 0.2
 
 
@@ -71,6 +71,7 @@ class ActuatorNode(LifecycleNode):
         super().__init__(NODE_NAME, **kwargs)
         self.p = declare_parameters(self, PARAMETERS)
         p = self.p
+        check_abort_bounds(p, NODE_NAME)
         self.realtime = p['clock'] == 'realtime'
         self.Ts = p['sample_period']
         self.hw: HardwareInterface | None = None
@@ -79,15 +80,18 @@ class ActuatorNode(LifecycleNode):
         self.forwarding = False
         self.done: Future = Future()
         self.exit_code = 0
-        self.ledger = PublicationLedger(self)
+        self.session = p['session']
+        self._stopping = ''
+        self._exiting_now = False
+        self.ledger = PublicationLedger(self, p['session'], p['recorded'])
         self.status = StatusReporter(self, '', p['clock'], self.ledger)
         self.pub_meas = self.ledger.publisher(MeasurementBlock, topics.MEASUREMENTS, qos.stream(p['clock']))
         self.pub_abort_sp = self.ledger.publisher(SetpointBlock, topics.ABORT_SETPOINTS, qos.RECORD)
         self.pub_abort = self.ledger.publisher(MeasurementBlock, topics.ABORT_MEASUREMENTS, qos.RECORD)
         self.sub_sp = None
-        self.sub_status = self.create_subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
+        self.sub_status = self.ledger.subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
         self.heartbeats = Heartbeats(self, lambda: self.status.state, ('restart_node',), p['heartbeat_period'],
-                                     p['heartbeat_timeout'], self._on_peer_lost)
+                                     p['heartbeat_timeout'], self._on_peer_lost, session=self.session)
         self._service_timer = None
         self._thread: threading.Thread | None = None
         self.status.publish(TestStatus.STATE_STARTING, message='unconfigured: configure, then activate to arm')
@@ -117,7 +121,7 @@ class ActuatorNode(LifecycleNode):
         self.armed = True
         self.limits = LimitChecker(self._safety, self.hw.initial_position)
         self._stop_profile = bounded_stop(self.hw.initial_position, p['abort_velocity'], p['abort_acceleration'],
-                                          self.Ts)
+                                          self.Ts, max(1, round(SETTLE_S / self.Ts)))
         self.forwarding = self.realtime and self.hw.plays_on_own_clock
         if self.forwarding:
             self._start_forwarding()  # the controller's clock plays; its thread owns the link
@@ -125,7 +129,8 @@ class ActuatorNode(LifecycleNode):
             self._start_playback()
         if not self.forwarding:
             self._service_timer = self.create_timer(0.05, self._service)
-        self.sub_sp = self.create_subscription(SetpointBlock, topics.SETPOINTS, self._on_setpoints,
+        # Only this session's blocks are ever played: another run's (or a stale one's) are dropped unread.
+        self.sub_sp = self.ledger.subscription(SetpointBlock, topics.SETPOINTS, self._on_setpoints,
                                                qos.stream(p['clock']))
         self.status.publish(TestStatus.STATE_READY, message=f'armed: {p["hardware"]} hardware active, at rest at '
                                                             f'{self.hw.initial_position:.6g} m')
@@ -198,7 +203,7 @@ class ActuatorNode(LifecycleNode):
         except RltError as exc:
             self._safe_stop(str(exc))
             return
-        self.pub_meas.publish(measurements_to_msg(m, msg.header.stamp))
+        self.pub_meas.publish(measurements_to_msg(m, msg.header.stamp, session=self.session))
         try:
             self.limits.check_measurements(m.displacement, m.force, f'cycle {sp.cycle}, sample {sp.sample_index}')
         except RltError as exc:
@@ -215,8 +220,9 @@ class ActuatorNode(LifecycleNode):
         if self.realtime:
             # Do not play what is buffered: return to the initial state from here, now.
             self._abort_playback(f'{msg.source} aborted: {msg.message}')
-        elif msg.source in ('restart_node', 'rlt_monitor'):
-            # The restart node ended without an end-of-test block (it lost a peer, or a node died): stop here.
+        elif msg.source in ('restart_node', 'rlt_monitor', 'recorder_node'):
+            # The restart node ended without an end-of-test block (it lost a peer, or a node died), or the
+            # record failed (a test never goes on unrecorded): stop here.
             self._safe_stop(f'{msg.source} aborted: {msg.message}')
 
     def _on_peer_lost(self, peer: str, silence: float) -> None:
@@ -265,8 +271,8 @@ class ActuatorNode(LifecycleNode):
     def _publish_abort(self, m: Measurements) -> None:
         """The return to rest after an abort, for the record: its commands and what was measured."""
         stamp = m.setpoints.sample_index * self.Ts
-        self.pub_abort_sp.publish(setpoints_to_msg(m.setpoints, self.Ts))
-        self.pub_abort.publish(measurements_to_msg(m, stamp))
+        self.pub_abort_sp.publish(setpoints_to_msg(m.setpoints, self.Ts, session=self.session))
+        self.pub_abort.publish(measurements_to_msg(m, stamp, session=self.session))
 
     # -- real time: the playback clock ----------------------------------------------------------------
     def _start_playback(self) -> None:
@@ -335,7 +341,7 @@ class ActuatorNode(LifecycleNode):
         self._t_start = t0
         k = 0
         level_window = self._level_window
-        msg = MeasurementBlock()  # filled in place for every block: no message allocation per block
+        msg = MeasurementBlock(session=self.session)  # filled in place for every block: no allocation per block
         ramp: list[tuple[float, float, float, float]] = []
         ramp_start = -1
         while not self._stop.is_set():
@@ -369,7 +375,7 @@ class ActuatorNode(LifecycleNode):
             if level > level_window[1]:
                 level_window[1] = level
             if out is not None:
-                self.pub_meas.publish(measurements_to_msg(out, out.setpoints.sample_index * Ts, msg))
+                self.pub_meas.publish(measurements_to_msg(out, out.setpoints.sample_index * Ts, msg, self.session))
                 if not player.abort_reason:
                     try:
                         self.limits.check_measurements(out.displacement, out.force,
@@ -431,7 +437,7 @@ class ActuatorNode(LifecycleNode):
         gc.freeze()
         t0 = time.monotonic()
         self._t_start = t0
-        k, started, draining, msg = 0, False, False, MeasurementBlock()
+        k, started, draining, msg = 0, False, False, MeasurementBlock(session=self.session)
         try:
             while not self._stop.is_set() and not reason:
                 deadline = t0 + k * Ts
@@ -459,7 +465,7 @@ class ActuatorNode(LifecycleNode):
                 for m in hw.poll():
                     link['samples_played'] += m.setpoints.count
                     link['underruns'] += m.underruns
-                    self.pub_meas.publish(measurements_to_msg(m, m.setpoints.sample_index * Ts, msg))
+                    self.pub_meas.publish(measurements_to_msg(m, m.setpoints.sample_index * Ts, msg, self.session))
                     self.limits.check_measurements(m.displacement, m.force, f'sample {m.setpoints.sample_index}')
                     if m.setpoints.end_of_test:
                         ok = True
@@ -532,10 +538,47 @@ class ActuatorNode(LifecycleNode):
                f'{st.underruns} underruns, {int(values["deadline_misses"])} late ticks, buffer {st.level} samples')
         self.diag.publish('playback', level, msg, values)
 
+    # -- stopping -------------------------------------------------------------------------------------
+    def request_stop(self, reason: str) -> None:
+        """Controlled stop (a signal, the supervisor's death): the specimen returns from where it is to the
+        initial state within the abort bounds (on the playback thread in real time, at once when
+        accelerated), that return is published on the abort topics, and the status says ABORTED with
+        ``reason``; the node then ends whatever ``exit_on_finish`` says. Unarmed, nothing has moved: it
+        only says so."""
+        self._stopping = reason
+        if self.done.done():
+            return
+        if self.status.state >= TestStatus.STATE_FINISHED:
+            self.done.set_result(False)  # the test had ended (exit_on_finish false): just exit
+            return
+        if not self.armed:
+            self._finish(False, f'{reason} before it was armed; nothing moved')
+        elif self.forwarding:
+            self._abort_playback(reason)  # the forwarding thread tells the controller to return to rest
+        elif self.realtime:
+            self._abort_playback(reason)
+        else:
+            self._safe_stop(reason)
+
+    def stop_timeout(self) -> float:
+        """Upper bound of :meth:`request_stop` (s): the return from anywhere in the stroke, and a margin."""
+        return self._stop_time() + 5.0
+
+    def exit_now(self, reason: str) -> None:
+        """Exit without waiting: the hardware is told to return to rest on its own (a controller does so on its
+        own clock; the simulated model is dropped with the process)."""
+        self._stopping = self._stopping or reason
+        self._exiting_now = True
+        if self.realtime and self._thread is not None:
+            self._abort_playback(reason)
+            self._stop.set()
+        if self.hw is not None and self.armed:
+            self.hw.abort()
+
     def destroy_node(self) -> None:
         """Stop the playback clock; a test still running is first returned to the initial state (the
-        abort runs on the playback thread, or here when accelerated)."""
-        if self.armed and not self.done.done():
+        abort runs on the playback thread, or here when accelerated), unless the node exits at once."""
+        if self.armed and not self.done.done() and not self._exiting_now:
             self._disarm('stopped (interrupted)')
         self._release()
         self.heartbeats.stop()
@@ -550,7 +593,7 @@ class ActuatorNode(LifecycleNode):
         (self.get_logger().info if ok else self.get_logger().error)(message)
         self.exit_code = 0 if ok else 1
         self.heartbeats.stop()  # the last one says how it ended
-        if self.p['exit_on_finish'] or not ok:
+        if self.p['exit_on_finish'] or not ok or self._stopping:
             self.done.set_result(ok)
 
 

@@ -27,12 +27,11 @@ new HELLO starts again from rest.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
+from typing import Mapping, NoReturn
 
 import numpy as np
 
@@ -132,6 +131,7 @@ class ControllerCore:
         self._ramp_pos = 0
         self.underrun = False
         self._player_end = 0  # stream index after the last sample queued on the clock
+        self.refuse_sessions = False  # the emulator is stopping: no new session
 
     # -- helpers ------------------------------------------------------------------------------------
     def _dg(self, t: MessageType, **kw) -> Datagram:
@@ -247,8 +247,8 @@ class ControllerCore:
         if abs(Ts - self.hw.actuator.sample_period) > 1e-12:
             self.stats.nacks += 1
             return [self._dg(MessageType.NACK, reason=int(NackReason.NOT_ACTIVE), flags=self.status)]
-        if self._ramp is not None or (self._player is not None and not self._player.stopped):
-            return self._nack(NackReason.BUSY)  # still moving: a new session starts from rest only
+        if self._ramp is not None or (self._player is not None and not self._player.stopped) or self.refuse_sessions:
+            return self._nack(NackReason.BUSY)  # still moving (or stopping): a new session starts from rest only
         d, v = (float(x) for x in self.hw.actuator.state)
         if abs(d - self.hw.initial_position) > 1e-5 or abs(v) > 1e-4:
             return self._nack(NackReason.NOT_AT_REST)
@@ -484,9 +484,21 @@ def _model_params(path: Path | None) -> Mapping[str, object]:
     return validate(PARAMETERS, {k: v for k, v in values.items()}, str(path or 'defaults'))
 
 
-def main(argv: list[str] | None = None, prog: str = 'controller_emulator') -> int:
-    """``rlt emulator`` / ``ros2 run rlt_actuator_sim controller_emulator``."""
-    ap = argparse.ArgumentParser(prog=prog, description='Emulated real-time actuator controller on UDP.')
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are :class:`ConfigError` (one line naming the option), not an exit."""
+
+    def error(self, message: str) -> 'NoReturn':  # type: ignore[override]
+        raise ConfigError(self.prog, '', message)
+
+
+def parse_options(argv: list[str], prog: str = 'controller_emulator') -> argparse.Namespace:
+    """The emulator's options, checked (``rlt run`` checks ``--emulator-args`` with this before anything starts).
+
+    Raises:
+        ConfigError: One line naming the bad option or value (an unknown option, a probability outside
+            [0, 1), a negative port...).
+    """
+    ap = _Parser(prog=prog, description='Emulated real-time actuator controller on UDP.')
     ap.add_argument('--bind', default='127.0.0.1', help='address to listen on (default 127.0.0.1)')
     ap.add_argument('--port', type=int, default=47000, help='UDP port (default 47000; 0 picks a free one)')
     ap.add_argument('--params-file', type=Path, default=None,
@@ -506,29 +518,79 @@ def main(argv: list[str] | None = None, prog: str = 'controller_emulator') -> in
     ap.add_argument('--fault-seed', type=int, default=0, help='seed of the fault pattern')
     ap.add_argument('--once', action='store_true', help='exit when the first session has ended')
     ap.add_argument('--port-file', type=Path, default=None, help='write the bound port here once listening')
+    ap.add_argument('--stop-grace', type=float, default=10.0,
+                    help='on SIGINT/SIGTERM, serve the open session this long at most for the bridge to end it '
+                         'at rest (s); then return to rest on its own and exit')
     args = ap.parse_args(argv)
-    stopping = []
-    signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
-    signal.signal(signal.SIGINT, lambda *_: stopping.append(1))
+    checks = (('--port', 0 <= args.port <= 65535), ('--heartbeat-timeout', 0 < args.heartbeat_timeout <= 3600),
+              ('--max-datagram', 64 <= args.max_datagram <= 65507), ('--stop-grace', 0 <= args.stop_grace <= 3600),
+              ('--abort-velocity', args.abort_velocity is None or 0 < args.abort_velocity <= 10),
+              ('--abort-acceleration', args.abort_acceleration is None or 0 < args.abort_acceleration <= 1e4))
+    for name, ok in checks:
+        if not ok:
+            raise ConfigError(prog, name, f'{getattr(args, name[2:].replace("-", "_"))!r} is out of range')
     try:
+        args.faults = Faults(args.drop, args.duplicate, args.reorder, args.delay, args.fault_seed)
+    except ConfigError as exc:
+        raise ConfigError(prog, f'--{exc.key}', exc.problem) from None
+    return args
+
+
+def main(argv: list[str] | None = None, prog: str = 'controller_emulator') -> int:
+    """``rlt emulator`` / ``ros2 run rlt_actuator_sim controller_emulator``.
+
+    Stopping, as a controller does: the first SIGINT, SIGTERM or SIGHUP (or the death of the ``rlt`` that
+    started it) refuses new sessions and keeps serving the open one until the bridge ends it at rest, or
+    falls silent (then the emulator returns to rest on its own), or ``--stop-grace`` passes (then it aborts
+    the session, returns to rest and exits); a third signal, or SIGUSR1, exits once any return to rest under
+    way is played.
+    """
+    from rlt_common.stopping import StopSignals, watch_supervisor
+    signals = StopSignals(prog=prog).install()
+    watch_supervisor()
+    try:
+        args = parse_options(sys.argv[1:] if argv is None else argv, prog)
         p = _model_params(args.params_file)
         Ts = float(p['sample_period'])  # type: ignore[arg-type]
         core = ControllerCore(simulated_from_params(p), args.clock or str(p['clock']), args.heartbeat_timeout,
                               abort_velocity=args.abort_velocity or float(p['abort_velocity']),  # type: ignore[arg-type]
                               abort_acceleration=args.abort_acceleration or float(p['abort_acceleration']),  # type: ignore[arg-type]
                               settle=round(0.2 / Ts), max_datagram=args.max_datagram)
-        ch = Channel((args.bind, args.port), faults=Faults(args.drop, args.duplicate, args.reorder, args.delay,
-                                                           args.fault_seed))
+        ch = Channel((args.bind, args.port), faults=args.faults)
     except RltError as exc:
         print(f'{prog}: error: {exc}', file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f'{prog}: error: cannot listen on {args.bind}:{args.port} ({exc.strerror or exc})', file=sys.stderr)
         return 2
     host, port = ch.address
     if args.port_file is not None:
         args.port_file.write_text(f'{port}\n')
     print(f'{prog}: listening on {host}:{port} (clock {core.clock}, model wn {p["natural_frequency"]} rad/s, '
           f'c {p["damper_coefficient"]}, alpha {p["damper_exponent"]})', file=sys.stderr, flush=True)
+    stop_by: list[float] = []
+
+    def stop() -> bool:
+        if signals.exit_now:
+            return True
+        if not signals.requested:
+            return False
+        now = time.monotonic()
+        if not stop_by:
+            stop_by.append(now + args.stop_grace)
+            core.refuse_sessions = True
+            print(f'{prog}: {signals.first}: serving the open session until it ends at rest', file=sys.stderr,
+                  flush=True)
+        if core.moving:
+            return False
+        if not core.active or core.aborted:
+            return True
+        if now > stop_by[0]:
+            core.abort(f'{prog} stopped by {signals.first}', now)  # return to rest on its own, then exit
+        return False
+
     try:
-        serve(core, ch, stop=lambda: bool(stopping), once=args.once)
+        serve(core, ch, stop=stop, once=args.once)
     finally:
         # never leave the model moving: finish an abort ramp that is under way
         while core.moving and core.clock == 'realtime':
@@ -540,7 +602,7 @@ def main(argv: list[str] | None = None, prog: str = 'controller_emulator') -> in
               f'{s.resends} resends, {s.malformed} malformed, '
               f'{s.aborts} aborts' + (f' (last: {core.abort_reason})' if core.abort_reason else ''),
               file=sys.stderr, flush=True)
-    return 1 if core.aborted else 0
+    return 1 if core.aborted else 0  # a signal is how an emulator is ended: 0 unless a session aborted
 
 
 if __name__ == '__main__':

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rlt_common.params import ParamSpec
+from rlt_common.params import RUN_PARAMETERS, ParamSpec
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('hardware', str, 'simulated', 'Hardware backend playing the setpoints: the simulated actuator and '
@@ -73,4 +73,23 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('diagnostics_period', float, 1.0, 'Period of the playback timing published on /diagnostics.', 's',
               0.05, 60.0),
     ParamSpec('exit_on_finish', bool, True, 'Exit once the end of the test has been played.'),
-)
+) + RUN_PARAMETERS
+
+
+def check_abort_bounds(p: dict, source: str, key_prefix: str = '') -> None:
+    """Refuse an abort return faster than the limits it protects (it would trip them on the way to rest).
+
+    Args:
+        p: The actuator node's validated parameters.
+        source: Where they came from (a case file, the node), for the message.
+        key_prefix: Prefix of the key in the message (``nodes.actuator_node.`` for a case file).
+
+    Raises:
+        ConfigError: naming the bound and the limit.
+    """
+    from rlt_common.errors import ConfigError
+    for bound, limit, unit in (('abort_velocity', 'velocity_limit', 'm/s'),
+                               ('abort_acceleration', 'acceleration_limit', 'm/s^2')):
+        if p[bound] > p[limit]:
+            raise ConfigError(source, f'{key_prefix}{bound}', f'{p[bound]!r} {unit} exceeds {limit} {p[limit]!r} '
+                              f'{unit}: the return to rest after an abort must stay within the limits')

@@ -40,10 +40,13 @@ from rlt_common.stream import Measurements, Setpoints
 StopProfile = Callable[[float, float], np.ndarray]
 
 
-def bounded_stop(target: float, max_velocity: float, max_acceleration: float, sample_period: float) -> StopProfile:
-    """The abort profile of a loading system: to ``target`` within the velocity and acceleration bounds."""
-    return lambda last, before: stop_profile(last, (last - before) / sample_period, target, max_velocity,
-                                             max_acceleration, sample_period)
+def bounded_stop(target: float, max_velocity: float, max_acceleration: float, sample_period: float,
+                 settle: int = 0) -> StopProfile:
+    """The abort profile of a loading system: to ``target`` within the velocity and acceleration bounds, then
+    ``settle`` samples held there (the actuator's lag dies out: the record ends at rest, not settling)."""
+    hold = np.full(settle, float(target))
+    return lambda last, before: np.concatenate((stop_profile(last, (last - before) / sample_period, target,
+                                                             max_velocity, max_acceleration, sample_period), hold))
 
 
 @dataclass

@@ -96,7 +96,7 @@ class RunRecord:
         aborts: ``(source, message)`` of every ABORTED status, in the order recorded.
         sample_period: s.
         total_samples: Samples streamed.
-        ended: ``finished``, ``aborted`` or ``truncated``.
+        ended: ``finished``, ``aborted``, ``damaged`` or ``truncated`` (see :func:`_ending`).
         stop: One sentence: where and why the test or the record stopped.
     """
 
@@ -305,13 +305,19 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
 
 
 def _ending(rec: RunRecord) -> tuple[str, str]:
+    """How the test ended, from its record: ``finished``, ``aborted``, ``damaged`` (the record has parts
+    that fail their CRC: what it shows is incomplete) or ``truncated`` (the record stops early)."""
     done = rec.completed_steps
     where = f'step {done}/{rec.total_steps}, test time {rec.total_samples * rec.sample_period:.3f} s'
     finished = all(rec.statuses.get(n, (0,))[0] == 3 for n in GRAPH_NODES)
+    damaged = bool(rec.bag.damage)
+    note = f'; THE RECORD IS DAMAGED: {rec.bag.integrity_line()}' if damaged else ''
     if rec.aborts:
         src, msg = rec.aborts[0]
-        return 'aborted', f'the test was aborted at {where}: {src}: {msg}'
-    if finished and done == rec.total_steps and not rec.bag.truncated:
+        return 'aborted', f'the test was aborted at {where}: {src}: {msg}{note}'
+    if finished and done == rec.total_steps and not rec.bag.truncated and not damaged:
         return 'finished', f'the test finished: {where}; the specimen was left at rest'
+    if damaged and not rec.bag.truncated:
+        return 'damaged', f'the record of the test is damaged ({where} read): {rec.bag.integrity_line()}'
     why = rec.bag.truncated or 'no node reported the end of the test (interrupted)'
-    return 'truncated', f'the record stops at {where}: {why}'
+    return 'truncated', f'the record stops at {where}: {why}{note}'

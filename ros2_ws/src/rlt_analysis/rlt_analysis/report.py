@@ -154,7 +154,10 @@ def run_metrics(rec: RunRecord) -> dict[str, Any]:
         'case': (rec.config or {}).get('case', {}).get('name', ''),
         'ended': rec.ended, 'stop': rec.stop, 'completed_steps': done, 'total_steps': rec.total_steps,
         'recording': None if acc is None else {k: acc.get(k) for k in ('lossless', 'lost_messages', 'messages',
-                                                                       'stopped_by', 'nodes_announced')},
+                                                                       'stopped_by', 'nodes_announced',
+                                                                       'foreign_messages', 'dropped_by_nodes',
+                                                                       'write_error')},
+        'integrity': dict(rec.bag.integrity, summary=rec.bag.integrity_line()),
         'tracking': tracking,
         'repeatability': {
             'judged_cycles': int(len(judged)), 'max_error': float(np.max(judged)) if len(judged) else math.nan,
@@ -640,10 +643,14 @@ def main(argv: list[str] | None = None, prog: str = 'report') -> int:
     except RltError as exc:
         print(f'{prog}: error: {exc}', file=sys.stderr)
         return 2
+    damaged = False
     for label, run in metrics['runs'].items():
         print(f'{prog}: {label}: {run["stop"]}', file=sys.stderr)
+        if run['integrity']['damaged_chunks'] or run['integrity']['truncated']:
+            damaged = True
+            print(f'{prog}: {label}: record: {run["integrity"]["summary"]}', file=sys.stderr)
     print(f'{prog}: {args.out / "report.html"} ({metrics["report"]["analysis_wall_time_s"]:.1f} s)', file=sys.stderr)
-    return 0
+    return 1 if damaged else 0
 
 
 if __name__ == '__main__':

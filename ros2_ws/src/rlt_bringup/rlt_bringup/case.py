@@ -31,7 +31,7 @@ from typing import Any
 
 import yaml
 
-from rlt_actuator_sim.params import PARAMETERS as ACTUATOR_PARAMETERS
+from rlt_actuator_sim.params import PARAMETERS as ACTUATOR_PARAMETERS, check_abort_bounds
 from rlt_common.errors import ConfigError
 from rlt_common.params import ParamSpec, validate
 from rlt_common.timebase import samples_per_step
@@ -195,6 +195,11 @@ class Case:
             raise ConfigError(src, 'nodes.restart_node.stream_lead',
                               f'{rst["stream_lead"]!r} s plus one stream_period ({rst["stream_period"]!r} s) exceeds '
                               f'the actuator\'s buffer_depth {act["buffer_depth"]!r} s')
+        check_abort_bounds(act, src, 'nodes.actuator_node.')
+        for bound, limit in (('abort_velocity', 'velocity_limit'), ('abort_acceleration', 'acceleration_limit')):
+            if rst[bound] > act[limit]:
+                raise ConfigError(src, f'nodes.restart_node.{bound}', f'{rst[bound]!r} exceeds the actuator\'s '
+                                  f'{limit} {act[limit]!r}: the streamed return to rest must stay within its limits')
         if rst['stroke_limit'] > act['stroke_limit']:
             raise ConfigError(src, 'nodes.restart_node.stroke_limit',
                               f'{rst["stroke_limit"]!r} m exceeds the actuator\'s stroke_limit {act["stroke_limit"]!r} m')
@@ -218,62 +223,82 @@ def load_case(name_or_path: str) -> Case:
     path = find_case(name_or_path)
     src = str(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(src, '', f'cannot read ({exc.strerror or exc})') from exc
+    try:
+        text = raw.decode('utf-8')
+    except UnicodeDecodeError as exc:
+        raise ConfigError(src, '', f'not a text file (byte {exc.start} is not UTF-8): a case file is YAML') from None
+    if '\0' in text:
+        raise ConfigError(src, '', f'not a text file (a NUL byte at {text.index(chr(0))}): a case file is YAML')
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         where = f'line {mark.line + 1}' if mark is not None else 'YAML'
-        raise ConfigError(src, where, f'invalid YAML ({getattr(exc, "problem", exc)})') from exc
-    except OSError as exc:
-        raise ConfigError(src, '', f'cannot read ({exc.strerror})') from exc
+        problem = ' '.join(str(getattr(exc, 'problem', None) or exc).split())
+        raise ConfigError(src, where, f'invalid YAML ({problem})') from None
+    except (ValueError, TypeError, OverflowError) as exc:  # e.g. a timestamp with month 13
+        raise ConfigError(src, 'YAML', f'invalid value ({" ".join(str(exc).split())})') from None
+    except RecursionError:
+        raise ConfigError(src, 'YAML', 'nested too deeply') from None
+    if data is None:
+        raise ConfigError(src, '', 'empty case file: a case names its nodes\' parameters under nodes: (see the '
+                          'shipped cases, e.g. paper-simulation.yaml)')
     data = _mapping(data, src, '')
-    unknown = set(data) - _TOP_KEYS
+    unknown = [k for k in data if not isinstance(k, str) or k not in _TOP_KEYS]
     if unknown:
-        raise ConfigError(src, sorted(unknown)[0], f'unknown key (known: {", ".join(sorted(_TOP_KEYS))})')
+        raise ConfigError(src, str(unknown[0])[:60], f'unknown key (known: {", ".join(sorted(_TOP_KEYS))})')
+    if 'nodes' not in data:
+        raise ConfigError(src, 'nodes', 'missing: a case names its nodes\' parameters under nodes: (see the shipped '
+                          'cases, e.g. paper-simulation.yaml)')
     nodes_raw = _mapping(data.get('nodes'), src, 'nodes')
     nodes: dict[str, dict[str, Any]] = {}
     for node, section in nodes_raw.items():
-        if node not in NODE_SPECS:
+        if not isinstance(node, str) or node not in NODE_SPECS:
             raise ConfigError(src, f'nodes.{node}', f'unknown node (known: {", ".join(NODE_SPECS)})')
         section = _mapping(section, src, f'nodes.{node}')
-        if set(section) - {'ros__parameters'}:
+        if any(k != 'ros__parameters' for k in section):
             raise ConfigError(src, f'nodes.{node}', 'expected only a ros__parameters mapping')
         nodes[node] = dict(_mapping(section.get('ros__parameters'), src, f'nodes.{node}.ros__parameters'))
     for node in NODE_SPECS:
         nodes.setdefault(node, {})
     overrides: dict[str, dict[str, dict[str, Any]]] = {}
     for method, per_node in _mapping(data.get('method_overrides'), src, 'method_overrides').items():
-        if method not in METHODS:
+        if not isinstance(method, str) or method not in METHODS:
             raise ConfigError(src, f'method_overrides.{method}', f'unknown method (known: {", ".join(METHODS)})')
         overrides[method] = {}
         for node, values in _mapping(per_node, src, f'method_overrides.{method}').items():
-            if node not in NODE_SPECS:
+            if not isinstance(node, str) or node not in NODE_SPECS:
                 raise ConfigError(src, f'method_overrides.{method}.{node}', 'unknown node')
             overrides[method][node] = dict(_mapping(values, src, f'method_overrides.{method}.{node}'))
     methods = data.get('methods', list(METHODS))
-    if not isinstance(methods, list) or not methods or any(m not in METHODS for m in methods):
+    if (not isinstance(methods, list) or not methods
+            or any(not isinstance(m, str) or m not in METHODS for m in methods)):
         raise ConfigError(src, 'methods', f'must be a list drawn from {", ".join(METHODS)}, got {methods!r}')
     runs: dict[str, tuple[str, dict[str, dict[str, Any]]]] = {}
     for name, spec in _mapping(data.get('runs'), src, 'runs').items():
         spec = _mapping(spec, src, f'runs.{name}')
         if not isinstance(name, str) or not name.replace('-', '').replace('_', '').isalnum():
             raise ConfigError(src, f'runs.{name}', 'a run name may hold letters, digits, - and _ only')
-        if set(spec) - {'method', 'overrides'}:
-            raise ConfigError(src, f'runs.{name}', f'unknown key {sorted(set(spec) - {"method", "overrides"})[0]!r} '
-                              '(known: method, overrides)')
-        if spec.get('method') not in METHODS:
+        extra = [k for k in spec if k not in ('method', 'overrides')]
+        if extra:
+            raise ConfigError(src, f'runs.{name}', f'unknown key {str(extra[0])[:60]!r} (known: method, overrides)')
+        if not isinstance(spec.get('method'), str) or spec.get('method') not in METHODS:
             raise ConfigError(src, f'runs.{name}.method', f'must be one of {", ".join(METHODS)}, got '
                               f'{spec.get("method")!r}')
         per_node = {}
         for node, values in _mapping(spec.get('overrides'), src, f'runs.{name}.overrides').items():
-            if node not in NODE_SPECS:
+            if not isinstance(node, str) or node not in NODE_SPECS:
                 raise ConfigError(src, f'runs.{name}.overrides.{node}', 'unknown node')
             per_node[node] = dict(_mapping(values, src, f'runs.{name}.overrides.{node}'))
         runs[name] = (spec['method'], per_node)
     ref_v = data.get('reference_velocity', 'implicit')
-    if ref_v not in ('implicit', 'backward'):
+    if not isinstance(ref_v, str) or ref_v not in ('implicit', 'backward'):
         raise ConfigError(src, 'reference_velocity', f'must be implicit or backward, got {ref_v!r}')
     clock = data.get('clock', 'accelerated')
-    if clock not in CLOCKS:
+    if not isinstance(clock, str) or clock not in CLOCKS:
         raise ConfigError(src, 'clock', f'must be accelerated or realtime, got {clock!r}')
     return Case(path, str(data.get('name', path.stem)), str(data.get('description', '')), clock,
                 tuple(methods), ref_v, nodes, overrides, runs)
@@ -293,7 +318,13 @@ def parse_settings(items: list[str]) -> dict[str, dict[str, Any]]:
         if not (eq and dot and node and param):
             raise ConfigError('--set', item, 'expected NODE.PARAM=VALUE, e.g. restart_node.stream_lead=0.5')
         try:
-            out.setdefault(node, {})[param] = yaml.safe_load(value)
+            parsed = yaml.safe_load(value)
         except yaml.YAMLError as exc:
-            raise ConfigError('--set', item, f'value is not a YAML scalar ({exc})') from exc
+            problem = ' '.join(str(getattr(exc, 'problem', None) or exc.__class__.__name__).split())
+            raise ConfigError('--set', item, f'value is not a YAML scalar ({problem})') from None
+        except (ValueError, TypeError, OverflowError, RecursionError) as exc:  # e.g. a date with month 13
+            raise ConfigError('--set', item, f'value is not a YAML scalar ({exc.__class__.__name__})') from None
+        if isinstance(parsed, (dict, list)):
+            raise ConfigError('--set', item, 'value is not a YAML scalar (a list or mapping)')
+        out.setdefault(node, {})[param] = parsed
     return out

@@ -26,7 +26,6 @@ A RUN is a method (rlt, rtht) or a run the case names (paper-experiment: rlt-1, 
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from pathlib import Path
@@ -80,6 +79,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('args', nargs=argparse.REMAINDER)
     p = sub.add_parser('stop', help='operator stop of the running test (rlt/stop): a controlled abort')
     p.add_argument('--timeout', type=float, default=10.0, help='wait this long for the restart node (s)')
+    p.add_argument('--out', type=Path, default=None,
+                   help="the run writing this results folder (needed when several runs are on this host)")
     p = sub.add_parser('report', help='metrics, figures and an HTML report from bags alone')
     p.add_argument('bags', nargs='+', type=Path, help='bag directories')
     p.add_argument('--out', type=Path, default=Path('report'), help='output folder (default ./report)')
@@ -103,37 +104,108 @@ def _reference(rc: 'RunConfig') -> 'MethodHistory':
     return ref
 
 
-def _terminate(signum: int, _frame: object) -> None:
-    # SIGTERM stops a run as Ctrl-C does: the nodes are stopped, the bag is closed, partial results kept.
-    raise KeyboardInterrupt
+def _operator_stop(timeout: float, out: Path | None) -> int:
+    """Call ``rlt/stop`` in the graph of the run found on this host (or in ``ROS_DOMAIN_ID``'s domain)."""
+    import os
 
-
-def _operator_stop(timeout: float) -> int:
-    """Call ``rlt/stop`` in the graph of this environment's ROS domain."""
+    from rlt_bringup.isolation import live_runs
+    env = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    runs = live_runs()
+    if out is not None:
+        runs = [r for r in runs if Path(str(r.get('out', ''))).resolve() == out.resolve()]
+    if env:
+        domain = int(env) if env.isdigit() else -1
+        if domain < 0:
+            print(f'rlt stop: error: ROS_DOMAIN_ID={env!r} is not a domain number', file=sys.stderr)
+            return 2
+    elif len(runs) == 1:
+        domain = int(runs[0]['domain'])
+    elif not runs:
+        where = f' writing {out}' if out is not None else ''
+        print(f'rlt stop: error: no rlt run{where} is running on this host', file=sys.stderr)
+        return 2
+    else:
+        names = '; '.join(f'domain {r["domain"]}: {r.get("case", "?")} -> {r.get("out", "?")}' for r in runs)
+        print(f'rlt stop: error: {len(runs)} runs on this host ({names}): name one with --out DIR', file=sys.stderr)
+        return 2
     import rclpy
     from std_srvs.srv import Trigger
 
     from rlt_common import topics
-    rclpy.init()
-    node = rclpy.create_node('rlt_stop')
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('rlt_stop', context=ctx)
     try:
         client = node.create_client(Trigger, topics.STOP)
         if not client.wait_for_service(timeout_sec=timeout):
-            import os
-            print(f'rlt stop: error: no restart node offers {topics.STOP} in ROS domain '
-                  f'{os.environ.get("ROS_DOMAIN_ID", "0")} (is a test running here?)', file=sys.stderr)
+            print(f'rlt stop: error: no restart node offers {topics.STOP} in ROS domain {domain} (is a test '
+                  'running there?)', file=sys.stderr)
             return 2
         fut = client.call_async(Trigger.Request())
-        rclpy.spin_until_future_complete(node, fut, timeout_sec=timeout)
+        from rclpy.executors import SingleThreadedExecutor
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.spin_until_future_complete(fut, timeout_sec=timeout)
         if not fut.done():
             print('rlt stop: error: the restart node did not answer', file=sys.stderr)
             return 2
         res = fut.result()
-        print(f'rlt stop: {res.message}', file=sys.stderr)
+        print(f'rlt stop: domain {domain}: {res.message}', file=sys.stderr)
         return 0 if res.success else 1
     finally:
         node.destroy_node()
-        rclpy.try_shutdown()
+        rclpy.try_shutdown(context=ctx)
+
+
+def _emulator_args(text: str) -> tuple[str, ...]:
+    """``--emulator-args``, split as a shell would and checked by the emulator's own parser.
+
+    Raises:
+        ConfigError: On unbalanced quotes or an option the emulator refuses (one line naming it).
+    """
+    import shlex
+
+    from rlt_actuator_sim.emulator import parse_options
+    from rlt_common.errors import ConfigError
+    try:
+        args = tuple(shlex.split(text))
+    except ValueError as exc:
+        raise ConfigError('--emulator-args', text, f'cannot be split into arguments ({exc})') from None
+    try:
+        parse_options(list(args), prog='controller_emulator')
+    except ConfigError as exc:
+        raise ConfigError('--emulator-args', text, str(exc)) from None
+    return args
+
+
+def _replaced_bytes(path: Path) -> int:
+    """Bytes a bag folder holds (freed when a rerun replaces it)."""
+    if not path.is_dir():
+        return 0
+    return sum(f.stat().st_size for f in path.rglob('*') if f.is_file())
+
+
+def _check_space(out: Path, configs: dict[str, 'RunConfig'], storage: str) -> dict[str, int]:
+    """Refuse a command whose bags would not fit in ``out``'s file system (one line, exit 2).
+
+    Returns:
+        The estimated size of each run's bag (bytes).
+
+    Raises:
+        ConfigError: naming the folder, what is needed and what is free.
+    """
+    import shutil
+
+    from rlt_bringup.budget import estimate_bag_bytes, human_bytes
+    from rlt_common.errors import ConfigError
+    sizes = {m: estimate_bag_bytes(rc, storage) for m, rc in configs.items()}
+    need = int(sum(sizes.values()) * 1.05) + (16 << 20)  # a margin for the report, logs and the estimate
+    free = shutil.disk_usage(out).free + sum(_replaced_bytes(out / 'bags' / m) for m in configs)
+    if free < need:
+        per_run = ', '.join(f'{m} {human_bytes(b)}' for m, b in sizes.items())
+        raise ConfigError(str(out), '', f'the bags of this command need about {human_bytes(need)} ({per_run}), '
+                          f'and only {human_bytes(free)} are free there')
+    return sizes
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -142,14 +214,28 @@ def main(argv: list[str] | None = None) -> int:
         from rlt_actuator_sim.emulator import main as emulator_main
         return emulator_main(argv[1:], prog='rlt emulator')
     args = _parser().parse_args(argv)
+    if args.command in ('run', 'stop'):
+        import os
+
+        from rlt_bringup.graph import dds_environment
+        os.environ.update(dds_environment())  # before any participant: the run's own DDS settings
     if args.command == 'stop':
-        return _operator_stop(args.timeout)
-    signal.signal(signal.SIGTERM, _terminate)
+        return _operator_stop(args.timeout, args.out)
     if args.command == 'report':
         from rlt_analysis.report import main as report_main
         return report_main([str(b) for b in args.bags] + ['--out', str(args.out)]
                            + ([] if args.step is None else ['--step', str(args.step)]), prog='rlt report')
+    signals = None
+    if args.command == 'run':
+        # The stop signals are rlt's own: the first stops the test with the specimen at rest and the results
+        # are written from the record; see rlt_common.stopping. Before and after the graph runs (nothing
+        # moves), a signal interrupts at once.
+        from rlt_common.stopping import StopSignals
+        signals = StopSignals(prog='rlt', interrupt_after=1).install()
     t0 = time.perf_counter()
+    locks: list = []
+    ran = False
+    done: list[str] = []  # runs that ended (their histories are written)
     try:
         from rlt_bringup.case import load_case, parse_settings
         from rlt_common.errors import ConfigError
@@ -157,7 +243,11 @@ def main(argv: list[str] | None = None) -> int:
         from rlt_bringup.results import comparisons, summary_table
         case = load_case(args.case)
         settings = parse_settings(args.set)
+        if args.duration is not None and 'duration' in settings.get('numerical_node', {}):
+            raise ConfigError('--set', f'numerical_node.duration={settings["numerical_node"]["duration"]}',
+                              f'conflicts with --duration {args.duration}: give one of them')
         emulate = True
+        emulator_args: tuple[str, ...] = ()
         if args.command == 'run':
             act = settings.setdefault('actuator_node', {})
             if args.backend:
@@ -166,21 +256,44 @@ def main(argv: list[str] | None = None) -> int:
                 act['bridge_mode'] = args.bridge_mode
             if args.controller:
                 host, _, port = args.controller.rpartition(':')
-                if not (host and port.isdigit()):
+                if not (host and port.isdigit() and 0 < int(port) < 65536):
                     raise ConfigError('--controller', args.controller, 'expected HOST:PORT, e.g. 192.168.1.20:47000')
                 act.update(hardware='udp', controller_host=host, controller_port=int(port))
                 emulate = False
             if not act:
                 del settings['actuator_node']
+            emulator_args = _emulator_args(args.emulator_args)
         runs = list(case.runs) if args.method == 'all' else [args.method]
         # offline runs the cores unpaced whatever the case says: its configuration is the accelerated one
         clock = args.clock if args.command == 'run' else 'accelerated'
         configs = {m: case.run_config(m, duration=args.duration, clock=clock, settings=settings) for m in runs}
         out: Path = args.out or Path('results') / case.name
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(str(out), '', f'cannot create the results folder ({exc.strerror or exc})') from None
+        owner = {'command': args.command, 'case': case.name, 'runs': ','.join(runs), 'pid': _pid(),
+                 'out': str(out.resolve()), 'started': time.time()}
+        session = 0
+        domain = 0
+        if args.command == 'run':
+            from rlt_bringup.graph import explicit_domain
+            from rlt_bringup.isolation import claim_domain, lock_results, new_session
+            results_lock = lock_results(out, owner)
+            locks.append(results_lock)
+            _check_space(out, configs, args.storage)
+            claim = claim_domain(explicit_domain(), owner)
+            locks.append(claim)
+            domain, session = claim.domain, new_session()
+            owner.update(domain=domain, session=f'{session:#018x}')
+            results_lock.update(owner)  # where a tool (or rlt stop --out) finds the run's graph
+            claim.lock.update(owner)
         histories = {}
         failed = ''
         for m, rc in configs.items():
+            if signals is not None and signals.requested:
+                print(f'rlt: {m}: not run (interrupted by {signals.first})', file=sys.stderr, flush=True)
+                continue
             print(f'rlt: {args.command} {case.name} method={m} clock={rc.clock} '
                   f'({len(rc.ground_motion().acceleration)} steps) -> {out}', file=sys.stderr, flush=True)
             if args.command == 'run':
@@ -192,35 +305,53 @@ def main(argv: list[str] | None = None) -> int:
                     # A rerun into the same results folder replaces that folder's results, bag included.
                     print(f'rlt: replacing the previous bag {old}', file=sys.stderr, flush=True)
                     shutil.rmtree(old)
-                import shlex
-                h = run_graph(rc, out, show_progress=not args.quiet, storage=args.storage, emulate_controller=emulate,
-                              emulator_args=tuple(shlex.split(args.emulator_args)))
+                ran = True
+                signals.interrupt_after = 0  # from here the stop is controlled: the specimen returns to rest
+                try:
+                    h = run_graph(rc, out, show_progress=not args.quiet, storage=args.storage,
+                                  emulate_controller=emulate, emulator_args=emulator_args, domain=domain,
+                                  session=session, signals=signals)
+                finally:
+                    # the results are written from the record whatever the first two signals said; a third skips
+                    signals.interrupt_after = 3
+                if signals.exit_now:
+                    raise KeyboardInterrupt  # a third signal: no results, the bag is closed as it was
                 recd = h.info.get('recording')
                 print(f'rlt: {m}: bag {h.info["bag"]}: '
-                      + (recd['summary'] if recd else 'NOT CLOSED CLEANLY (see logs/)'), file=sys.stderr, flush=True)
+                      + (recd['summary'] if recd else 'NOT CLOSED: the recorder could not close it (rlt report reads '
+                         'it up to its last intact chunk; see logs/)'), file=sys.stderr, flush=True)
             else:
                 from rlt_bringup.offline import run_offline
                 h = run_offline(rc)
-            h.write_csv(out / 'histories' / f'{m}.csv')
+            done.append(m)
             histories[m] = h
             print(f'rlt: {m}: {h.completed_steps}/{h.total_steps} steps in {h.info["wall_time_s"]:.1f} s wall'
                   + (f' -- ABORTED: {h.info["reason"]}' if h.info.get('aborted') else ''), file=sys.stderr, flush=True)
+            for line in h.info.get('aborts', [])[1:6]:  # how the others stopped: the specimen's return among them
+                print(f'rlt: {m}:   then {line}', file=sys.stderr, flush=True)
             if h.info.get('aborted') and not failed:
                 failed = f'{m}: {h.info["reason"]}'
+            _writing(out / 'histories' / f'{m}.csv', h.write_csv, out / 'histories' / f'{m}.csv')
+        if not histories:
+            print('rlt: interrupted before any run started; nothing was written', file=sys.stderr)
+            return 130
         rc0 = next(iter(configs.values()))
         ref = _reference(rc0)
-        ref.write_csv(out / 'histories' / 'reference.csv')
+        _writing(out / 'histories' / 'reference.csv', ref.write_csv, out / 'histories' / 'reference.csv')
         histories['reference'] = ref
         comps = comparisons(histories, {m: rc.method for m, rc in configs.items()})
+        interrupted = signals.first if signals is not None else ''
         metrics = {
             'case': case.name, 'case_file': str(case.path), 'command': args.command,
+            'interrupted': interrupted,
             'comparisons': comps, 'definitions': METRIC_DEFINITIONS,
             'runs': {m: h.info for m, h in histories.items()},
+            'not_run': [m for m in configs if m not in histories],
             'peaks': {m: {'displacement_m': float(np.nanmax(np.abs(h.target))),
                           'force_n': float(np.nanmax(np.abs(h.force)))} for m, h in histories.items()},
             'wall_time_s': time.perf_counter() - t0,
         }
-        write_json(out / 'metrics.json', metrics)
+        _writing(out / 'metrics.json', write_json, out / 'metrics.json', metrics)
         print(summary_table(comps))
         if args.command == 'run':
             from rlt_analysis.report import make_report
@@ -233,21 +364,48 @@ def main(argv: list[str] | None = None) -> int:
                 for label, run in rep['runs'].items():
                     if run['ended'] != 'finished':
                         print(f'rlt: {label}: {run["stop"]}', file=sys.stderr)
-            except RltError as exc:
-                print(f'rlt: report: error: {exc}', file=sys.stderr)
-                failed = failed or f'report: {exc}'
+            except (RltError, OSError) as exc:
+                why = f'{exc.filename}: {exc.strerror}' if isinstance(exc, OSError) and exc.filename else str(exc)
+                print(f'rlt: report: error: {why}', file=sys.stderr)
+                failed = failed or f'report: {why}'
 
         print(f'rlt: results in {out} ({metrics["wall_time_s"]:.1f} s)', file=sys.stderr)
+        if interrupted:
+            print(f'rlt: interrupted by {interrupted}: the test was stopped with the specimen at rest; the results '
+                  'above are from what was recorded', file=sys.stderr)
+            return 130
         if failed:
             print(f'rlt: error: {failed}', file=sys.stderr)
             return 1
         return 0
     except RltError as exc:
+        # Bad input, or a test that could not be started (nothing was released): 2. After a run: 1.
         print(f'rlt: error: {exc}', file=sys.stderr)
-        return 2
+        return 1 if done else 2
+    except OSError as exc:
+        where = f'{exc.filename}: ' if exc.filename else ''
+        print(f'rlt: error: {where}{exc.strerror or exc}', file=sys.stderr)
+        return 1 if done else 2
     except KeyboardInterrupt:
-        print('rlt: interrupted; partial results kept', file=sys.stderr)
+        print('rlt: interrupted' + ('; the bags are closed, rlt report makes the report from them' if ran else
+                                    '; nothing was running'), file=sys.stderr)
         return 130
+    finally:
+        for lock in locks:
+            lock.release()
+
+
+def _writing(path: Path, fn, *args):  # noqa: ANN001, ANN202 - a thin wrapper of the writers below
+    """``fn(*args)``, an OSError (a full disk) becoming one line naming ``path``."""
+    try:
+        return fn(*args)
+    except OSError as exc:
+        raise RltError(f'{path}: cannot write the results ({exc.strerror or exc}); the bags are as recorded') from None
+
+
+def _pid() -> int:
+    import os
+    return os.getpid()
 
 
 if __name__ == '__main__':

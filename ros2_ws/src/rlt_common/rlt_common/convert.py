@@ -42,13 +42,17 @@ def _stamp(msg: SetpointBlock | MeasurementBlock, seconds: float) -> None:
     msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
 
 
-def setpoints_to_msg(sp: Setpoints, sample_period: float, msg: SetpointBlock | None = None) -> SetpointBlock:
+def setpoints_to_msg(sp: Setpoints, sample_period: float, msg: SetpointBlock | None = None,
+                     session: int | None = None) -> SetpointBlock:
     """Message for a block of setpoints, stamped with the test time of its first sample.
 
     Args:
         msg: A message to fill in place (the real-time stream reuses one; publishing serialises it at once).
+        session: The run's session id (``None``: the one ``msg`` carries, or 0 for a new message).
     """
     msg = SetpointBlock() if msg is None else msg
+    if session is not None:
+        msg.session = session
     _stamp(msg, sp.sample_index * sample_period)
     msg.cycle, msg.attempt, msg.phase = sp.cycle, sp.attempt, int(sp.phase)
     msg.sample_index, msg.cycle_sample, msg.sample_count = sp.sample_index, sp.cycle_sample, sp.count
@@ -64,15 +68,19 @@ def setpoints_from_msg(msg: SetpointBlock) -> Setpoints:
                      msg.sample_count, msg.held, msg.end_of_cycle, msg.end_of_test, _np(msg.command))
 
 
-def measurements_to_msg(m: Measurements, stamp: Time | float, msg: MeasurementBlock | None = None) -> MeasurementBlock:
+def measurements_to_msg(m: Measurements, stamp: Time | float, msg: MeasurementBlock | None = None,
+                        session: int | None = None) -> MeasurementBlock:
     """Message for a block of measurements, with the setpoints' indexing.
 
     Args:
         stamp: The stamp, or test time (s).
         msg: A message to fill in place (the real-time playback reuses one).
+        session: The run's session id (``None``: the one ``msg`` carries, or 0 for a new message).
     """
     sp = m.setpoints
     msg = MeasurementBlock() if msg is None else msg
+    if session is not None:
+        msg.session = session
     if isinstance(stamp, Time):
         msg.header.stamp = stamp
     else:

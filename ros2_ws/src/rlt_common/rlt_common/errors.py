@@ -8,8 +8,22 @@ exit non-zero instead of showing a traceback.
 from __future__ import annotations
 
 
+def one_line(text: str) -> str:
+    """``text`` with line breaks and other control characters written as escapes (``\\n``), so that an
+    error naming a hostile file name, key or value still prints as one line."""
+    if text.isprintable():
+        return text
+    return ''.join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 class RltError(Exception):
-    """Base class of all errors that carry a one-line, user-facing message."""
+    """Base class of all errors that carry a one-line, user-facing message (made one line here, whatever
+    the names and values in it hold)."""
+
+    def __init__(self, *args: object) -> None:
+        if len(args) == 1 and isinstance(args[0], str):
+            args = (one_line(args[0]),)
+        super().__init__(*args)
 
 
 class ConfigError(RltError):

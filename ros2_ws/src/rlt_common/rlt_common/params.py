@@ -53,8 +53,11 @@ class ParamSpec:
         """
         if self.type is float:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(source, self.name, f'expected a number, got {value!r}')
-            value = float(value)
+                raise ConfigError(source, self.name, f'expected a number, got {_shown(value)}')
+            try:
+                value = float(value)
+            except OverflowError:
+                raise ConfigError(source, self.name, f'must be finite, got {_shown(value)}') from None
             if not math.isfinite(value):
                 raise ConfigError(source, self.name, f'must be finite, got {value!r}')
         elif self.type is int:
@@ -62,15 +65,19 @@ class ParamSpec:
                 if isinstance(value, float) and value.is_integer():
                     value = int(value)
                 else:
-                    raise ConfigError(source, self.name, f'expected an integer, got {value!r}')
+                    raise ConfigError(source, self.name, f'expected an integer, got {_shown(value)}')
+            if not -2**63 <= value < 2**63:
+                raise ConfigError(source, self.name, f'{_shown(value)} does not fit a 64-bit integer')
         elif self.type is bool:
             if not isinstance(value, bool):
-                raise ConfigError(source, self.name, f'expected true or false, got {value!r}')
+                raise ConfigError(source, self.name, f'expected true or false, got {_shown(value)}')
         elif self.type is str:
             if not isinstance(value, str):
-                raise ConfigError(source, self.name, f'expected a string, got {value!r}')
+                raise ConfigError(source, self.name, f'expected a string, got {_shown(value)}')
             if self.choices and value not in self.choices:
-                raise ConfigError(source, self.name, f'{value!r} is not one of {", ".join(self.choices)}')
+                raise ConfigError(source, self.name, f'{_shown(value)} is not one of {", ".join(self.choices)}')
+            if '\0' in value:
+                raise ConfigError(source, self.name, f'{_shown(value)} holds a NUL character')
         unit = f' {self.unit}' if self.unit else ''
         if self.minimum is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
             if value < self.minimum or (self.exclusive_minimum and value <= self.minimum):
@@ -80,6 +87,16 @@ class ParamSpec:
             if value > self.maximum:
                 raise ConfigError(source, self.name, f'must be <= {self.maximum}{unit}, got {value!r}')
         return value
+
+
+def _shown(value: Any) -> str:
+    """``repr`` of a bad value, cut to keep the error on one short line."""
+    try:
+        text = repr(value)
+    except Exception:  # noqa: BLE001 - a value from YAML always has a repr; be safe anyway
+        text = f'<{type(value).__name__}>'
+    text = text.replace('\n', '\\n')
+    return text if len(text) <= 80 else text[:77] + '...'
 
 
 def defaults(specs: Sequence[ParamSpec]) -> dict[str, ParamValue]:
@@ -104,7 +121,24 @@ def validate(specs: Sequence[ParamSpec], values: Mapping[str, Any] | None, sourc
     by_name = {s.name: s for s in specs}
     out = defaults(specs)
     for key, value in (values or {}).items():
-        if key not in by_name:
-            raise ConfigError(source, str(key), f'unknown parameter (known: {", ".join(sorted(by_name))})')
+        if not isinstance(key, str) or key not in by_name:
+            raise ConfigError(source, _shown(key) if not isinstance(key, str) else key,
+                              f'unknown parameter (known: {", ".join(sorted(by_name))})')
         out[key] = by_name[key].check(value, source)
     return out
+
+
+#: Largest session id: ROS integer parameters are int64, the messages' field is uint64.
+SESSION_MAX = 2**63 - 1
+
+#: The session parameter every node of a run takes (``rlt run`` sets it; the recorder takes it too).
+SESSION = ParamSpec('session', int, 0, "The run's session id (rlt run draws a random one): every rlt_msgs message "
+                    'this node publishes carries it, and messages of another session (another run in the same ROS '
+                    'domain, or stale samples of an earlier one) are dropped and counted. 0: a graph started by hand.',
+                    '', 0, SESSION_MAX)
+#: Whether the run is recorded (``rlt run`` sets it when it starts the recorder).
+RECORDED = ParamSpec('recorded', bool, False, 'The run is recorded by recorder_node: the restart node watches its '
+                     'heartbeat (a dead or hung recorder stops the test), and every node waits for it to subscribe to '
+                     'its topics before it ends.')
+#: Parameters every node of the graph takes from the runner.
+RUN_PARAMETERS: tuple[ParamSpec, ...] = (SESSION, RECORDED)

@@ -81,19 +81,68 @@ class CountedPublisher:
         return bool(self.publisher.wait_for_all_acked(timeout))
 
 
+class SessionFence:
+    """Subscriptions that see only one session's messages (the first field of every ``rlt_msgs`` message).
+
+    A message of another session (another run in the same ROS domain, or a stale transient-local sample of
+    an earlier one) is dropped unread and counted in :attr:`dropped`; the first on each topic is logged as
+    a warning.
+
+    Args:
+        node: The node.
+        session: The run's session id; 0 for none (a graph started by hand: it drops other sessions too).
+    """
+
+    def __init__(self, node: Node, session: int) -> None:
+        self._node = node
+        self.session = int(session)
+        self.dropped: dict[str, int] = {}
+
+    def subscription(self, msg_type: type, topic: str, callback: Callable[[Any], None], qos_profile: Any) -> Any:
+        """``node.create_subscription`` whose callback sees only this session's messages."""
+        session = self.session
+        dropped = self.dropped
+        name = self._node.resolve_topic_name(topic)
+
+        def admit(msg: Any) -> None:
+            if msg.session == session:
+                callback(msg)
+                return
+            n = dropped.get(name, 0)
+            dropped[name] = n + 1
+            if n == 0:
+                self._node.get_logger().warning(
+                    f'dropped a message of session {msg.session:#x} on {name} (this run is {session:#x}): another '
+                    'run shares this ROS domain; its messages are counted and ignored')
+        return self._node.create_subscription(msg_type, topic, admit, qos_profile)
+
+
 class PublicationLedger:
-    """Counts every message a node publishes, per topic, and announces the counts when the node ends.
+    """Counts every message a node publishes, per topic, and announces the counts when the node ends; fences
+    the node off from other runs' messages (:class:`SessionFence`).
 
     The announcement (``rlt_msgs/PublicationCount`` on :data:`rlt_common.topics.PUBLICATION_COUNTS`) is made
     only after every reliable reader has acknowledged the node's data, so a recorder that receives it can
-    compare the counts with what it wrote and state any loss.
+    compare the counts with what it wrote and state any loss. It also says how many messages of another
+    session the node received and dropped.
+
+    Args:
+        node: The node.
+        session: The run's session id (``rlt_msgs`` messages carry it as their first field); 0 for none.
+        recorded: The run is recorded by ``recorder_node``: before announcing, wait until it has subscribed
+            to every topic this node publishes (a node stopped during start-up may end before the recorder
+            has seen its topics; their transient-local history then still reaches the bag).
     """
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, session: int = 0, recorded: bool = False) -> None:
         from rlt_msgs.msg import PublicationCount
 
         from rlt_common import qos, topics
         self._node = node
+        self.fence = SessionFence(node, session)
+        self.session = self.fence.session
+        self.dropped = self.fence.dropped
+        self.recorded = recorded
         self._msg_type = PublicationCount
         self._publishers: list[CountedPublisher] = []
         self._announce = node.create_publisher(PublicationCount, topics.PUBLICATION_COUNTS, qos.LATCHED)
@@ -105,12 +154,33 @@ class PublicationLedger:
         self._publishers.append(p)
         return p
 
+    def subscription(self, msg_type: type, topic: str, callback: Callable[[Any], None], qos_profile: Any) -> Any:
+        """A subscription that sees only this session's messages (:meth:`SessionFence.subscription`)."""
+        return self.fence.subscription(msg_type, topic, callback, qos_profile)
+
     def counts(self) -> dict[str, int]:
         """Messages published so far per fully qualified topic name."""
         out: dict[str, int] = {}
         for p in self._publishers:
             out[p.topic_name] = out.get(p.topic_name, 0) + p.count
         return out
+
+    def wait_for_recorder(self, timeout: float, recorder: str = 'recorder_node') -> bool:
+        """Wait (up to ``timeout`` s) until ``recorder`` subscribes to every topic this node published on.
+
+        Returns:
+            True when it has (or when the run is not recorded).
+        """
+        if not self.recorded:
+            return True
+        deadline = time.monotonic() + timeout
+        topics = {p.topic_name for p in self._publishers if p.count} | {self._announce.topic_name}
+        while True:
+            missing = [t for t in topics if recorder not in
+                       {i.node_name for i in self._node.get_subscriptions_info_by_topic(t)}]
+            if not missing or time.monotonic() > deadline:
+                return not missing
+            time.sleep(0.02)
 
     def announce(self, timeout: float = 5.0) -> bool:
         """Wait (up to ``timeout`` s in all) for every reader to acknowledge, then publish the counts once.
@@ -123,26 +193,35 @@ class PublicationLedger:
             return True
         self.announced = True
         deadline = time.monotonic() + timeout
+        self.wait_for_recorder(0.6 * timeout)
         complete = True
         for p in self._publishers:
             left = max(0.0, deadline - time.monotonic())
             complete &= p.wait_for_all_acked(Duration(seconds=left))
         msg = self._msg_type()
+        msg.session = self.session
         msg.header.stamp = self._node.get_clock().now().to_msg()
         msg.node = self._node.get_fully_qualified_name()
         counts = self.counts()
         msg.topics = list(counts)
         msg.counts = [int(c) for c in counts.values()]
         msg.complete = complete
+        msg.dropped_topics = list(self.dropped)
+        msg.dropped_counts = [int(c) for c in self.dropped.values()]
         self._announce.publish(msg)
         left = max(0.5, deadline - time.monotonic())
         return bool(self._announce.wait_for_all_acked(Duration(seconds=left))) and complete
 
 
 class StatusReporter:
-    """Publishes ``rlt_msgs/TestStatus`` for one node on the shared status topic (latched QoS)."""
+    """Publishes ``rlt_msgs/TestStatus`` for one node on the shared status topic (latched QoS).
 
-    def __init__(self, node: Node, method: str, clock: str, ledger: PublicationLedger | None = None) -> None:
+    Args:
+        session: The run's session id; defaults to the ledger's.
+    """
+
+    def __init__(self, node: Node, method: str, clock: str, ledger: PublicationLedger | None = None,
+                 session: int | None = None) -> None:
         from rlt_msgs.msg import TestStatus
 
         from rlt_common import qos, topics
@@ -150,6 +229,7 @@ class StatusReporter:
         self._node = node
         self._pub = (ledger.publisher(TestStatus, topics.STATUS, qos.STATUS) if ledger is not None
                      else node.create_publisher(TestStatus, topics.STATUS, qos.STATUS))
+        self.session = int(session if session is not None else ledger.session if ledger is not None else 0)
         self.method = method
         self.clock = clock
         self.state = TestStatus.STATE_STARTING
@@ -158,6 +238,7 @@ class StatusReporter:
                 samples: int = 0, test_time: float = 0.0, message: str = '') -> None:
         from rlt_common.convert import to_time
         msg = self._msg_type()
+        msg.session = self.session
         msg.header.stamp = to_time(max(0.0, test_time))
         msg.source = self._node.get_name()
         msg.state = state
@@ -181,49 +262,64 @@ def log_one_line_error(name: str, exc: BaseException) -> None:
     print(f'[{name}] error: {exc}', file=sys.stderr, flush=True)
 
 
-def spin_until_done(executor, future, poll: float = 0.25) -> None:
-    """Spin ``executor`` until ``future`` is done or the context shuts down.
-
-    ``EventsExecutor.spin_until_future_complete`` without a timeout busy-waits and never runs callbacks in
-    this rclpy (7.1.6), so it is called with a bounded timeout in a loop.
-    """
-    context = executor.context
-    while not future.done() and context.ok():
-        executor.spin_until_future_complete(future, timeout_sec=poll)
+#: Exit code of a node stopped by a signal (after its controlled stop), as a shell reports SIGINT.
+EXIT_SIGNALLED = 130
+#: How often the main loop of a node looks at the signals received (s): the latency of a stop request.
+SIGNAL_POLL = 0.05
 
 
 def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> int:
     """The Jazzy ``main()`` of every node: init, spin until the node is done, always clean up.
 
-    The node must expose ``done`` (a Future) and ``exit_code``; a node with a ``ledger``
-    (:class:`PublicationLedger`) announces its publication counts before it is destroyed. A user error
-    (:class:`RltError`) raised while the node is built is printed as one line and gives exit code 2;
-    Ctrl-C or an external shutdown gives 130.
+    The node must expose ``done`` (a Future), ``exit_code``, ``ledger`` (:class:`PublicationLedger`) and
+    the stop protocol: ``request_stop(reason)`` begins a controlled stop (the specimen returned to rest,
+    that return published, the status ABORTED with ``reason``) that sets ``done`` within
+    ``stop_timeout()`` seconds; ``exit_now(reason)`` tells the hardware to return to rest on its own and
+    waits for nothing.
+
+    Signals are the node's own (rclpy's handler is off, so the context stays up for the controlled stop):
+    the first SIGINT/SIGTERM/SIGHUP requests the stop, a second changes nothing, a third or SIGUSR1 exits at
+    once (:mod:`rlt_common.stopping`); a stopped node exits with code 130 once the stop is done, its counts
+    announced and the node destroyed, and only then is the context shut down. The node also stops when the
+    ``rlt`` that started it dies. A user error (:class:`RltError`) raised while the node is built is printed
+    as one line and gives exit code 2.
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
 
     from rlt_common.errors import RltError
-    rclpy.init(args=args)
+    from rlt_common.stopping import StopSignals, watch_supervisor
+    signals = StopSignals(prog=name).install()
+    watch_supervisor()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         node = factory()
         executor = EventsExecutor()
         executor.add_node(node)
-        spin_until_done(executor, node.done)
-        return int(node.exit_code)
+        stop_by: float | None = None
+        while not node.done.done() and node.context.ok():
+            if signals.exit_now:
+                node.exit_now(f'{name} exited at once ({", ".join(signals.names)})')
+                break
+            if signals.requested and stop_by is None:
+                node.request_stop(f'{name} stopped by {signals.first}')
+                stop_by = time.monotonic() + node.stop_timeout()
+            if stop_by is not None and time.monotonic() > stop_by:
+                node.get_logger().error(f'the controlled stop did not end within {node.stop_timeout():.1f} s')
+                node.exit_now(f'{name}: the controlled stop did not end in time')
+                break
+            executor.spin_until_future_complete(node.done, timeout_sec=SIGNAL_POLL)
+        return EXIT_SIGNALLED if signals.requested else int(node.exit_code)
     except RltError as exc:
         log_one_line_error(name, exc)
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 130
     finally:
         if node is not None:
-            ledger = getattr(node, 'ledger', None)
-            if ledger is not None and node.context.ok():
+            if not signals.exit_now and node.context.ok():
                 # Let the recorder receive everything, then say what was published (it checks for loss).
-                ledger.announce()
+                node.ledger.announce()
             node.destroy_node()
         rclpy.try_shutdown()
 
@@ -242,10 +338,12 @@ class Heartbeats:
         ledger: Counts the heartbeats published. The nodes pass none: heartbeats start with the node, before
             the recorder has matched, so their first ones are never in the bag, and a loss account of them
             would report that every time; they are recorded, but liveness is not test data.
+        session: The run's session id (heartbeats of other sessions are ignored); defaults to the ledger's.
     """
 
     def __init__(self, node: Node, state: Callable[[], int], peers: Sequence[str], period: float, timeout: float,
-                 on_lost: Callable[[str, float], None], ledger: PublicationLedger | None = None) -> None:
+                 on_lost: Callable[[str, float], None], ledger: PublicationLedger | None = None,
+                 session: int | None = None) -> None:
         import threading
 
         from rlt_msgs.msg import Heartbeat, TestStatus
@@ -258,6 +356,8 @@ class Heartbeats:
         self._finished = TestStatus.STATE_FINISHED
         self._msg = Heartbeat()
         self._msg.source = node.get_name()
+        self.session = int(session if session is not None else ledger.session if ledger is not None else 0)
+        self._msg.session = self.session
         self._pub = (ledger.publisher(Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT) if ledger is not None
                      else node.create_publisher(Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT))
         self.watch = PeerWatch(tuple(peers), timeout)
@@ -289,6 +389,8 @@ class Heartbeats:
                 return
 
     def _on_heartbeat(self, msg) -> None:
+        if msg.session != self.session:
+            return  # another run's node of the same name must not keep a lost peer alive
         self.watch.observe(msg.source, time.monotonic(), finished=msg.state >= self._finished)  # or aborted
 
     def _check(self) -> None:

@@ -1,4 +1,6 @@
 # A displacement target computed by the numerical substructure for one integration step.
+uint64 session              # the run's session id (rlt run draws it; 0: none). First field of every rlt_msgs message,
+                            # so a raw reader finds it at bytes 4..12 of the CDR (after the encapsulation header)
 std_msgs/Header header      # stamp: test time at which the target became available (s)
 uint32 step                 # integration step i, 1-based: this message carries d_i
 uint32 total_steps          # N, number of integration steps in the test

@@ -1,6 +1,8 @@
 # Measurements for one SetpointBlock, sample by sample, with the same indexing.
 # Each entry is read at its sample's tick, before that sample's command acts (a causal controller).
 # For a held block there is one entry per array, read at the block's last sample.
+uint64 session              # the run's session id (rlt run draws it; 0: none). First field of every rlt_msgs message,
+                            # so a raw reader finds it at bytes 4..12 of the CDR (after the encapsulation header)
 std_msgs/Header header      # stamp: test time of the first sample in the block (s)
 uint32 cycle
 uint32 attempt

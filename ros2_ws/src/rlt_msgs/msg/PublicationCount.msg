@@ -1,7 +1,11 @@
 # What one node published on each of its topics, announced once when the node ends (after every reliable
 # reader has acknowledged its data). The recorder compares these counts with what the bag holds.
+uint64 session              # the run's session id (rlt run draws it; 0: none). First field of every rlt_msgs message,
+                            # so a raw reader finds it at bytes 4..12 of the CDR (after the encapsulation header)
 std_msgs/Header header      # stamp: wall-clock time of the announcement
 string node                 # fully qualified name of the publishing node
 string[] topics             # fully qualified topic names
 uint64[] counts             # messages published on topics[k]
 bool complete               # true when every reliable reader acknowledged every message in time
+string[] dropped_topics     # topics on which this node received messages of another session (another run in
+uint64[] dropped_counts     # its ROS domain) and dropped them unread: how many on dropped_topics[k]

@@ -1,4 +1,6 @@
 # The restoring force of the experimental substructure at target d_i, returned to the numerical node.
+uint64 session              # the run's session id (rlt run draws it; 0: none). First field of every rlt_msgs message,
+                            # so a raw reader finds it at bytes 4..12 of the CDR (after the encapsulation header)
 std_msgs/Header header      # stamp: test time of the sample at which the force was measured (s)
 uint32 step                 # integration step i
 float64 force               # R_i (N)

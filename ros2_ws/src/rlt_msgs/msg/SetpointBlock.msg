@@ -5,6 +5,8 @@ uint8 PHASE_LOAD=0          # restart loading: the whole target history from the
 uint8 PHASE_RESET=1         # static return to the initial state
 uint8 PHASE_WAIT=2          # hold while the next target is computed (or the fixed period elapses)
 
+uint64 session              # the run's session id (rlt run draws it; 0: none). First field of every rlt_msgs message,
+                            # so a raw reader finds it at bytes 4..12 of the CDR (after the encapsulation header)
 std_msgs/Header header      # stamp: test time of the first sample in the block (s)
 uint32 cycle                # RLT: the step i whose history this cycle loads; RTHT: the step being ramped to
 uint32 attempt              # 1-based attempt of this cycle (a failed repeatability check repeats it)

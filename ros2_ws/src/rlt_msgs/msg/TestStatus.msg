@@ -5,6 +5,8 @@ uint8 STATE_RUNNING=2
 uint8 STATE_FINISHED=3      # completed; the specimen is at rest at its initial state
 uint8 STATE_ABORTED=4       # stopped on an error (see message); the specimen is held at rest
 
+uint64 session              # the run's session id (rlt run draws it; 0: none). First field of every rlt_msgs message,
+                            # so a raw reader finds it at bytes 4..12 of the CDR (after the encapsulation header)
 std_msgs/Header header      # stamp: test time (s)
 string source               # name of the publishing node
 uint8 state                 # STATE_*

@@ -30,3 +30,5 @@ numerical_node:
     heartbeat_timeout: 2.0                      # Silence of the restart node (after its first heartbeat) that ends the test here. [s] (>= 0.05, <= 3600.0)
     exit_on_finish: true                        # Exit once the test has finished or aborted.
     peer_timeout: 60.0                          # Give up if the restart node does not connect within this time. [s] (> 0.0, <= 86400.0)
+    session: 0                                  # The run's session id (rlt run draws a random one): every rlt_msgs message this node publishes carries it, and messages of another session (another run in the same ROS domain, or stale samples of an earlier one) are dropped and counted. 0: a graph started by hand. (>= 0, <= 9223372036854775807)
+    recorded: false                             # The run is recorded by recorder_node: the restart node watches its heartbeat (a dead or hung recorder stops the test), and every node waits for it to subscribe to its topics before it ends.

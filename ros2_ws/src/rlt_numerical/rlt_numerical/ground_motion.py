@@ -20,7 +20,8 @@ from rlt_common.errors import ConfigError, GroundMotionError
 STANDARD_GRAVITY = 9.80665
 
 _UNIT_FACTORS = {'g': STANDARD_GRAVITY, 'm/s2': 1.0, 'gal': 0.01}
-_NPTS_DT = re.compile(r'NPTS\s*=\s*(\d+)\s*,\s*DT\s*=\s*([0-9.eE+-]+)', re.IGNORECASE)
+_NPTS_DT = re.compile(r'NPTS\s*=\s*(\d+)\s*,\s*DT\s*=\s*(\S+?)(?:\s*SEC\b|\s|,|$)', re.IGNORECASE)
+_NUMBER = re.compile(r'[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?')
 
 
 @dataclass(frozen=True)
@@ -111,9 +112,14 @@ def read_at2(path: Path) -> GroundMotion:
     m = _NPTS_DT.search(lines[3])
     if m is None:
         raise GroundMotionError(str(path), f"line 4 should read 'NPTS= n, DT= dt SEC', got {lines[3].strip()!r}")
-    npts, dt = int(m.group(1)), float(m.group(2))
+    npts, dt_text = int(m.group(1)), m.group(2)
+    if not _NUMBER.fullmatch(dt_text):
+        raise GroundMotionError(str(path), f'line 4: DT {dt_text!r} is not a number')
+    dt = float(dt_text)
     if not (dt > 0 and math.isfinite(dt)):
-        raise GroundMotionError(str(path), f'DT must be > 0, got {m.group(2)}')
+        raise GroundMotionError(str(path), f'DT must be > 0, got {dt_text}')
+    if npts < 2:
+        raise GroundMotionError(str(path), f'NPTS must be at least 2, got {npts}')
     units_line = lines[2].upper()
     if 'UNITS OF G' in units_line or re.search(r'\bIN G\b', units_line):
         factor = STANDARD_GRAVITY
@@ -126,10 +132,9 @@ def read_at2(path: Path) -> GroundMotion:
     values: list[float] = []
     for lineno, line in enumerate(lines[4:], start=5):
         for token in line.split():
-            try:
-                values.append(float(token))
-            except ValueError as exc:
-                raise GroundMotionError(str(path), f'line {lineno}: {token!r} is not a number') from exc
+            if not _NUMBER.fullmatch(token):  # float() would also take 'nan', 'inf' and '1_000'
+                raise GroundMotionError(str(path), f'line {lineno}: {token[:40]!r} is not a number')
+            values.append(float(token))
     if len(values) != npts:
         what = 'truncated file' if len(values) < npts else 'extra values'
         raise GroundMotionError(str(path), f'{what}: header says NPTS={npts}, found {len(values)} values')
@@ -213,6 +218,8 @@ def load_ground_motion(path: str, *, units: str = 'auto', dt: float, target_pga:
         acc = np.interp(t_new, t_src, acc)
     if duration > 0:
         n = int(round(duration / dt))
+        if n < 1:
+            raise GroundMotionError(str(p), f'duration {duration!r} s is less than one step (dt = {dt} s)')
         if n > len(acc):
             raise GroundMotionError(str(p), f'duration {duration} s is longer than the record ({len(acc) * dt:.2f} s)')
         acc = acc[:n]

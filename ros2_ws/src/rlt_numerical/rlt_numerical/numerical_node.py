@@ -52,18 +52,20 @@ class NumericalNode(Node):
         self._start_requested = not p['wait_for_start']
         self._t_wall0 = time.monotonic()
         self._t_test0 = 0.0
+        self._stopping = ''
+        self.session = p['session']
 
-        self.ledger = PublicationLedger(self)
+        self.ledger = PublicationLedger(self, p['session'], p['recorded'])
         self.status = StatusReporter(self, '', p['clock'], self.ledger)
         self.pub_target = self.ledger.publisher(LoadingTarget, topics.TARGET, qos.LOCKSTEP)
         self.pub_state = self.ledger.publisher(NumericalState, topics.NUMERICAL_STATE, qos.RECORD)
-        self.sub_force = self.create_subscription(RestoringForce, topics.RESTORING_FORCE, self._on_force, qos.LOCKSTEP)
+        self.sub_force = self.ledger.subscription(RestoringForce, topics.RESTORING_FORCE, self._on_force, qos.LOCKSTEP)
         self.srv_start = self.create_service(Trigger, topics.START, self._on_start)
-        self.sub_status = self.create_subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
+        self.sub_status = self.ledger.subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
         self._timer = self.create_timer(0.02, self._poll_start)
         # From a thread of its own: a step that computes for seconds does not silence it.
         self.heartbeats = Heartbeats(self, lambda: self.status.state, ('restart_node',), p['heartbeat_period'],
-                                     p['heartbeat_timeout'], self._on_peer_lost)
+                                     p['heartbeat_timeout'], self._on_peer_lost, session=self.session)
         self.status.publish(TestStatus.STATE_STARTING, total_steps=self.total,
                             message=f'{self.total} steps of {p["dt"]} s, PGA {self.gm.pga:.4g} m/s^2, '
                                     f'record {self.gm.source}, model {p["model"]} ({self.substructure.get("dofs", "?")} '
@@ -97,13 +99,36 @@ class NumericalNode(Node):
             self._finish(False, f'restart node did not connect within peer_timeout = {self.p["peer_timeout"]} s')
 
     def _on_status(self, msg: TestStatus) -> None:
-        if msg.source == 'restart_node' and msg.state == TestStatus.STATE_ABORTED and self._started:
+        if msg.state != TestStatus.STATE_ABORTED:
+            return
+        if msg.source == 'restart_node' and self._started:
             self._finish(False, f'restart_node aborted: {msg.message}')
+        elif msg.source in ('restart_node', 'rlt_monitor') and not self._started:
+            self._finish(False, f'{msg.source} aborted before the test started: {msg.message}')
 
     def _on_peer_lost(self, peer: str, silence: float) -> None:
         if self._started:
             self._finish(False, f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout '
                                 f'{self.p["heartbeat_timeout"]} s)')
+
+    def request_stop(self, reason: str) -> None:
+        """Controlled stop (a signal, the supervisor's death): ABORTED with ``reason``; the restart node then
+        returns the specimen to rest. The node ends whatever ``exit_on_finish`` says."""
+        self._stopping = reason
+        if self.done.done():
+            return
+        if self.status.state >= TestStatus.STATE_FINISHED:
+            self.done.set_result(False)  # it had ended already (exit_on_finish false): just exit
+            return
+        self._finish(False, reason if self._started else f'{reason} before the test started')
+
+    def stop_timeout(self) -> float:
+        """Upper bound of :meth:`request_stop` (s): it ends at once."""
+        return 5.0
+
+    def exit_now(self, reason: str) -> None:
+        """Exit without waiting (nothing to return to rest here)."""
+        self._stopping = self._stopping or reason
 
     def destroy_node(self) -> None:
         """Stopped (Ctrl-C) during a test: say ABORTED first, so the restart node stops the specimen now."""
@@ -151,6 +176,7 @@ class NumericalNode(Node):
             # Test time the step took: the emulated delay, or the real computation when that is longer.
             t_avail = t_force + (max(delay, compute) if self.p['delay_includes_compute'] else delay)
         msg = LoadingTarget()
+        msg.session = self.session
         msg.header.stamp = to_time(t_avail)
         msg.step, msg.total_steps = step, self.total
         msg.step_time = step * self.p['dt']
@@ -162,6 +188,7 @@ class NumericalNode(Node):
     def _publish_state(self, state: tuple, t: float) -> None:
         i, d, v, a, ag, r = state
         msg = NumericalState()
+        msg.session = self.session
         msg.header.stamp = to_time(t)
         msg.step, msg.step_time = i, i * self.p['dt']
         msg.displacement, msg.velocity, msg.acceleration = d, v, a
@@ -176,7 +203,7 @@ class NumericalNode(Node):
         (self.get_logger().info if ok else self.get_logger().error)(message)
         self.exit_code = 0 if ok else 1
         self.heartbeats.stop()  # the last one says how it ended
-        if self.p['exit_on_finish']:
+        if self.p['exit_on_finish'] or self._stopping:
             self.done.set_result(ok)
 
 

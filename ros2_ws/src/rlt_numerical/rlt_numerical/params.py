@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rlt_common.params import ParamSpec
+from rlt_common.params import RUN_PARAMETERS, ParamSpec
 
 DEFAULT_GROUND_MOTION = 'package://rlt_numerical/ground_motions/RSN6_IMPVALL.I_I-ELC180.AT2'
 
@@ -57,4 +57,4 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('exit_on_finish', bool, True, 'Exit once the test has finished or aborted.'),
     ParamSpec('peer_timeout', float, 60.0, 'Give up if the restart node does not connect within this time.',
               's', 0.0, 86400.0, exclusive_minimum=True),
-)
+) + RUN_PARAMETERS

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rlt_common.params import ParamSpec
+from rlt_common.params import SESSION, ParamSpec
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('bag_path', str, '', 'Bag directory to create; it must not exist (required).'),
@@ -19,4 +19,10 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'are reported on rlt/record_progress (the restart node paces its stream by them); empty for none.'),
     ParamSpec('drain_time', float, 0.3, 'Quiet time without messages before the bag is closed on a stop.', 's',
               0.0, 60.0),
+    ParamSpec('stop_timeout', float, 60.0, 'On a stop signal the recording goes on until every node of '
+              'stop_after_nodes has ended (announced its counts; the supervisor says when their processes have all '
+              'exited): at most this long, then the bag is closed anyway.', 's', 0.0, 3600.0),
+    ParamSpec('heartbeat_period', float, 0.1, "Period of this node's heartbeat on rlt/heartbeat (the restart node "
+              'stops the test when it falls silent).', 's', 0.01, 10.0),
+    SESSION,
 )

@@ -3,20 +3,31 @@
 Topics are discovered from the graph every ``discovery_period`` and subscribed with raw (serialized)
 subscriptions whose QoS matches their publishers (reliable only if every publisher is, transient-local
 only if every publisher is, a ``history_depth`` reader queue). The CDR bytes go to the bag untouched
-(:class:`rlt_recorder.recording.Recording`).
+(:class:`rlt_recorder.recording.Recording`), in chunks that carry their CRC
+(:mod:`rlt_recorder.mcap_storage`). Messages of another session (the first field of every ``rlt_msgs``
+message) are dropped and counted: another run sharing the ROS domain never gets into this bag.
 
-Stopping never loses what was received: on SIGINT or SIGTERM (handled by the node, not by rclpy, so the
-context stays up) or once every node named in ``stop_after_nodes`` has announced its publication counts,
-the node keeps taking messages until the graph has been quiet for ``drain_time``, then writes the loss
-account and the run configuration into the bag's metadata and closes it.
+**Stopping never loses what was received, and the recorder stops last.** It ends once every node named in
+``stop_after_nodes`` has announced its publication counts. On SIGINT, SIGTERM or SIGHUP (handled here, not
+by rclpy, so the context stays up), or when the ``rlt`` that started it dies, it keeps recording while the
+nodes make their controlled stops, until they have all announced, or the supervisor says their processes
+have exited (SIGUSR2), or they are gone from the graph with no supervisor left, or ``stop_timeout``; then it
+takes messages until the graph has been quiet for ``drain_time``, writes the loss account and the run
+configuration into the bag's metadata and closes it. A second signal changes nothing; a third, or SIGUSR1,
+closes the bag at once.
+
+**A record that cannot be written stops the test.** On a write error (no space left, an I/O error) the
+recorder says ABORTED naming the cause, the file and the last step in the bag; the other nodes stop the test
+with the specimen at rest. It sends heartbeats, so a dead or hung recorder stops the test too.
 """
 
 from __future__ import annotations
 
 import importlib
 import json
+import os
 import resource
-import signal
+import struct
 import time
 from pathlib import Path
 from typing import Any
@@ -28,12 +39,23 @@ from std_msgs.msg import String
 
 from rlt_common import qos, topics
 from rlt_common.errors import BagError, ConfigError
-from rlt_common.ros import PublicationLedger, StatusReporter, declare_parameters, log_one_line_error
+from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, log_one_line_error
 from rlt_recorder.params import PARAMETERS
 from rlt_recorder.recording import Recording, summary_line
 
 NODE_NAME = 'recorder_node'
 PROGRESS_EVERY = 32  # paced messages written between two progress reports (the latest is repeated every 50 ms)
+#: Prefix of the types whose first field is the session id (bytes 4..12 of the CDR).
+SESSION_TYPES = 'rlt_msgs/'
+_U64_LE, _U64_BE = struct.Struct('<Q'), struct.Struct('>Q')
+
+
+def session_of(data: bytes | memoryview) -> int | None:
+    """The session id of a serialized ``rlt_msgs`` message (its first field), ``None`` if too short."""
+    if len(data) < 12:
+        return None
+    # The CDR encapsulation header's second byte is 1 for little endian, 0 for big endian.
+    return (_U64_LE if data[1] == 1 else _U64_BE).unpack_from(data, 4)[0]
 
 
 def find_msg_file(msgtype: str) -> Path | None:
@@ -68,6 +90,10 @@ class RecorderNode(Node):
             raise ConfigError(NODE_NAME, 'bag_path', 'required: the bag directory to create')
         self.stop_reason = ''
         self.exit_code = 0
+        self.session = self.p['session']
+        self.last_step = 0  # the last step whose restoring force is in the bag
+        self._seen_nodes: set[str] = set()
+        self._absent_since: float | None = None
         self._last_msg = time.monotonic()
         self._expected = {n.strip().lstrip('/') for n in self.p['stop_after_nodes'].split(',') if n.strip()}
         self._subs: dict[str, Any] = {}
@@ -75,9 +101,10 @@ class RecorderNode(Node):
         self._pace = [self.resolve_topic_name(t.strip()) for t in self.p['pace_topics'].split(',') if t.strip()]
         self._pace_unreported = 0
         self._progress_topic = self.resolve_topic_name(topics.RECORD_PROGRESS)
+        self._quiet_exempt = {self._progress_topic, self.resolve_topic_name(topics.HEARTBEAT)}
         self.account: dict[str, Any] = {}
         self.rec = Recording(Path(self.p['bag_path']), self.p['storage'], find_msg_file)
-        self.ledger = PublicationLedger(self)  # its own status and configuration go into the account too
+        self.ledger = PublicationLedger(self, self.session)  # its own status and configuration go into the account
         self.status = StatusReporter(self, '', '', self.ledger)
         self._pub_config = None
         if self.p['run_config_file']:
@@ -94,8 +121,13 @@ class RecorderNode(Node):
             self._pub_config.publish(String(data=text))
         self._pub_progress = (self.ledger.publisher(RecordProgress, topics.RECORD_PROGRESS, qos.PROGRESS)
                               if self._pace else None)
+        self._force_topic = self.resolve_topic_name(topics.RESTORING_FORCE)
+        self._session_topics: set[str] = set()
         self._discover()
         self._timer = self.create_timer(self.p['discovery_period'], self._discover)
+        # Its heartbeat: the restart node stops the test when the recorder dies or hangs.
+        self.heartbeats = Heartbeats(self, lambda: self.status.state, (), self.p['heartbeat_period'], 3600.0,
+                                     lambda _peer, _silence: None, session=self.session)
         if self._pub_progress is not None:
             self._progress_timer = self.create_timer(0.05, lambda: self._report_progress(repeat=True))
         self.status.publish(TestStatus.STATE_READY, message=f'recording to {self.rec.path}')
@@ -123,6 +155,8 @@ class RecorderNode(Node):
             if not self.rec.add_topic(topic, types[0], offered):
                 self.get_logger().warning(f'not recording {topic}: {self.rec.skipped[topic]}')
                 continue
+            if types[0].startswith(SESSION_TYPES):
+                self._session_topics.add(topic)
             reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
             latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
             profile = QoSProfile(
@@ -144,6 +178,7 @@ class RecorderNode(Node):
         self._pace_unreported = 0
         self._progress_topic = self.resolve_topic_name(topics.RECORD_PROGRESS)
         msg = RecordProgress()
+        msg.session = self.session
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.topics = list(self._pace)
         msg.recorded = [self.rec.accounts[t].recorded if t in self.rec.accounts else 0 for t in self._pace]
@@ -153,10 +188,23 @@ class RecorderNode(Node):
         return sorted(self._subs)
 
     def _on_message(self, topic: str, data: bytes) -> None:
-        if self.rec.closed:
+        if self.rec.closed or self.rec.failed:
             return
-        self.rec.write(topic, time.time_ns(), data)
-        if topic != self._progress_topic:  # its own repeated reports must not keep the drain from ending
+        if topic in self._session_topics and session_of(data) != self.session:
+            self.rec.foreign[topic] = self.rec.foreign.get(topic, 0) + 1
+            if self.rec.foreign[topic] == 1:
+                self.get_logger().warning(f'dropped a message of another session on {topic}: another run shares '
+                                          'this ROS domain; its messages are kept out of this bag')
+            return
+        try:
+            self.rec.write(topic, time.time_ns(), data)
+        except BagError:
+            self._fail()
+            return
+        if topic == self._force_topic:
+            self.last_step = max(self.last_step, int(self.rec.typestore.deserialize_cdr(
+                data, 'rlt_msgs/msg/RestoringForce').step))
+        if topic not in self._quiet_exempt:  # its own repeated reports, and heartbeats, never end: not traffic
             self._last_msg = time.monotonic()
         if topic in self._pace:
             self._pace_unreported += 1
@@ -166,10 +214,46 @@ class RecorderNode(Node):
                 n.lstrip('/') for n in self.rec.announcements}:
             self.stop_reason = 'test ended'
 
+    def _fail(self) -> None:
+        """The record cannot be written: stop the test (it must never go on unrecorded)."""
+        why = f'{self.rec.failed} at step {self.last_step}'
+        self.get_logger().error(f'{why}: the test is stopped')
+        self.status.publish(TestStatus.STATE_ABORTED, step=self.last_step, message=why)
+        self.status.wait_acked(1.0)
+        self.exit_code = 1
+        self.request_stop(f'write error: {why}')
+
     # -- stopping ----------------------------------------------------------------------------------------
+    def stopping(self, signal_name: str) -> None:
+        """A stop signal: the test must not go on unrecorded, so say ABORTED (the nodes stop the test with the
+        specimen at rest) and go on recording their stop."""
+        self.get_logger().info(f'{signal_name}: recording until the nodes have stopped')
+        if self.status.state < TestStatus.STATE_FINISHED:
+            self.status.publish(TestStatus.STATE_ABORTED, step=self.last_step,
+                                message=f'recorder_node stopped by {signal_name}: the test is stopped')
+
     def request_stop(self, reason: str) -> None:
         if not self.stop_reason:
             self.stop_reason = reason
+
+    def nodes_ended(self, supervised: bool) -> bool:
+        """Every node of ``stop_after_nodes`` has ended: announced its counts; or, with no supervisor left
+        to say so, been absent from the graph for a second after it was seen (killed)."""
+        announced = {n.lstrip('/') for n in self.rec.announcements}
+        if not self._expected or self._expected <= announced:
+            return True
+        if supervised:
+            return False
+        present = {n for n in self.get_node_names()} & self._expected
+        self._seen_nodes |= present
+        gone = (self._expected - announced) <= (self._seen_nodes - present)
+        now = time.monotonic()
+        if not gone:
+            self._absent_since = None
+            return False
+        if self._absent_since is None:
+            self._absent_since = now
+        return now - self._absent_since > 1.0
 
     def quiet_for(self) -> float:
         return time.monotonic() - self._last_msg
@@ -185,58 +269,66 @@ class RecorderNode(Node):
         line = summary_line(acc)
         ok = acc['lossless'] or not acc['nodes_announced']
         (self.get_logger().info if ok else self.get_logger().error)(f'{self.rec.path}: {line}')
-        self.status.publish(TestStatus.STATE_FINISHED, message=line)
+        self.status.publish(TestStatus.STATE_ABORTED if self.rec.failed else TestStatus.STATE_FINISHED,
+                            step=self.last_step, message=line)
         return acc
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run rlt_recorder recorder_node``.
 
-    The Jazzy main pattern, with one difference: SIGINT and SIGTERM are handled here rather than by rclpy,
-    so that the context stays usable while the queues drain into the bag.
+    The Jazzy main pattern, with its own signal handling (see the module docstring): the context stays up
+    while the nodes stop and the queues drain into the bag, and the bag is closed before it is shut down.
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
     from rlt_common.errors import RltError
+    from rlt_common.stopping import StopSignals, watch_supervisor
+    signals = StopSignals(prog=NODE_NAME).install(graph_ended=True)
+    supervised = watch_supervisor()
+    supervisor = os.getppid()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: RecorderNode | None = None
-    holder: dict[str, str] = {}
-
-    def on_signal(signum: int, _frame: Any) -> None:
-        name = signal.Signals(signum).name
-        holder.setdefault('signal', name)
-        if node is not None:
-            node.request_stop(name)
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
     try:
         node = RecorderNode()
-        if 'signal' in holder:
-            node.request_stop(holder['signal'])
         executor = EventsExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not node.stop_reason:
+        stop_by: float | None = None
+        while rclpy.ok() and not signals.exit_now:
             executor.spin_once(timeout_sec=0.1)
-        # Drain: take what is still queued until the graph has been quiet for drain_time (at most 30 s).
-        deadline = time.monotonic() + 30.0
-        while rclpy.ok() and node.quiet_for() < node.p['drain_time'] and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        return 0  # the bag is closed in the finally clause
+            if node.stop_reason and not signals.requested:
+                break  # every node announced its counts, or the record failed
+            if signals.graph_ended and not signals.requested:
+                node.request_stop('graph ended')  # the supervisor: every node process has exited
+                break
+            if signals.requested:
+                if stop_by is None:
+                    stop_by = time.monotonic() + node.p['stop_timeout']
+                    node.stopping(signals.first)
+                alive = supervised and os.getppid() == supervisor
+                if signals.graph_ended or node.nodes_ended(alive) or time.monotonic() > stop_by:
+                    node.stop_reason = signals.first  # what ended the recording, whoever announced meanwhile
+                    break
+        if not signals.exit_now:
+            # Drain: take what is still queued until the graph has been quiet for drain_time (at most 30 s).
+            deadline = time.monotonic() + 30.0
+            while (rclpy.ok() and node.quiet_for() < node.p['drain_time'] and time.monotonic() < deadline
+                   and not signals.exit_now):
+                executor.spin_once(timeout_sec=0.05)
+        node.request_stop(', '.join(signals.names) or 'shut down')
+        return node.exit_code or (130 if signals.requested else 0)
     except RltError as exc:
         log_one_line_error(NODE_NAME, exc)
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 130
     finally:
         if node is not None:
             try:
                 node.close()
             except BagError as exc:
                 log_one_line_error(NODE_NAME, exc)
+            node.heartbeats.stop()
             node.destroy_node()
         rclpy.try_shutdown()
 

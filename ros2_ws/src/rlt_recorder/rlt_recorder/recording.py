@@ -16,15 +16,17 @@ Besides the messages, the bag's ``custom_data`` (rosbag2 metadata) holds:
 from __future__ import annotations
 
 import json
+import sqlite3
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 from rosbags.interfaces import Nodetype, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin
 from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
 from rlt_common.errors import BagError
+from rlt_recorder.mcap_storage import CheckedWriter
 
 #: rosbag2 metadata version written: the one ROS 2 Jazzy's rosbag2 (0.26) writes and reads.
 BAG_VERSION = 9
@@ -106,7 +108,7 @@ class Recording:
         self.storage = storage
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
         self._find = find_msg_file
-        self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+        self._writer = CheckedWriter(self.path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._writer.open()
@@ -118,6 +120,9 @@ class Recording:
         self.announcements: dict[str, dict[str, int]] = {}
         self.incomplete_announcements: list[str] = []
         self.custom: dict[str, str] = {}
+        self.foreign: dict[str, int] = {}  # messages of another session, per topic, dropped by the recorder
+        self.dropped_by_nodes: dict[str, dict[str, int]] = {}  # what each node announced it dropped
+        self.failed = ''  # why writing stopped (a write error); nothing more is written then
         self.closed = False
 
     # -- types ------------------------------------------------------------------------------------------
@@ -167,8 +172,19 @@ class Recording:
         return True
 
     def write(self, topic: str, timestamp_ns: int, data: bytes) -> None:
-        """Write one serialized (CDR) message received at ``timestamp_ns`` (ns since the epoch)."""
-        self._writer.write(self._conn[topic], timestamp_ns, data)
+        """Write one serialized (CDR) message received at ``timestamp_ns`` (ns since the epoch).
+
+        Raises:
+            BagError: On a write error (no space left, an I/O error): the recording has failed
+                (:attr:`failed` says why) and writes nothing more; what was written stays readable.
+        """
+        if self.failed:
+            raise BagError(str(self.path), self.failed)
+        try:
+            self._writer.write(self._conn[topic], timestamp_ns, data)
+        except (OSError, sqlite3.Error) as exc:
+            self.failed = _os_problem(exc, self._storage_file())
+            raise BagError(str(self.path), self.failed) from exc
         acc = self.accounts[topic]
         acc.recorded += 1
         if acc.msgtype == PUBLICATION_COUNT_TYPE:
@@ -177,6 +193,9 @@ class Recording:
     def _note_announcement(self, data: bytes) -> None:
         msg = self.typestore.deserialize_cdr(data, PUBLICATION_COUNT_TYPE)
         self.announcements[msg.node] = {t: int(c) for t, c in zip(msg.topics, msg.counts)}
+        dropped = {t: int(c) for t, c in zip(getattr(msg, 'dropped_topics', ()), getattr(msg, 'dropped_counts', ()))}
+        if dropped:
+            self.dropped_by_nodes[msg.node] = dropped
         if not msg.complete:
             self.incomplete_announcements.append(msg.node)
 
@@ -186,7 +205,9 @@ class Recording:
 
         ``lossless`` is true when every topic some node announced holds exactly the announced number of
         messages (best-effort topics, e.g. ``/clock``, are reported but do not count against it: their QoS
-        allows loss by design).
+        allows loss by design). The counts decide: a node that could not confirm every reader's
+        acknowledgement (a reader was killed, and stays matched until its lease ends) is listed in
+        ``incomplete_announcements``, but the bag holding every message it announced is no loss.
         """
         for acc in self.accounts.values():
             acc.published, acc.publishers = None, []
@@ -207,7 +228,10 @@ class Recording:
                 'incomplete_announcements': sorted(self.incomplete_announcements),
                 'skipped_topics': dict(self.skipped), 'lost_messages': lost,
                 'unexpected_messages': unexpected,
-                'lossless': bool(self.announcements) and lost == 0 and not self.incomplete_announcements,
+                'foreign_messages': dict(sorted(self.foreign.items())),
+                'dropped_by_nodes': {n: dict(sorted(d.items())) for n, d in sorted(self.dropped_by_nodes.items())},
+                'write_error': self.failed,
+                'lossless': bool(self.announcements) and lost == 0,
                 'messages': sum(a.recorded for a in self.accounts.values())}
 
     def _best_effort(self) -> set[str]:
@@ -235,12 +259,22 @@ class Recording:
         acc['stopped_by'] = stopped_by
         acc['storage'] = self.storage
         if not self.closed:
+            self.closed = True
             for k, v in self.custom.items():
                 self._writer.set_custom_data(k, v)
             self._writer.set_custom_data('rlt.recording', json.dumps(acc, sort_keys=True))
-            self._writer.close()
-            self.closed = True
+            try:
+                self._writer.close()
+            except (OSError, sqlite3.Error) as exc:
+                self._writer.abort()
+                self.failed = self.failed or _os_problem(exc, self._storage_file())
+                raise BagError(str(self.path), f'{self.failed}; the bag was left without its summary and '
+                               'metadata.yaml: it is read up to its last intact chunk') from exc
         return acc
+
+    def _storage_file(self) -> Path:
+        storage = getattr(self._writer, 'storage', None)
+        return Path(getattr(storage, 'path', self.path))
 
 
 def summary_line(acc: Mapping[str, Any]) -> str:
@@ -258,3 +292,10 @@ def summary_line(acc: Mapping[str, Any]) -> str:
           if v['best_effort'] and v['published'] is not None and v['lost']]
     extra = f'; best effort by design: {", ".join(be)}' if be else ''
     return f'recorded {acc["messages"]} messages on {n_topics} topics; {verdict}{extra}'
+
+
+def _os_problem(exc: BaseException, path: Path) -> str:
+    """``no space left on device writing /x/rlt.mcap`` from an OSError (or sqlite3's error)."""
+    strerror = getattr(exc, 'strerror', None)
+    what = strerror.lower() if strerror else str(exc) or type(exc).__name__
+    return f'{what} writing {getattr(exc, "filename", None) or path}'

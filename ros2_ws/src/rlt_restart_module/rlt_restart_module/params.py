@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from rlt_common.params import ParamSpec
+from rlt_common.params import RUN_PARAMETERS, ParamSpec
 from rlt_common.stream import STREAM_DEPTH
 
 PARAMETERS: tuple[ParamSpec, ...] = (
@@ -65,4 +65,4 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('peer_timeout', float, 60.0, 'Abort if the actuator does not connect, or stops answering, for this '
               'long.', 's', 0.0, 86400.0, exclusive_minimum=True),
     ParamSpec('exit_on_finish', bool, True, 'Exit once the test has finished or aborted.'),
-)
+) + RUN_PARAMETERS

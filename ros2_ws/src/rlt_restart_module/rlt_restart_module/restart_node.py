@@ -64,18 +64,21 @@ class RestartNode(Node):
         self._last_answer = time.monotonic()
         self._connected = False
         self._thread: threading.Thread | None = None
+        self._closing = False
+        self.session = p['session']
+        self._stopping = ''
         # Real time fills one message in place (publishing serialises it before returning).
-        self._sp_msg = SetpointBlock()
+        self._sp_msg = SetpointBlock(session=self.session)
 
-        self.ledger = PublicationLedger(self)
+        self.ledger = PublicationLedger(self, p['session'], p['recorded'])
         self.status = StatusReporter(self, p['method'], p['clock'], self.ledger)
         self.pub_sp = self.ledger.publisher(SetpointBlock, topics.SETPOINTS, qos.stream(p['clock']))
         self.pub_force = self.ledger.publisher(RestoringForce, topics.RESTORING_FORCE, qos.LOCKSTEP)
         self.pub_clock = self.ledger.publisher(Clock, topics.CLOCK, qos.CLOCK) if not self.realtime else None
-        self.sub_target = self.create_subscription(LoadingTarget, topics.TARGET, self._on_target, qos.LOCKSTEP)
-        self.sub_meas = self.create_subscription(MeasurementBlock, topics.MEASUREMENTS, self._on_measurements,
+        self.sub_target = self.ledger.subscription(LoadingTarget, topics.TARGET, self._on_target, qos.LOCKSTEP)
+        self.sub_meas = self.ledger.subscription(MeasurementBlock, topics.MEASUREMENTS, self._on_measurements,
                                                  qos.stream(p['clock']))
-        self.sub_status = self.create_subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
+        self.sub_status = self.ledger.subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
         # Pacing by the recorder (accelerated mode only: a real-time stream must never wait).
         self._record_window = 0 if self.realtime else p['record_window']
         self._sent_blocks = 0
@@ -83,12 +86,14 @@ class RestartNode(Node):
         self._recorded = (0, 0)  # setpoint and measurement blocks the recorder reports written
         self._record_wait_since: float | None = None
         if self._record_window:
-            self.sub_progress = self.create_subscription(RecordProgress, topics.RECORD_PROGRESS, self._on_progress,
+            self.sub_progress = self.ledger.subscription(RecordProgress, topics.RECORD_PROGRESS, self._on_progress,
                                                          qos.PROGRESS)
         self._timer = self.create_timer(0.05, self._watchdog)
         self.srv_stop = self.create_service(Trigger, topics.STOP, self._on_stop)
-        self.heartbeats = Heartbeats(self, lambda: self.status.state, ('numerical_node', 'actuator_node'),
-                                     p['heartbeat_period'], p['heartbeat_timeout'], self._on_peer_lost)
+        # A recorded run stops when its recorder dies or hangs: a test must never go on unrecorded.
+        peers = ('numerical_node', 'actuator_node') + (('recorder_node',) if p['recorded'] else ())
+        self.heartbeats = Heartbeats(self, lambda: self.status.state, peers, p['heartbeat_period'],
+                                     p['heartbeat_timeout'], self._on_peer_lost, session=self.session)
         if self.realtime:
             Ts = self.Ts
             self._lead = seconds_to_samples(p['stream_lead'], Ts)
@@ -153,11 +158,45 @@ class RestartNode(Node):
         response.message = 'stopping: returning the specimen to the initial state'
         return response
 
+    def request_stop(self, reason: str) -> None:
+        """Controlled stop (a signal, the supervisor's death): as an operator stop, the bounded return to the
+        initial state streamed and measured, then ABORTED with ``reason``; the node ends whatever
+        ``exit_on_finish`` says."""
+        with self._lock:
+            self._stopping = reason
+            if self.done.done():
+                return
+            if self.core.finished or self.status.state >= TestStatus.STATE_FINISHED:
+                self.done.set_result(False)  # it had ended already (exit_on_finish false): just exit
+                return
+            if not self._connected or self.core.ended is not None:
+                self._end(False, reason if self._connected else f'{reason} before the actuator connected')
+                return
+            self.get_logger().warning(f'{reason}: returning the specimen to the initial state')
+            self.core.abort(reason)
+            self._stop_pacing()  # the return to rest waits for nothing
+            self._pump()
+        if self.realtime:
+            self._wake.set()
+
+    def stop_timeout(self) -> float:
+        """Upper bound of :meth:`request_stop` (s): the streamed return, or the actuator's own abort, or the
+        heartbeat watch of a silent actuator."""
+        p = self.p
+        ramp = 2.0 * p['stroke_limit'] / p['abort_velocity'] + 2.0 * p['abort_velocity'] / p['abort_acceleration']
+        return ramp + p['heartbeat_timeout'] + p['stream_lead'] + 5.0
+
+    def exit_now(self, reason: str) -> None:
+        """Exit without waiting; the actuator side returns to rest on its own watch."""
+        self._stopping = self._stopping or reason
+
     def _on_peer_lost(self, peer: str, silence: float) -> None:
         why = f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout {self.p["heartbeat_timeout"]} s)'
         with self._lock:
             if self.done.done() or self.core.finished:
                 return
+            if peer == 'recorder_node':
+                self._stop_pacing()
             if peer == 'actuator_node':
                 # Nothing can be played any more; the actuator side returns to rest on its own watch.
                 self.core.abort(why)
@@ -176,6 +215,9 @@ class RestartNode(Node):
                 self.core.abort('restart_node stopped (interrupted)')
                 self._end(False, 'restart_node stopped (interrupted)')
             self.status.wait_acked(1.0)
+        self._closing = True
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)  # it publishes: never while the node is destroyed under it
         self.heartbeats.stop()
         super().destroy_node()
 
@@ -185,10 +227,15 @@ class RestartNode(Node):
         with self._lock:
             if self.core.finished or self.done.done():
                 return
+            if not self._connected:
+                self._end(False, f'{msg.source} aborted before the test started: {msg.message}')
+                return
             if msg.source == 'actuator_node':
                 # The actuator refused a command and holds; it will answer nothing more.
                 self._end(False, f'actuator aborted: {msg.message}')
             else:
+                if msg.source == 'recorder_node':
+                    self._stop_pacing()  # the record is gone: the return to rest must not wait for it
                 self.core.abort(f'{msg.source} aborted: {msg.message}')
                 self._pump()
 
@@ -212,7 +259,7 @@ class RestartNode(Node):
     def _send(self, sp: Setpoints) -> None:
         self._sent_blocks += 1
         self._in_flight[sp.sample_index] = (sp.command, time.monotonic())
-        self.pub_sp.publish(setpoints_to_msg(sp, self.Ts))
+        self.pub_sp.publish(setpoints_to_msg(sp, self.Ts, session=self.session))
 
     def _record_allows(self) -> bool:
         """The recorder is at most ``record_window`` blocks behind on both streams (always true without one)."""
@@ -225,6 +272,11 @@ class RestartNode(Node):
         elif self._record_wait_since is None:
             self._record_wait_since = time.monotonic()
         return ok
+
+    def _stop_pacing(self) -> None:
+        """Stop waiting for the recorder (it failed, or the test is being stopped)."""
+        self._record_window = 0
+        self._record_wait_since = None
 
     def _on_progress(self, msg: RecordProgress) -> None:
         got = dict(zip(msg.topics, msg.recorded))
@@ -273,6 +325,7 @@ class RestartNode(Node):
     def _handle(self, ev: object) -> None:
         if isinstance(ev, ForceReady):
             m = RestoringForce()
+            m.session = self.session
             m.header.stamp = to_time(ev.test_time)
             m.step, m.force, m.displacement, m.velocity, m.command = (ev.step, ev.force, ev.displacement,
                                                                       ev.velocity, ev.command)
@@ -306,7 +359,7 @@ class RestartNode(Node):
         (self.get_logger().info if ok else self.get_logger().error)(message)
         self.exit_code = 0 if ok else 1
         self.heartbeats.stop()  # the last one says how it ended
-        if self.p['exit_on_finish']:
+        if self.p['exit_on_finish'] or self._stopping:
             self.done.set_result(ok)
 
     # -- real-time stream ---------------------------------------------------------------------------
@@ -323,7 +376,7 @@ class RestartNode(Node):
         t0 = time.monotonic()
         self._t_start = t0
         k = 0
-        while self.context.ok() and not self.done.done():
+        while self.context.ok() and not self.done.done() and not self._closing:
             if core.finished:
                 return
             # Take the lock only when there is room to send (the counters are read without it: a stale
@@ -331,7 +384,7 @@ class RestartNode(Node):
             # starve the executor's measurement callbacks while it runs late, pass after pass.
             if core.sample_clock - core.samples_measured < lead:
                 with lock:
-                    if core.finished or self.done.done():
+                    if core.finished or self.done.done() or self._closing:
                         return
                     blocks = self._fill(lead, hold_lead, block)
                 for sp in blocks:  # outside the lock: a slow transport must not hold up the executor

@@ -1,0 +1,391 @@
+"""The kill matrix (issue 7): every way an operator or the host stops a run, in accelerated mode and in real
+time, and what must hold after each.
+
+Stimuli: SIGINT and SIGTERM to ``rlt`` (once, and twice), to the whole process group (as a terminal's Ctrl-C),
+and to each node; SIGKILL of ``rlt``, of each node and of the controller emulator; a signal during start-up
+and one at the very end; the operator stop (``rlt stop --out DIR``). After each:
+
+* the abort is in the bag: an ABORTED status naming its cause, and the return to rest (on the abort topics
+  when the actuator makes it, in the stream when the restart node does);
+* the last command is d_0, and the last measurement is at rest there;
+* the bag is readable, every chunk intact, and its loss account true: what it says it recorded per topic is
+  what the bag holds, and no message of a node that announced its counts is missing;
+* the results are written (histories, metrics marked interrupted, report), or after a SIGKILL of ``rlt``
+  the report is made from the bag;
+* no process of the run is left, no shared-memory file either;
+* the exit code is the documented one (130 for a signal to ``rlt`` or its group; 1 when a node was stopped
+  or killed, the test having aborted; -9 for ``rlt`` killed).
+
+The scenarios run concurrently (each is its own run, in its own ROS domain and session), a few at a time,
+in one module fixture; each scenario is then checked by its own test.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import threading
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rlt_cli import RLT, rlt, run_env
+
+from rlt_analysis.bag import BagSource
+from rlt_common.stopping import ORPHANED
+
+
+NODE_EXE = {'actuator_node': 'rlt_actuator_sim/actuator_node', 'restart_node': 'rlt_restart_module/restart_node',
+            'numerical_node': 'rlt_numerical/numerical_node', 'recorder_node': 'rlt_recorder/recorder_node',
+            'controller_emulator': 'rlt_actuator_sim/controller_emulator'}
+ACCELERATED = ['--duration', '3']  # 300 steps: a few seconds of test
+# Real time: ten cycles of a 1.4-s period (a 1.2-s reset covers the 1-s lead and the 23-ms computation).
+REALTIME = ['--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.cycle_period=1.4',
+            '--set', 'restart_node.reset_duration=1.2', '--set', 'restart_node.stream_lead=1.0',
+            '--set', 'restart_node.hold_lead=1.0', '--set', 'actuator_node.buffer_depth=1.2']
+#: Bag size at which an accelerated run counts as well under way (bytes): its 300 steps reach 20 MB.
+UNDER_WAY = {'accelerated': 2_000_000}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    clock: str
+    target: str      # rlt, group, or a process name
+    sig: int
+    times: int = 1
+    when: str = 'running'  # running | startup | end
+
+    @property
+    def id(self) -> str:
+        if self.target == 'operator':
+            return f'{self.clock[:3]}-rlt-stop'
+        n = '' if self.times == 1 else f'x{self.times}'
+        w = '' if self.when == 'running' else f'-{self.when}'
+        return f'{self.clock[:3]}-{signal.Signals(self.sig).name}{n}-{self.target}{w}'
+
+    @property
+    def udp(self) -> bool:
+        """Through the UDP bridge and the emulator: where the controller must return to rest by itself."""
+        return self.sig == signal.SIGKILL and self.target in ('actuator_node', 'controller_emulator')
+
+
+def _scenarios() -> list[Scenario]:
+    out = []
+    for clock in ('accelerated', 'realtime'):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            out += [Scenario(clock, 'rlt', sig), Scenario(clock, 'rlt', sig, 2), Scenario(clock, 'group', sig)]
+            out += [Scenario(clock, n, sig) for n in ('actuator_node', 'restart_node', 'numerical_node',
+                                                       'recorder_node')]
+        out += [Scenario(clock, t, signal.SIGKILL) for t in ('rlt', 'actuator_node', 'restart_node', 'numerical_node',
+                                                              'recorder_node', 'controller_emulator')]
+        out += [Scenario(clock, 'group', signal.SIGINT, when='startup'),
+                Scenario(clock, 'group', signal.SIGTERM, when='end'),
+                Scenario(clock, 'operator', 0)]  # the operator stop: rlt stop --out DIR
+    return out
+
+
+SCENARIOS = _scenarios()
+
+
+@dataclass
+class Outcome:
+    out: Path
+    code: int | None = None
+    stderr: str = ''
+    left: list[str] = field(default_factory=list)
+    shm: list[str] = field(default_factory=list)
+    report_code: int | None = None
+    report_err: str = ''
+    error: str = ''
+    wall_s: float = 0.0
+    t_start: float = 0.0
+
+
+def _procs(marker: str) -> dict[int, str]:
+    found = {}
+    for p in Path('/proc').iterdir():
+        if p.name.isdigit():
+            try:
+                cmd = (p / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
+            except OSError:
+                continue
+            if marker in cmd and int(p.name) != os.getpid():
+                found[int(p.name)] = cmd
+    return found
+
+
+def _pid_of(name: str, marker: str) -> int | None:
+    exe = NODE_EXE.get(name)
+    for pid, cmd in _procs(marker).items():
+        if exe in cmd:
+            return pid
+    return None
+
+
+def _shm_files() -> set[str]:
+    return {f for f in os.listdir('/dev/shm') if 'fastrtps' in f or 'fastdds' in f}
+
+
+def _loading(bag: Path) -> bool:
+    """The restart node has started loading (its RUNNING status is in the bag read so far)."""
+    try:
+        return any(m.source == 'restart_node' and m.state == 2
+                   for _t, _ts, m in BagSource(bag).messages({'/rlt/status'}))
+    except Exception:  # noqa: BLE001 - a bag that is being written, not yet a bag of the graph
+        return False
+
+
+def _execute(sc: Scenario, base: Path) -> Outcome:
+    out = base / sc.id
+    o = Outcome(out)
+    t0 = o.t_start = time.monotonic()
+    shm0 = _shm_files()
+    extra = ['--backend', 'udp'] if sc.udp else []
+    cmd = [str(RLT), 'run', 'paper-simulation', '--method', 'rlt', '--out', str(out), '--quiet',
+           *(ACCELERATED if sc.clock == 'accelerated' else REALTIME), *extra]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                         env=run_env())
+    marker = str(out)
+    err_buf: list[str] = []
+    reader = threading.Thread(target=lambda: err_buf.append(p.stderr.read()), daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 120
+        mcap = out / 'bags' / 'rlt' / 'rlt.mcap'
+        if sc.when == 'startup':
+            while _pid_of('actuator_node', marker) is None:
+                assert p.poll() is None and time.monotonic() < deadline, 'the nodes did not start'
+                time.sleep(0.01)
+        elif sc.when == 'end':
+            seen = False
+            while True:  # the numerical node exits right after the last step: the test is at its very end
+                alive = _pid_of('numerical_node', marker) is not None
+                seen = seen or alive
+                if seen and not alive:
+                    break
+                assert p.poll() is None and time.monotonic() < deadline, 'the run ended unseen'
+                time.sleep(0.005)
+        elif sc.clock == 'accelerated':
+            while not (mcap.exists() and mcap.stat().st_size > UNDER_WAY[sc.clock]):
+                assert p.poll() is None and time.monotonic() < deadline, 'the run did not get under way'
+                time.sleep(0.02)
+        else:
+            # Real time streams holds before the test is released: wait for the first loads in the bag (its
+            # chunks are written every second), then a second more, to stop mid-cycle.
+            while not _loading(mcap.parent):
+                assert p.poll() is None and time.monotonic() < deadline, 'the run did not get under way'
+                time.sleep(0.3)
+            time.sleep(1.0)
+        for k in range(sc.times):
+            if sc.target == 'operator':
+                r = rlt('stop', '--out', str(out))
+                assert r.returncode == 0 and 'stopping: returning the specimen to the initial state' in r.stderr, \
+                    r.stderr
+            elif sc.target == 'rlt':
+                os.kill(p.pid, sc.sig)
+            elif sc.target == 'group':
+                os.killpg(p.pid, sc.sig)
+            else:
+                pid = _pid_of(sc.target, marker)
+                assert pid is not None, f'{sc.target} is not running'
+                os.kill(pid, sc.sig)
+            if k + 1 < sc.times:
+                time.sleep(0.3)
+        if sc.target == 'rlt' and sc.sig == signal.SIGKILL:
+            p.wait(timeout=30)
+        else:
+            p.wait(timeout=150)
+        o.code = p.returncode
+        # every process of the run ends: the nodes when their supervisor dies, too
+        end = time.monotonic() + 60
+        while _procs(marker) and time.monotonic() < end:
+            time.sleep(0.1)
+        o.left = sorted(_procs(marker).values())
+        o.shm = sorted(_shm_files() - shm0)
+        if sc.target == 'rlt' and sc.sig == signal.SIGKILL:
+            r = rlt('report', str(out / 'bags' / 'rlt'), '--out', str(out / 'report-after-kill'))
+            o.report_code, o.report_err = r.returncode, r.stderr
+    except Exception as exc:  # noqa: BLE001 - recorded, asserted by the scenario's test
+        o.error = f'{type(exc).__name__}: {exc}'
+        for pid in _procs(marker):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+        reader.join(timeout=10)
+        o.stderr = ''.join(err_buf)
+        o.wall_s = time.monotonic() - t0
+    return o
+
+
+@pytest.fixture(scope='module')
+def outcomes(request, tmp_path_factory) -> dict[str, Outcome]:
+    base = tmp_path_factory.mktemp('kill')
+    done: dict[str, Outcome] = {}
+    selected = {getattr(item, 'callspec', None) and item.callspec.id for item in request.session.items}
+    wanted = [s for s in SCENARIOS if s.id in selected] or SCENARIOS
+    # Three runs at a time: accelerated ones, then real-time ones (never beside accelerated ones, which take
+    # every core they can).
+    for clock, workers in (('accelerated', 3), ('realtime', 3)):
+        batch = [s for s in wanted if s.clock == clock]
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            for sc, o in zip(batch, pool.map(lambda s: _execute(s, base), batch)):
+                done[sc.id] = o
+    return done
+
+
+def _messages(bag: BagSource, topics: set[str]) -> list:
+    return [(t, m) for t, _ts, m in bag.messages(topics)]
+
+
+def _expected_code(sc: Scenario) -> int:
+    if sc.target == 'operator':
+        return 1  # the test was aborted, by the operator
+    if sc.target in ('rlt', 'group'):
+        return -9 if sc.sig == signal.SIGKILL else 130
+    return 1
+
+
+def _expected_cause(sc: Scenario) -> str:
+    if sc.target == 'operator':
+        return 'operator stop (rlt/stop)'
+    name = signal.Signals(sc.sig).name
+    if sc.target == 'rlt' and sc.sig == signal.SIGKILL:
+        return f'stopped by {ORPHANED}'  # each process's own stop when its supervisor died
+    if sc.target in ('rlt', 'group'):
+        return f'stopped by {name}'
+    if sc.sig == signal.SIGKILL:
+        return f'{sc.target} exited with code -9'
+    return f'{sc.target} stopped by {name}'
+
+
+@pytest.mark.parametrize('sc', SCENARIOS, ids=[s.id for s in SCENARIOS])
+def test_the_run_stops_cleanly(outcomes, sc):
+    o = outcomes[sc.id]
+    assert not o.error, f'{o.error}\n{o.stderr}'
+    assert o.code == _expected_code(sc), o.stderr
+    assert 'Traceback' not in o.stderr, o.stderr
+    assert not o.left, f'left running: {o.left}'
+    assert not o.shm, f'left in /dev/shm: {o.shm}'
+    for log in (o.out / 'logs').glob('*.log'):
+        text = log.read_text(errors='replace')
+        assert 'Traceback' not in text and 'terminate called' not in text, f'{log}:\n{text[-3000:]}'
+
+    bag_dir = o.out / 'bags' / 'rlt'
+    bag = BagSource(bag_dir)
+    assert not bag.damage, bag.damage
+    recorder_killed = sc.target == 'recorder_node' and sc.sig == signal.SIGKILL
+    acc = bag.recording_account()
+    if recorder_killed:
+        assert acc is None and bag.truncated  # read up to its last flushed chunk
+    else:
+        # The account is true: per topic, what it says is in the bag is in the bag; nothing announced is lost.
+        assert acc is not None, bag.truncated
+        held: dict[str, int] = {}
+        for t, _ts, _m in bag.messages(set(acc['topics'])):
+            held[t] = held.get(t, 0) + 1
+        for t, v in acc['topics'].items():
+            assert v['recorded'] == held.get(t, 0), (t, v, held.get(t))
+        assert acc['lost_messages'] == 0 and acc['lossless'], acc
+        assert not acc['foreign_messages'] and not acc['dropped_by_nodes']
+        # What ended the recording: the signal, when the recorder had one; else the nodes' own ends.
+        signalled = sc.target in ('group', 'recorder_node') or (sc.target == 'rlt' and sc.sig == signal.SIGKILL)
+        want = ORPHANED if sc.sig == signal.SIGKILL else signal.Signals(sc.sig).name if sc.sig else ''
+        ended = ('test ended', 'graph ended')
+        assert acc['stopped_by'] in ((want,) + ended if sc.when == 'end' else (want,) if signalled else ended), acc
+
+    cause = _expected_cause(sc)
+    statuses = [m for _t, m in _messages(bag, {'/rlt/status'})]
+    aborted = [f'{m.source}: {m.message}' for m in statuses if m.state == 4]
+    if sc.when == 'end':
+        # At the very end the test may have finished just before the signal: then every node says so.
+        finished = {m.source for m in statuses if m.state == 3}
+        assert aborted or {'numerical_node', 'restart_node', 'actuator_node'} <= finished, aborted
+    elif recorder_killed:
+        # The record ends with the recorder; the monitor saw the death and stopped the test.
+        assert f'recorder_node exited with code -9' in o.stderr, o.stderr
+    else:
+        assert any(cause in a for a in aborted), (cause, aborted)
+
+    # The return to rest is recorded and ends at d_0 at rest. What was played is what was measured (the
+    # stream may have sent blocks ahead that the actuator never played once it aborted).
+    streams = _messages(bag, {'/rlt/setpoints', '/rlt/abort_setpoints', '/rlt/measurements',
+                              '/rlt/abort_measurements'})
+    sent = {(t.replace('setpoints', 'measurements'), int(m.sample_index)): m for t, m in streams
+            if t.endswith('setpoints')}
+    played = [(int(m.sample_index) + int(m.sample_count), t, m) for t, m in streams
+              if t.endswith('measurements') and len(m.displacement)]
+    abort_sp = [m for t, m in streams if t == '/rlt/abort_setpoints']
+    if sc.target == 'controller_emulator':
+        # The controller is gone: the bridge lost it and the test stopped (its own return dies with it).
+        assert any('controller' in a and ('silent' in a or 'did not answer' in a or 'lost' in a) for a in aborted) \
+            or any('controller_emulator exited with code -9' in a for a in aborted), aborted
+    elif sc.target == 'actuator_node' and sc.sig == signal.SIGKILL:
+        # The bridge is gone: the controller returned the specimen to rest on its own.
+        log = (o.out / 'logs' / 'rlt-controller_emulator.log').read_text()
+        assert 'abort: no datagram from the bridge' in log and '1 aborts' in log, log
+    elif recorder_killed:
+        # The return to rest happened after the record ended: the monitor saw the actuator say so.
+        aborts = json.loads((o.out / 'metrics.json').read_text())['runs']['rlt']['aborts']
+        assert any(a.startswith('actuator_node: ') and 'returned to the initial state and at rest' in a
+                   for a in aborts), aborts
+    elif played:
+        _end, topic, final = max(played, key=lambda x: x[0])
+        command = sent[(topic, int(final.sample_index))].command
+        assert float(command[-1]) == 0.0, (topic, final.sample_index, command[-1])  # d_0, exactly
+        # Held 0.2 s at d_0 after the bounded return (the actuator's zeta wn = 80 1/s: e^-16 of its lag is
+        # left), or the test's own end, a hold of a reset duration: at rest to well within a micrometre.
+        assert abs(final.displacement[-1]) < 1e-6 and abs(final.velocity[-1]) < 1e-4, (
+            topic, final.displacement[-1], final.velocity[-1])
+        # The stop is in the record: the actuator's return on the abort topics, the restart node's in the
+        # stream followed by the test's end block at d_0.
+        ends = [m for (t, _i), m in sent.items() if t == '/rlt/measurements' and m.end_of_test]
+        assert abort_sp or ends, 'no return to rest in the record'
+
+    # Results from what was recorded.
+    if sc.target == 'rlt' and sc.sig == signal.SIGKILL:
+        assert o.report_code == 0, o.report_err
+        m = json.loads((o.out / 'report-after-kill' / 'metrics.json').read_text())['runs']['rlt']
+        assert m['ended'] == 'aborted' and cause in m['stop'], m['stop']
+    else:
+        metrics = json.loads((o.out / 'metrics.json').read_text())
+        assert metrics['interrupted'] == (signal.Signals(sc.sig).name if sc.target in ('rlt', 'group') else '')
+        assert (o.out / 'histories' / 'rlt.csv').is_file() and (o.out / 'report' / 'report.html').is_file()
+        rep = json.loads((o.out / 'report' / 'metrics.json').read_text())['runs']['rlt']
+        assert rep['ended'] in (('aborted', 'finished') if sc.when == 'end' else
+                                ('truncated',) if recorder_killed else ('aborted',)), rep['stop']
+    if recorder_killed:
+        # The test did not go on unrecorded: it stopped within the stream's pacing window of the record's end.
+        rep = json.loads((o.out / 'report' / 'metrics.json').read_text())['runs']['rlt']
+        hist = np.genfromtxt(o.out / 'histories' / 'rlt.csv', delimiter=',', names=True)
+        monitor_last = int(np.flatnonzero(np.isfinite(hist['force']))[-1])
+        assert monitor_last - rep['completed_steps'] <= RECORDER_LAG_STEPS[sc.clock], (monitor_last,
+                                                                                       rep['completed_steps'])
+
+
+#: Steps the test may run past the last step in the bag when the recorder is killed: accelerated, the stream
+#: waits once 128 blocks are unrecorded (3 blocks a cycle here, so about 43 cycles) plus the 1-MiB chunk being
+#: filled (a few cycles); in real time a cycle lasts 1.4 s and the test stops within the heartbeat timeout.
+RECORDER_LAG_STEPS = {'accelerated': 60, 'realtime': 3}
+
+
+def test_concurrent_runs_never_shared_a_domain(outcomes):
+    """Runs from one shell at the same time (no ROS_DOMAIN_ID set) each took a domain of their own."""
+    spans = []
+    for sc_id, o in outcomes.items():
+        lock = o.out / '.rlt.lock'
+        if lock.is_file() and o.t_start:
+            spans.append((o.t_start, o.t_start + o.wall_s, json.loads(lock.read_text())['domain'], sc_id))
+    overlapping = [(a, b) for i, a in enumerate(spans) for b in spans[i + 1:] if a[0] < b[1] and b[0] < a[1]]
+    assert overlapping, 'no two runs overlapped in time'
+    for a, b in overlapping:
+        assert a[2] != b[2], (a, b)

@@ -1,0 +1,106 @@
+"""Stop signals without ROS: counted, never fatal while a child starts, and a supervisor's death is a stop."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from rlt_common.stopping import ORPHANED, StopSignals, stop_signals_blocked
+
+CHILD = '''
+import os, signal, sys, time
+time.sleep(float(sys.argv[1]))  # "importing": the stop signals are still blocked here
+from rlt_common.stopping import StopSignals, watch_supervisor
+s = StopSignals(prog='child', quiet=True).install()
+watch_supervisor()
+print('up', flush=True)
+deadline = time.monotonic() + 20
+while not s.requested and time.monotonic() < deadline:
+    time.sleep(0.01)
+print('stopped by', s.first, s.count, flush=True)
+'''
+
+
+@pytest.fixture
+def restore_handlers():
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGUSR1)}
+    yield
+    for s, h in saved.items():
+        signal.signal(s, h)
+
+
+def _wait(pred, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while not pred():
+        assert time.monotonic() < deadline
+        time.sleep(0.005)
+
+
+def test_signals_are_counted_and_the_third_means_exit_now(restore_handlers):
+    s = StopSignals(prog='t', quiet=True).install()
+    os.kill(os.getpid(), signal.SIGTERM)
+    _wait(lambda: s.count == 1)
+    assert s.requested and s.first == 'SIGTERM' and not s.exit_now
+    os.kill(os.getpid(), signal.SIGINT)
+    _wait(lambda: s.count == 2)
+    assert not s.exit_now  # a second signal changes nothing
+    os.kill(os.getpid(), signal.SIGHUP)
+    _wait(lambda: s.count == 3)
+    assert s.exit_now and s.names == ['SIGTERM', 'SIGINT', 'SIGHUP']
+    t = StopSignals(prog='t', quiet=True).install()
+    os.kill(os.getpid(), signal.SIGUSR1)  # what rlt sends on its own third signal
+    _wait(lambda: t.exit_now)
+    assert t.exit_now and t.count == 0
+
+
+def test_interrupt_after_raises_only_from_the_nth_signal(restore_handlers):
+    s = StopSignals(prog='t', quiet=True, interrupt_after=3).install()
+    os.kill(os.getpid(), signal.SIGINT)
+    os.kill(os.getpid(), signal.SIGINT)
+    _wait(lambda: s.count == 2)
+    with pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGINT)
+        _wait(lambda: False, 5.0)
+
+
+def test_a_signal_during_a_childs_start_up_is_held_then_handled_as_a_stop():
+    """Sent while the child is still 'importing' (handlers not installed), the SIGTERM would kill it; started
+    with the stop signals blocked, the child receives it once its handlers are in: a controlled stop."""
+    env = dict(os.environ)
+    env.pop('RLT_SUPERVISOR_PID', None)
+    with stop_signals_blocked():
+        p = subprocess.Popen([sys.executable, '-c', CHILD, '1.0'], stdout=subprocess.PIPE, text=True, env=env)
+    time.sleep(0.3)
+    p.send_signal(signal.SIGTERM)
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=30)
+    assert p.returncode == 0 and out.splitlines() == ['up', 'stopped by SIGINT 2'], out
+
+
+def test_the_supervisors_death_stops_its_child():
+    """A child started by a supervisor gets SIGTERM when the supervisor dies (even by SIGKILL)."""
+    sup = ('import os, subprocess, sys, time\n'
+           'env = dict(os.environ, RLT_SUPERVISOR_PID=str(os.getpid()))\n'
+           f'p = subprocess.Popen([sys.executable, "-c", {CHILD!r}, "0"], env=env)\n'
+           'print(p.pid, flush=True)\n'
+           'time.sleep(60)\n')
+    s = subprocess.Popen([sys.executable, '-c', sup], stdout=subprocess.PIPE, text=True)
+    child = int(s.stdout.readline())
+    time.sleep(1.5)  # the child is up
+    s.kill()
+    s.wait()
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        try:
+            os.kill(child, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        os.kill(child, signal.SIGKILL)
+        raise AssertionError('the child outlived its supervisor')
+    # the child's own, controlled stop, counted once however often the kernel repeats the signal
+    assert s.stdout.read().splitlines() == ['up', f'stopped by {ORPHANED} 0']
