@@ -29,7 +29,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 RLT = REPO / '.venv' / 'bin' / 'rlt'
-ACCELERATED = ['--duration', '3']
+ACCELERATED = ['--duration', '15']  # long enough for rlt stop to find it running
 REALTIME = ['--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.cycle_period=1.4',
             '--set', 'restart_node.reset_duration=1.2', '--set', 'restart_node.stream_lead=1.0',
             '--set', 'restart_node.hold_lead=1.0', '--set', 'actuator_node.buffer_depth=1.2']

@@ -23,6 +23,7 @@ in one module fixture; each scenario is then checked by its own test.
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -38,12 +39,14 @@ from rlt_cli import RLT, rlt, run_env
 
 from rlt_analysis.bag import BagSource
 from rlt_common.stopping import ORPHANED
+from rlt_recorder.mcap_storage import CHUNK_SIZE
 
 
 NODE_EXE = {'actuator_node': 'rlt_actuator_sim/actuator_node', 'restart_node': 'rlt_restart_module/restart_node',
             'numerical_node': 'rlt_numerical/numerical_node', 'recorder_node': 'rlt_recorder/recorder_node',
             'controller_emulator': 'rlt_actuator_sim/controller_emulator'}
 ACCELERATED = ['--duration', '3']  # 300 steps: a few seconds of test
+ACCELERATED_LONG = ['--duration', '15']  # 1500 steps: rlt stop takes a few seconds to start and find it
 # Real time: ten cycles of a 1.4-s period (a 1.2-s reset covers the 1-s lead and the 23-ms computation).
 REALTIME = ['--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.cycle_period=1.4',
             '--set', 'restart_node.reset_duration=1.2', '--set', 'restart_node.stream_lead=1.0',
@@ -131,6 +134,22 @@ def _shm_files() -> set[str]:
     return {f for f in os.listdir('/dev/shm') if 'fastrtps' in f or 'fastdds' in f}
 
 
+def _shm_in_use() -> set[str]:
+    """Fast DDS files of /dev/shm some live process maps or holds open (another run's, running now)."""
+    used = set()
+    for p in Path('/proc').iterdir():
+        if not p.name.isdigit():
+            continue
+        try:
+            used |= {line.rsplit('/dev/shm/', 1)[1].split()[0] for line in (p / 'maps').read_text().splitlines()
+                     if '/dev/shm/' in line}
+            used |= {os.readlink(fd).rsplit('/', 1)[1] for fd in (p / 'fd').iterdir()
+                     if os.readlink(fd).startswith('/dev/shm/')}
+        except OSError:
+            continue
+    return used
+
+
 def _loading(bag: Path) -> bool:
     """The restart node has started loading (its RUNNING status is in the bag read so far)."""
     try:
@@ -140,14 +159,32 @@ def _loading(bag: Path) -> bool:
         return False
 
 
+def _own_shm(out: Path, before: set[str]) -> list[str]:
+    """Shared-memory files of the run's own ROS domain left after it (Fast DDS names its port files by the
+    port number, 7400 + 250 domain + ...; a domain is one run's alone). Files shared by every run on the host
+    (the discovery ports 7000..) are checked once all runs have ended: test_nothing_is_left_in_dev_shm."""
+    try:
+        domain = int(json.loads((out / '.rlt.lock').read_text())['domain'])
+    except (OSError, ValueError, KeyError):
+        return []
+    ports = range(7400 + 250 * domain, 7400 + 250 * (domain + 1))
+    own = []
+    for f in _shm_files() - before:
+        digits = f.removeprefix('sem.').removeprefix('fastrtps_port').removesuffix('_mutex').removesuffix('_el')
+        if f.removeprefix('sem.').startswith('fastrtps_port') and digits.isdigit() and int(digits) in ports:
+            own.append(f)
+    return sorted(set(own) - _shm_in_use())
+
+
 def _execute(sc: Scenario, base: Path) -> Outcome:
     out = base / sc.id
     o = Outcome(out)
     t0 = o.t_start = time.monotonic()
     shm0 = _shm_files()
     extra = ['--backend', 'udp'] if sc.udp else []
+    accelerated = ACCELERATED_LONG if sc.target == 'operator' else ACCELERATED
     cmd = [str(RLT), 'run', 'paper-simulation', '--method', 'rlt', '--out', str(out), '--quiet',
-           *(ACCELERATED if sc.clock == 'accelerated' else REALTIME), *extra]
+           *(accelerated if sc.clock == 'accelerated' else REALTIME), *extra]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
                          env=run_env())
     marker = str(out)
@@ -176,11 +213,10 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
                 time.sleep(0.02)
         else:
             # Real time streams holds before the test is released: wait for the first loads in the bag (its
-            # chunks are written every second), then a second more, to stop mid-cycle.
+            # chunks are written every second), mid-cycle by then.
             while not _loading(mcap.parent):
                 assert p.poll() is None and time.monotonic() < deadline, 'the run did not get under way'
                 time.sleep(0.3)
-            time.sleep(1.0)
         for k in range(sc.times):
             if sc.target == 'operator':
                 r = rlt('stop', '--out', str(out))
@@ -206,7 +242,7 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
         while _procs(marker) and time.monotonic() < end:
             time.sleep(0.1)
         o.left = sorted(_procs(marker).values())
-        o.shm = sorted(_shm_files() - shm0)
+        o.shm = _own_shm(out, shm0)
         if sc.target == 'rlt' and sc.sig == signal.SIGKILL:
             r = rlt('report', str(out / 'bags' / 'rlt'), '--out', str(out / 'report-after-kill'))
             o.report_code, o.report_err = r.returncode, r.stderr
@@ -227,20 +263,31 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
     return o
 
 
+SHM: dict[str, set[str]] = {}  # /dev/shm before and after all the scenarios
+
+
 @pytest.fixture(scope='module')
 def outcomes(request, tmp_path_factory) -> dict[str, Outcome]:
     base = tmp_path_factory.mktemp('kill')
     done: dict[str, Outcome] = {}
+    SHM['before'] = _shm_files()
     selected = {getattr(item, 'callspec', None) and item.callspec.id for item in request.session.items}
     wanted = [s for s in SCENARIOS if s.id in selected] or SCENARIOS
-    # Three runs at a time: accelerated ones, then real-time ones (never beside accelerated ones, which take
-    # every core they can).
-    for clock, workers in (('accelerated', 3), ('realtime', 3)):
+    # Accelerated runs three at a time, then real-time ones four at a time (never beside accelerated ones,
+    # which take every core they can; a real-time run waits on its clock most of the time).
+    for clock, workers in (('accelerated', 3), ('realtime', 4)):
         batch = [s for s in wanted if s.clock == clock]
         with ThreadPoolExecutor(max_workers=workers) as pool:
             for sc, o in zip(batch, pool.map(lambda s: _execute(s, base), batch)):
                 done[sc.id] = o
+    SHM['after'] = _shm_files() - _shm_in_use()
     return done
+
+
+def test_nothing_is_left_in_dev_shm(outcomes):
+    """Once every run has ended, no shared-memory file any of them made is left (each rlt removes what its
+    processes used and no live process still uses; the last run out removes the host's shared ports)."""
+    assert not SHM['after'] - SHM['before'], sorted(SHM['after'] - SHM['before'])
 
 
 def _messages(bag: BagSource, topics: set[str]) -> list:
@@ -335,9 +382,10 @@ def test_the_run_stops_cleanly(outcomes, sc):
         assert 'abort: no datagram from the bridge' in log and '1 aborts' in log, log
     elif recorder_killed:
         # The return to rest happened after the record ended: the monitor saw the actuator say so.
-        aborts = json.loads((o.out / 'metrics.json').read_text())['runs']['rlt']['aborts']
-        assert any(a.startswith('actuator_node: ') and 'returned to the initial state and at rest' in a
-                   for a in aborts), aborts
+        # (its own abort, or the end of the restart node's streamed return: its last status either way)
+        info = json.loads((o.out / 'metrics.json').read_text())['runs']['rlt']
+        last = info['final_status'].get('actuator_node', '')
+        assert 'returned to the initial state and at rest' in last, (last, info['aborts'])
     elif played:
         _end, topic, final = max(played, key=lambda x: x[0])
         command = sent[(topic, int(final.sample_index))].command
@@ -368,14 +416,18 @@ def test_the_run_stops_cleanly(outcomes, sc):
         rep = json.loads((o.out / 'report' / 'metrics.json').read_text())['runs']['rlt']
         hist = np.genfromtxt(o.out / 'histories' / 'rlt.csv', delimiter=',', names=True)
         monitor_last = int(np.flatnonzero(np.isfinite(hist['force']))[-1])
-        assert monitor_last - rep['completed_steps'] <= RECORDER_LAG_STEPS[sc.clock], (monitor_last,
-                                                                                       rep['completed_steps'])
+        done = rep['completed_steps']
+        if sc.clock == 'accelerated':
+            # The stream waits once 128 blocks are unrecorded (3 blocks a cycle here: 43 cycles); the recorder
+            # counts a block when it is in the chunk being filled, and a SIGKILL loses that chunk: up to 1 MiB,
+            # as many cycles as fit (the bag's mean bytes per cycle so far: cycles grow, so this errs high),
+            # and the monitor sees the death within 50 ms (a few cycles).
+            per_cycle = sum(f.stat().st_size for f in (o.out / 'bags' / 'rlt').glob('*.mcap')) / max(done, 1)
+            lag = math.ceil(128 / 3) + math.ceil(CHUNK_SIZE / per_cycle) + 5
+        else:
+            lag = 3  # a cycle lasts 1.4 s and the test stops within the heartbeat timeout
+        assert monitor_last - done <= lag, (monitor_last, done, lag)
 
-
-#: Steps the test may run past the last step in the bag when the recorder is killed: accelerated, the stream
-#: waits once 128 blocks are unrecorded (3 blocks a cycle here, so about 43 cycles) plus the 1-MiB chunk being
-#: filled (a few cycles); in real time a cycle lasts 1.4 s and the test stops within the heartbeat timeout.
-RECORDER_LAG_STEPS = {'accelerated': 60, 'realtime': 3}
 
 
 def test_concurrent_runs_never_shared_a_domain(outcomes):

@@ -46,7 +46,8 @@ def measurement(ts, k, n=5, session=0):
     x = np.arange(n, dtype=np.float64) * 1e-3 + k
     return ts.serialize_cdr(ts.types['rlt_msgs/msg/MeasurementBlock'](
         session=session, header=header(ts, k), cycle=k, attempt=1, phase=0, sample_index=k * n, cycle_sample=0, sample_count=n,
-        held=False, end_of_cycle=True, end_of_test=False, underruns=0, displacement=x, velocity=-x, force=2 * x),
+        held=False, end_of_cycle=True, end_of_test=False, aborted=False, underruns=0, displacement=x, velocity=-x,
+        force=2 * x),
         'rlt_msgs/msg/MeasurementBlock')
 
 

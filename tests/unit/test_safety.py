@@ -1,10 +1,12 @@
 """Interlocks without ROS: the limit checker, the bounded stop profile, peer liveness, the core's abort."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
+from rlt_actuator_sim.playback import end_outcome
 from rlt_common.errors import ConfigError, SafetyError
 from rlt_common.liveness import PeerWatch
 from rlt_common.safety import LimitChecker, SafetyLimits, stop_profile
@@ -122,3 +124,22 @@ def test_core_abort_returns_within_its_bounds_from_a_moving_load():
     a = np.diff(v) / TS
     assert rest[-1] == 0.0 and core.abort_reason == 'operator stop'
     assert np.abs(a).max() <= 3.0 * (1 + 1e-6) and np.abs(v[1:]).max() <= max(0.02, abs(v[0])) * (1 + 1e-9)
+
+
+def test_the_return_to_rest_after_an_abort_says_so():
+    """A stream that reaches its end block after an abort ended an aborted test: every block from the abort on
+    carries ``aborted``, so the actuator never calls it the end of the test."""
+    core = RestartLoadingCore(StreamConfig(reset_duration=0.05, abort_velocity=0.02, abort_acceleration=3.0),
+                              paced=False)
+    core.add_target(1, 0.004, 0.0, 10)
+    before = [core.next_block(3) for _ in range(3)]
+    core.abort('recorder_node aborted: disk full')
+    after = []
+    while (sp := core.next_block(64)) is not None:
+        after.append(sp)
+    assert not any(b.aborted for b in before)
+    assert after and all(b.aborted for b in after) and after[-1].end_of_test
+    ok, why = end_outcome(after[-1], '123 samples')
+    assert ok and 'aborted the test' in why and why.endswith('returned to the initial state and at rest')
+    ok, why = end_outcome(dataclasses.replace(after[-1], aborted=False), '123 samples')
+    assert ok and why == 'end of test after 123 samples; specimen at rest'

@@ -13,7 +13,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/cases', sorted(glob('cases/*.yaml'))),
         ('share/' + package_name + '/launch', ['launch/rlt_graph.launch.py']),
-        ('share/' + package_name + '/config', ['config/fastdds.xml']),
+        ('share/' + package_name + '/config', ['config/fastdds.xml', 'config/fastdds_nodes.xml']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -48,7 +48,7 @@ from rlt_msgs.msg import MeasurementBlock, SetpointBlock, TestStatus
 
 from rlt_actuator_sim.hardware import HardwareInterface, create_hardware
 from rlt_actuator_sim.params import PARAMETERS, check_abort_bounds
-from rlt_actuator_sim.playback import Player, PlayerStats, bounded_stop
+from rlt_actuator_sim.playback import Player, PlayerStats, bounded_stop, end_outcome
 from rlt_common import qos, topics
 from rlt_common.convert import measurements_to_msg, setpoints_from_msg, setpoints_to_msg
 from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
@@ -210,7 +210,7 @@ class ActuatorNode(LifecycleNode):
             self._safe_stop(str(exc))
             return
         if msg.end_of_test:
-            self._finish(True, f'end of test after {self.hw.samples_played} samples; specimen at rest')
+            self._finish(*end_outcome(sp, f'{self.hw.samples_played} samples'))
 
     def _on_status(self, msg: TestStatus) -> None:
         if msg.state != TestStatus.STATE_ABORTED or msg.source == self.get_name() or self.done.done():
@@ -398,8 +398,7 @@ class ActuatorNode(LifecycleNode):
             self._outcome = (False, f'{player.abort_reason}; specimen returned to the initial state and at rest '
                                     f'({st.samples} samples played, {st.underruns} underruns)')
         elif player.finished:
-            self._outcome = (True, f'end of test after {st.samples} samples ({st.underruns} underruns); specimen at '
-                                   'rest')
+            self._outcome = end_outcome(player.end_block, f'{st.samples} samples ({st.underruns} underruns)')
 
     # -- real time on the controller's clock: forward the stream, collect the feedback ------------------
     def _start_forwarding(self) -> None:
@@ -428,6 +427,7 @@ class ActuatorNode(LifecycleNode):
         Ts, hw, link, stats = self.Ts, self.hw, self._link, self.loop_stats
         start_level = seconds_to_samples(self.p['start_depth'], Ts)
         reason, ok = '', False
+        end_block: Setpoints | None = None
         try:
             while not self._first_block.wait(0.05):
                 hw.poll()  # heartbeats both ways while armed and waiting for the stream
@@ -469,14 +469,15 @@ class ActuatorNode(LifecycleNode):
                     self.limits.check_measurements(m.displacement, m.force, f'sample {m.setpoints.sample_index}')
                     if m.setpoints.end_of_test:
                         ok = True
+                        end_block = m.setpoints
                         self._stop.set()
                 if k % 1000 == 0:
                     self._thread_cpu = time.thread_time()
         except RltError as exc:
             reason = str(exc)
         if ok:
-            self._outcome = (True, f'end of test after {link["samples_played"]} samples played by the controller '
-                                   f'({link["underruns"]} blocks it held before); specimen at rest')
+            self._outcome = end_outcome(end_block, f'{link["samples_played"]} samples played by the controller '
+                                                    f'({link["underruns"]} blocks it held before)')
         else:
             hw.abort()  # the controller drops its queue and returns to the initial state on its own clock
             self._hw_failed = reason or 'actuator_node stopped'

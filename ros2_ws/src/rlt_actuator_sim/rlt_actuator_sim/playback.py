@@ -105,6 +105,7 @@ class Player:
         self.stats = PlayerStats()
         self.started = False
         self.finished = False        # the end-of-test block has been played
+        self.end_block: Setpoints | None = None  # that block (its ``aborted`` says how the test ended)
         self.abort_reason = ''
         self.stopped = False          # finished, or aborted and back at rest
         self.draining = False         # the end-of-test block is in the buffer: nothing more will come
@@ -207,6 +208,7 @@ class Player:
         self._pending_underruns = 0
         if block.end_of_test:
             self.finished = True
+            self.end_block = block
             self.stopped = True
         return out
 
@@ -233,3 +235,16 @@ class Player:
         if self._ramp is not None and self._ramp_pos:
             return float(self._ramp[self._ramp_pos - 1])
         return self._last
+
+
+def end_outcome(end: Setpoints | None, played: str) -> tuple[bool, str]:
+    """How the actuator's part ended when the stream reached its end block (``played``: how much was played).
+
+    Its part ended as it should either way (FINISHED): the stream's end leaves the specimen at d_0, at rest.
+    The message says whether that was the test's end or (the block says so) the end of the restart node's
+    bounded return to rest after it aborted the test, whose reason the restart node's own status gives.
+    """
+    if end is not None and end.aborted:
+        return True, (f'the restart node aborted the test and streamed the return to rest; played to the end '
+                      f'({played}): specimen returned to the initial state and at rest')
+    return True, f'end of test after {played}; specimen at rest'

@@ -17,6 +17,8 @@ import yaml
 from rlt_common.errors import BagError
 
 _SEP = '=' * 80
+#: Typestores by the set of definitions they were made for (see :meth:`BagSource._typestore`).
+_TYPESTORES: dict[tuple, tuple[Any, set[str]]] = {}
 
 
 def read_metadata(bag: Path) -> dict[str, Any] | None:
@@ -268,12 +270,18 @@ class BagSource:
             raise BagError(str(self.path), f'cannot read the bag ({exc.__class__.__name__}: {exc})') from exc
 
     def _typestore(self) -> tuple[Any, set[str]]:
-        """This bag's typestore (Jazzy's standard types, and the bag's own as they are met), kept for the next
-        pass over the bag (building one costs about 5 ms)."""
-        if getattr(self, '_types', None) is None:
+        """A typestore for this bag's definitions (Jazzy's standard types, and the bag's own as they are met),
+        shared with every bag of the same definitions (building one costs about 5 ms; a report reads several
+        bags, several times each)."""
+        key = tuple(sorted((name, enc, data) for name, enc, data in self._scan.schemas.values()))
+        types = _TYPESTORES.pop(key, None)
+        if types is None:
             from rosbags.typesys import Stores, get_typestore
-            self._types = (get_typestore(Stores.ROS2_JAZZY), set())
-        return self._types
+            types = (get_typestore(Stores.ROS2_JAZZY), set())
+        _TYPESTORES[key] = types  # most recent last
+        while len(_TYPESTORES) > 8:
+            _TYPESTORES.pop(next(iter(_TYPESTORES)))
+        return types
 
     # -- configuration -----------------------------------------------------------------------------------
     def run_config(self) -> dict[str, Any] | None:

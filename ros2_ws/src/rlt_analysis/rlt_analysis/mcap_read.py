@@ -330,28 +330,17 @@ class McapScan:
                     self.truncated = (f'the mcap file ends in the middle of a record at byte {pos} '
                                       f'({size - pos} of its {9 + length} bytes are there)')
                     break
-                if nxt is None:
-                    self.truncated = f'the mcap file cannot be followed past byte {pos} (damaged record header)'
-                    self.damage.append(Damage(pos, size - pos, 'a damaged record header; nothing after it '
-                                              'could be read'))
+                pos = self._skip(pos, 'record header', nxt)
+                if pos is None:
                     break
-                self.damage.append(Damage(pos, nxt - pos, 'a damaged record header (skipped to the next chunk)',
-                                          lost=self._lost_between(pos, nxt)))
-                pos = nxt
                 continue
             if op == OP_CHUNK:
                 try:
                     end, got = self._chunk_at(pos)
                 except (McapFormatError, struct.error):
-                    nxt = self._resync(pos)
-                    if nxt is None:
-                        self.truncated = f'the mcap file cannot be followed past byte {pos} (damaged chunk header)'
-                        self.damage.append(Damage(pos, size - pos, 'a damaged chunk header; nothing after it '
-                                                  'could be read'))
+                    pos = self._skip(pos, 'chunk header', self._resync(pos))
+                    if pos is None:
                         break
-                    self.damage.append(Damage(pos, nxt - pos, 'a damaged chunk header (skipped to the next chunk)',
-                                              lost=self._lost_between(pos, nxt)))
-                    pos = nxt
                     continue
                 if isinstance(got, _Chunk):
                     self._chunks.append(got)
@@ -365,15 +354,9 @@ class McapScan:
                     self.damage.append(Damage(pos, end - pos, 'a schema or channel record does not parse'))
             elif not self._plausible(op, pos, length):
                 # a flipped opcode or length would otherwise swallow a chunk silently: resynchronise
-                nxt = self._resync(pos)
-                if nxt is None:
-                    self.truncated = f'the mcap file cannot be followed past byte {pos} (damaged record)'
-                    self.damage.append(Damage(pos, size - pos, 'a damaged record; nothing after it could be read',
-                                              lost=self._lost_between(pos, size)))
+                pos = self._skip(pos, 'record', self._resync(pos))
+                if pos is None:
                     break
-                self.damage.append(Damage(pos, nxt - pos, 'a damaged record (skipped to the next chunk)',
-                                          lost=self._lost_between(pos, nxt)))
-                pos = nxt
                 continue
             elif op == OP_MESSAGE:
                 self.damage.append(Damage(pos, end - pos, 'a message outside any chunk (not verifiable; skipped)',
@@ -388,6 +371,18 @@ class McapScan:
                 self.damage.append(Damage(at, 0, 'a chunk the summary lists was not found where it says',
                                           lost=self._index_counts(at, at)))
         self.damage.sort(key=lambda d: d.offset)
+
+    def _skip(self, pos: int, what: str, nxt: int | None) -> int | None:
+        """Record a damaged ``what`` at ``pos`` and return where reading goes on (``nxt``, the next readable
+        chunk), or ``None`` (the file cannot be followed past it: the rest is recorded as lost)."""
+        if nxt is None:
+            self.truncated = f'the mcap file cannot be followed past byte {pos} (damaged {what})'
+            self.damage.append(Damage(pos, self.size - pos, f'a damaged {what}; nothing after it could be read',
+                                      lost=self._lost_between(pos, self.size)))
+            return None
+        self.damage.append(Damage(pos, nxt - pos, f'a damaged {what} (skipped to the next chunk)',
+                                  lost=self._lost_between(pos, nxt)))
+        return nxt
 
     def _plausible(self, op: int, pos: int, length: int) -> bool:
         """Whether a record other than a chunk, schema or channel is what its opcode says (light checks)."""

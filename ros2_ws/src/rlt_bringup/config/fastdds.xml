@@ -1,20 +1,16 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS defaults of the processes of an rlt run. rlt sets FASTRTPS_DEFAULT_PROFILES_FILE to this file (and
-  ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET, so that rmw_fastrtps leaves the transports to this file) unless the
-  environment names another profiles file. ROS 2 QoS (reliability, durability, history) still comes from the
-  nodes; this only sets what ROS 2 does not.
+  Fast DDS defaults of rlt's own participants (its monitor, rlt stop, the tests' probes), set through
+  FASTRTPS_DEFAULT_PROFILES_FILE with ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET (so that rmw_fastrtps leaves the
+  transports to this file) unless the environment names another profiles file. The nodes use
+  fastdds_nodes.xml.
 
   Transport: UDPv4 on the loopback interface only, discovery by unicast to this host's participants (as ROS
-  2's LOCALHOST range does). Nothing leaves the host, and nothing goes through shared memory: a participant
-  killed by SIGKILL leaves no segments in /dev/shm for later participants to stumble on (with LOCALHOST,
-  rmw_fastrtps adds Fast DDS' shared-memory transport). Measured here: no slower for this graph's traffic
-  than shared memory. A user's `ros2` tools with the default LOCALHOST range see the graph.
+  2's LOCALHOST range does, and it talks to participants of that range). Nothing leaves the host, and
+  nothing goes through shared memory: when rlt itself is killed (SIGKILL) it leaves no segments in /dev/shm
+  (its nodes, told of its death, end cleanly and remove theirs).
 
-  heartbeatPeriod: how often a reliable writer asks its readers which samples they lack. Fast DDS' default
-  (3 s) made every node's last publications wait 1.6-2.3 s for their acknowledgements before the node could
-  announce its counts and exit; at 50 ms they are acknowledged in 0.05 s, and a sample lost on the wire is
-  repaired in 50 ms instead of seconds.
+  heartbeatPeriod: 50 ms, as for the nodes (see fastdds_nodes.xml).
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>

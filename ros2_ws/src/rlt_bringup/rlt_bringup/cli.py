@@ -327,8 +327,13 @@ def main(argv: list[str] | None = None) -> int:
             histories[m] = h
             print(f'rlt: {m}: {h.completed_steps}/{h.total_steps} steps in {h.info["wall_time_s"]:.1f} s wall'
                   + (f' -- ABORTED: {h.info["reason"]}' if h.info.get('aborted') else ''), file=sys.stderr, flush=True)
-            for line in h.info.get('aborts', [])[1:6]:  # how the others stopped: the specimen's return among them
+            aborts = h.info.get('aborts', [])
+            for line in aborts[1:6]:  # how the others stopped: the specimen's return among them
                 print(f'rlt: {m}:   then {line}', file=sys.stderr, flush=True)
+            specimen = h.info.get('final_status', {}).get('actuator_node')
+            if h.info.get('aborted') and specimen and not any(a.startswith('actuator_node: ') for a in aborts):
+                # the actuator ended its part as streamed (the restart node's return to rest): where it left it
+                print(f'rlt: {m}:   then actuator_node: {specimen}', file=sys.stderr, flush=True)
             if h.info.get('aborted') and not failed:
                 failed = f'{m}: {h.info["reason"]}'
             _writing(out / 'histories' / f'{m}.csv', h.write_csv, out / 'histories' / f'{m}.csv')

@@ -65,26 +65,29 @@ def executable(package: str, name: str) -> Path:
     return exe
 
 
-def dds_environment() -> dict[str, str]:
-    """The DDS settings of a run's processes.
+def dds_environment(role: str = 'supervisor') -> dict[str, str]:
+    """The DDS settings of a run's processes, unless the environment names a Fast DDS profiles file of its own
+    (``FASTRTPS_DEFAULT_PROFILES_FILE``).
 
-    Unless the environment names a Fast DDS profiles file of its own (``FASTRTPS_DEFAULT_PROFILES_FILE``), a
-    run uses ``share/rlt_bringup/config/fastdds.xml``: UDPv4 on the loopback interface only (nothing leaves
-    the host, nothing goes through ``/dev/shm``, where a killed process would leave its segments) and a
-    50-ms writer heartbeat (see the file). ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` makes rmw_fastrtps
-    leave the transports to that file (its LOCALHOST range adds the shared-memory transport); the file
-    keeps discovery on the loopback interface, so the graph stays on this host.
+    Args:
+        role: ``node`` for the node processes: ``share/rlt_bringup/config/fastdds_nodes.xml`` with ROS 2's
+            LOCALHOST range (shared memory and loopback UDP; a 50-ms writer heartbeat); ``supervisor`` for
+            ``rlt``'s own participants (the monitor, ``rlt stop``, test probes): ``fastdds.xml``, loopback UDP
+            only, so that a killed ``rlt`` leaves nothing in ``/dev/shm`` (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``
+            makes rmw_fastrtps leave the transports to that file, which keeps discovery on loopback).
     """
     from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-    if os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
-        return {}
     try:
-        xml = Path(get_package_share_directory('rlt_bringup')) / 'config' / 'fastdds.xml'
+        config = Path(get_package_share_directory('rlt_bringup')) / 'config'
     except PackageNotFoundError:
         return {}
-    if not xml.is_file():
+    given = os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', '')
+    if given and Path(given).parent != config:
+        return {}  # the user's own profiles: theirs to keep
+    name, scope = ('fastdds_nodes.xml', 'LOCALHOST') if role == 'node' else ('fastdds.xml', 'SUBNET')
+    if not (config / name).is_file():
         return {}
-    return {'FASTRTPS_DEFAULT_PROFILES_FILE': str(xml), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}
+    return {'FASTRTPS_DEFAULT_PROFILES_FILE': str(config / name), 'ROS_AUTOMATIC_DISCOVERY_RANGE': scope}
 
 
 def free_udp_port() -> int:
@@ -183,6 +186,77 @@ def progress_line(label: str, step: int, total: int, elapsed: float, timing: dic
         except (KeyError, ValueError):
             pass
     return line
+
+
+class ShmJanitor:
+    """The files in ``/dev/shm`` a run's processes use (Fast DDS' shared-memory segments, ports and their
+    locks), and the removal of those a killed process left behind.
+
+    The files of each process are noted while it runs (``/proc/<pid>/maps`` and its open files), at most
+    once a second; at the end the noted files that no live process on the host maps or holds open are
+    removed. A file another run shares (a port) stays while that run uses it.
+    """
+
+    def __init__(self, every: float = 1.0) -> None:
+        self.seen: set[str] = set()
+        self._every = every
+        self._last = -math.inf
+
+    @staticmethod
+    def files_of(pid: int | str) -> set[str]:
+        """``/dev/shm`` files process ``pid`` maps or holds open."""
+        out: set[str] = set()
+        try:
+            for line in Path(f'/proc/{pid}/maps').read_text().splitlines():
+                at = line.find(' /dev/shm/')
+                if at >= 0:
+                    out.add(line[at + 1:].removesuffix(' (deleted)'))
+        except OSError:
+            return out
+        try:
+            for fd in Path(f'/proc/{pid}/fd').iterdir():
+                try:
+                    target = os.readlink(fd)
+                except OSError:
+                    continue
+                if target.startswith('/dev/shm/'):
+                    out.add(target)
+        except OSError:
+            pass
+        return out
+
+    def note(self, pids: list[int]) -> None:
+        now = time.monotonic()
+        if now - self._last < self._every:
+            return
+        self._last = now
+        for pid in pids:
+            self.seen |= self.files_of(pid)
+
+    @staticmethod
+    def companions(path: str) -> set[str]:
+        """A Fast DDS file and the ones that go with it: ``<name>``, ``<name>_el`` (its lock) and
+        ``sem.<name>_mutex`` (the named mutex of a port), which are not always mapped when noted."""
+        d, name = os.path.split(path)
+        base = name.removeprefix('sem.').removesuffix('_mutex').removesuffix('_el')
+        return {os.path.join(d, base), os.path.join(d, f'{base}_el'), os.path.join(d, f'sem.{base}_mutex')}
+
+    def clean(self) -> list[str]:
+        """Remove the noted files (and their companions) no live process uses; returns them."""
+        left = {f for seen in self.seen for f in self.companions(seen) if os.path.exists(f)}
+        if not left:
+            return []
+        for proc in Path('/proc').iterdir():
+            if proc.name.isdigit():
+                left -= self.files_of(proc.name)
+        removed = []
+        for f in sorted(left):
+            try:
+                os.unlink(f)
+                removed.append(f)
+            except OSError:
+                pass
+        return removed
 
 
 @dataclass
@@ -321,10 +395,10 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
     env[SUPERVISOR_ENV] = str(os.getpid())
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    dds = dds_environment()
-    env.update(dds)
+    env.update(dds_environment('node'))
     env.pop(NICE_ENV, None)
-    os.environ.update(dds)  # the monitor's participant too (read when it is created)
+    os.environ.update(dds_environment('supervisor'))  # the monitor's participant (read when it is created)
+    janitor = ShmJanitor()
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)
@@ -401,6 +475,7 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
 
     def watch() -> bool:
         """One look at signals and processes; True once the graph is stopping."""
+        janitor.note([p.proc.pid for p in everyone() if p.alive])
         if signals.exit_now and not urgent_sent[0]:
             urgent_sent[0] = True
             for p in everyone():
@@ -527,6 +602,7 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
                 print(progress_line(rc.label, mon.last_step, total, time.perf_counter() - t_run0, mon.timing, period),
                       file=sys.stderr, flush=True)
                 t_print = time.monotonic()
+        watch()  # the last node to exit may have died between two looks: its death is news too
         # Drain what is still in flight to the monitor.
         t_end = time.monotonic() + 2.0
         while mon.last_step < total and time.monotonic() < t_end and not mon.aborts:
@@ -543,8 +619,10 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
             p.log.close()
         if recorder is not None:
             # It stops by itself once every node has announced its counts; a node that crashed never does,
-            # so the recorder is told that the graph has ended (it drains and closes the bag).
-            if not recorder.wait(5.0):
+            # so the recorder is told that the graph has ended (it drains and closes the bag): at once when a
+            # node was killed, else after a grace for the last announcements to arrive.
+            killed = any(p.proc.returncode is not None and p.proc.returncode < 0 for p in procs)
+            if not recorder.wait(0.0 if killed else 5.0):
                 recorder.signal(GRAPH_ENDED_SIGNAL)
                 if not recorder.wait(120.0):
                     recorder.signal(EXIT_NOW_SIGNAL)
@@ -562,6 +640,10 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+        # What a killed process left in /dev/shm (a clean exit removes its own): not for the next run to meet.
+        removed = janitor.clean()
+        if removed:
+            hist.info['shm_removed'] = removed
 
     if recorder is not None and recorder.proc.returncode not in (0, 130) and recorder.name not in reported_dead:
         mon.aborts.append((recorder.name, f'exited with code {recorder.proc.returncode}'))
@@ -596,7 +678,8 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
                       'session': f'{session:#018x}', 'interrupted': signals.first,
                       'wall_time_s': time.perf_counter() - t_wall0, 'run_wall_time_s': run_wall,
                       'exit_codes': {p.name: p.proc.returncode for p in procs},
-                      'aborts': [f'{s}: {m}' for s, m in mon.aborts]})
+                      'aborts': [f'{s}: {m}' for s, m in mon.aborts],
+                      'final_status': {n: m for n, (_state, m) in mon.states.items()}})
     if emulator is not None:
         hist.info['controller_emulator'] = {'exit_code': emulator.proc.returncode, 'port': act_params['controller_port']}
     refused = [p.name for p in procs if p.proc.returncode == 2]

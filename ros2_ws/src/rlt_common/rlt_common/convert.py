@@ -57,6 +57,7 @@ def setpoints_to_msg(sp: Setpoints, sample_period: float, msg: SetpointBlock | N
     msg.cycle, msg.attempt, msg.phase = sp.cycle, sp.attempt, int(sp.phase)
     msg.sample_index, msg.cycle_sample, msg.sample_count = sp.sample_index, sp.cycle_sample, sp.count
     msg.held, msg.end_of_cycle, msg.end_of_test = sp.held, sp.end_of_cycle, sp.end_of_test
+    msg.aborted = sp.aborted
     msg.sample_period = sample_period
     msg.command = _arr(sp.command)
     return msg
@@ -65,7 +66,7 @@ def setpoints_to_msg(sp: Setpoints, sample_period: float, msg: SetpointBlock | N
 def setpoints_from_msg(msg: SetpointBlock) -> Setpoints:
     """Plain setpoints from a message (the command array is a read-only view of the message)."""
     return Setpoints(msg.cycle, msg.attempt, Phase(msg.phase), msg.sample_index, msg.cycle_sample,
-                     msg.sample_count, msg.held, msg.end_of_cycle, msg.end_of_test, _np(msg.command))
+                     msg.sample_count, msg.held, msg.end_of_cycle, msg.end_of_test, _np(msg.command), msg.aborted)
 
 
 def measurements_to_msg(m: Measurements, stamp: Time | float, msg: MeasurementBlock | None = None,
@@ -88,6 +89,7 @@ def measurements_to_msg(m: Measurements, stamp: Time | float, msg: MeasurementBl
     msg.cycle, msg.attempt, msg.phase = sp.cycle, sp.attempt, int(sp.phase)
     msg.sample_index, msg.cycle_sample, msg.sample_count = sp.sample_index, sp.cycle_sample, sp.count
     msg.held, msg.end_of_cycle, msg.end_of_test = sp.held, sp.end_of_cycle, sp.end_of_test
+    msg.aborted = sp.aborted
     msg.underruns = m.underruns
     msg.displacement = _arr(m.displacement)
     msg.velocity = _arr(m.velocity)
@@ -99,5 +101,5 @@ def measurements_from_msg(msg: MeasurementBlock, command: np.ndarray | None = No
     """Plain measurements from a message; ``command`` (if known) is attached to the rebuilt setpoints."""
     cmd = command if command is not None else np.full(len(msg.force), math.nan)
     sp = Setpoints(msg.cycle, msg.attempt, Phase(msg.phase), msg.sample_index, msg.cycle_sample, msg.sample_count,
-                   msg.held, msg.end_of_cycle, msg.end_of_test, cmd)
+                   msg.held, msg.end_of_cycle, msg.end_of_test, cmd, msg.aborted)
     return Measurements(sp, _np(msg.displacement), _np(msg.velocity), _np(msg.force), int(msg.underruns))

@@ -41,6 +41,8 @@ class Setpoints:
         end_of_cycle: Last block of this attempt.
         end_of_test: Last block of the test (ends with the specimen at its initial state).
         command: Shape ``(count,)``, or ``(1,)`` if held; m.
+        aborted: The test has been aborted; this block is part of the bounded return to rest (an
+            ``end_of_test`` block with it ends an aborted test, not a finished one).
     """
 
     cycle: int
@@ -53,6 +55,7 @@ class Setpoints:
     end_of_cycle: bool
     end_of_test: bool
     command: np.ndarray
+    aborted: bool = False
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ uint32 sample_count
 bool held
 bool end_of_cycle
 bool end_of_test
+bool aborted                # SetpointBlock.aborted
 uint32 underruns            # real time: samples of this block not in the actuator's buffer at their tick,
                             # played as a hold of the previous command (0: played as commanded)
 float64[] displacement      # measured actuator displacement (m)

@@ -17,5 +17,6 @@ uint32 sample_count         # number of samples this block covers
 bool held                   # true: command[0] is held for sample_count samples
 bool end_of_cycle           # the last block of this cycle's attempt
 bool end_of_test            # the last block of the test; it leaves the specimen at its initial state
+bool aborted                # the test has been aborted: this block is part of the bounded return to rest
 float64 sample_period       # s
 float64[] command           # commanded displacement (m): sample_count values, or one value if held

@@ -245,7 +245,8 @@ class StreamCore:
             command = seg.values[seg.emitted:seg.emitted + k]
         last = seg.emitted + k == seg.count
         block = Setpoints(seg.cycle, seg.attempt, seg.phase, self._clock, seg.cycle_sample + seg.emitted, k,
-                          seg.values is None, seg.end_of_cycle and last, seg.end_of_test and last, command)
+                          seg.values is None, seg.end_of_cycle and last, seg.end_of_test and last, command,
+                          bool(self.abort_reason))
         seg.emitted += k
         if last:
             self._queue.popleft()
