@@ -85,8 +85,8 @@ def test_paper_frame_2d_has_the_papers_first_mode_and_response():
 
 
 def test_central_difference_refusals(tmp_path):
-    with pytest.raises(ConfigError, match='free DOFs have no mass: central difference cannot be used .* use '
-                                          'integrator alpha_os'):
+    with pytest.raises(ConfigError, match=r'4 free DOFs have no mass \(node 3 DOF 2 among them\): central '
+                                          'difference cannot be used .* use integrator alpha_os'):
         OpenSeesIntegrator(MODELS / 'paper_frame_2d.py', 'central_difference', 0.01, np.zeros(10))
     stiff = tmp_path / 'stiff.py'
     stiff.write_text(

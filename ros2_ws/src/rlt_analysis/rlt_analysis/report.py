@@ -121,6 +121,15 @@ def _delay_span(rec: RunRecord) -> tuple[np.ndarray, np.ndarray, str] | None:
     return (c, m, what) if len(c) >= 4 else None
 
 
+def _model_summary(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The numerical model of the run as recorded: model, integrator, file, the file's units, and what the
+    backend changed of the state its ``build`` left (the initial state, the model time)."""
+    m = cfg.get('numerical_model', {})
+    return {'model': m.get('model', ''), 'integrator': m.get('integrator', ''), 'model_file': m.get('model_file', ''),
+            'model_units': m.get('model_units', 'N-m-s'), 'notes': list(m.get('notes', [])),
+            'warnings': list(m.get('warnings', []))}
+
+
 def run_metrics(rec: RunRecord) -> dict[str, Any]:
     """Metrics of one run that need no other run: tracking, repeatability, timing, peaks, ending."""
     st = rec.steps
@@ -153,6 +162,7 @@ def run_metrics(rec: RunRecord) -> dict[str, Any]:
         'bag': str(rec.bag.path), 'storage': rec.bag.storage, 'method': rec.method, 'clock': rec.clock,
         'case': (rec.config or {}).get('case', {}).get('name', ''),
         'ended': rec.ended, 'stop': rec.stop, 'completed_steps': done, 'total_steps': rec.total_steps,
+        'numerical_model': _model_summary(rec.config or {}),
         'recording': None if acc is None else {k: acc.get(k) for k in ('lossless', 'lost_messages', 'messages',
                                                                        'stopped_by', 'nodes_announced',
                                                                        'foreign_messages', 'dropped_by_nodes',
@@ -558,6 +568,12 @@ def write_html(path: Path, metrics: dict[str, Any], figs: list[tuple[str, str]],
              + ', '.join(f'<code>{html.escape(b)}</code>' for b in m['report']['bags']) + '</p>']
     for label, run in m['runs'].items():
         parts.append(f'<p class="stop"><b>{html.escape(label)}</b>: {html.escape(run["stop"])}</p>')
+        nm = run.get('numerical_model') or {}
+        if nm.get('model'):
+            parts.append(f'<p><b>{html.escape(label)}</b> numerical model: {html.escape(nm["model"])} '
+                         + (f'<code>{html.escape(Path(nm["model_file"]).name)}</code> ' if nm.get('model_file') else '')
+                         + f'(model units {html.escape(nm["model_units"])}; integrator {html.escape(nm["integrator"])})'
+                         + ''.join(f'<br>{html.escape(n)}' for n in nm.get('notes', [])) + '</p>')
     parts.append('<h2>Comparisons</h2><table><tr><th>comparison</th><th>signal</th>'
                  '<th>amplitude deviation %</th><th>NRMSE %</th><th>correlation %</th><th>steps</th></tr>')
     for name, c in m['comparisons'].items():

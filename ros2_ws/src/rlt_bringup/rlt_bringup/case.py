@@ -89,6 +89,10 @@ class RunConfig:
     reference_velocity: str
     params: dict[str, dict[str, Any]]
     label: str = ''
+    #: What the model's pre-flight changed (build's analysis wiped, its time set to 0...), one line each.
+    model_notes: list[str] = field(default_factory=list)
+    #: Its warnings (the first period, the damper rule close to its limit), one line each.
+    model_warnings: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.label = self.label or self.method
@@ -187,7 +191,8 @@ class Case:
                               f'{act["sample_period"]!r} s differs from restart_node.sample_period {rst["sample_period"]!r} s')
         samples_per_step(num['dt'], rst['sample_period'], f'{src}: nodes.numerical_node')
         gm = rc.ground_motion()
-        rc.substructure()  # builds the model: a bad file or an unstable integrator is refused here
+        integ = rc.substructure()  # builds the model: a bad file or an unstable integrator is refused here
+        self._preflight(rc, integ, gm.acceleration)
         if method == 'rlt':
             check_period(rst['cycle_period'], len(gm.acceleration), num['dt'], rst['reset_duration'],
                          f'{src}: nodes.restart_node')
@@ -204,6 +209,23 @@ class Case:
             raise ConfigError(src, 'nodes.restart_node.stroke_limit',
                               f'{rst["stroke_limit"]!r} m exceeds the actuator\'s stroke_limit {act["stroke_limit"]!r} m')
         return rc
+
+
+    def _preflight(self, rc: RunConfig, integ: Any, ag: Any) -> None:
+        """The model's pre-flight with the case's damper: ``dt c_eff / m`` at the peak velocity the first mode
+        makes the record expect (:mod:`rlt_numerical.preflight`); an error is refused naming the model file."""
+        facts = getattr(integ, 'facts', None)
+        if facts is None:
+            return
+        from rlt_numerical.preflight import Level, check_damper, expected_peak_velocity
+        num, act = rc.numerical, rc.actuator
+        v, how = expected_peak_velocity(facts, ag, num['dt'])
+        found = check_damper(facts, num['dt'], act['damper_coefficient'], act['damper_exponent'], v, how)
+        if found is not None and found.level is Level.ERROR:
+            raise ConfigError(f'{facts.source} (nodes.numerical_node.model_file of {self.path})', found.key,
+                              found.message)
+        rc.model_notes = list(facts.notes)
+        rc.model_warnings = [w.message for w in integ.findings] + ([found.message] if found is not None else [])
 
 
 def _mapping(value: Any, src: str, key: str) -> dict[str, Any]:

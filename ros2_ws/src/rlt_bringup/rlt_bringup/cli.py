@@ -81,6 +81,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--timeout', type=float, default=10.0, help='wait this long for the restart node (s)')
     p.add_argument('--out', type=Path, default=None,
                    help="the run writing this results folder (needed when several runs are on this host)")
+    p = sub.add_parser('model', help='OpenSees model files: rlt model check MODEL.py [--case CASE]')
+    msub = p.add_subparsers(dest='model_command', required=True)
+    q = msub.add_parser('check', help="pre-flight of an OpenSees model with a case's dt, record and damper "
+                                      '(no ROS): masses, modes, what build left, every warning; exit 0 or 2')
+    q.add_argument('model', help='the model file (defines build(ops)), a path or a package:// URI')
+    q.add_argument('--case', default=None, help='shipped case name or case YAML (default paper-simulation)')
+    q.add_argument('--units', default=None, choices=('N-m-s', 'kip-in-s', 'kN-mm-s'),
+                   help="the model file's units (default: the case's numerical_node.model_units)")
     p = sub.add_parser('report', help='metrics, figures and an HTML report from bags alone')
     p.add_argument('bags', nargs='+', type=Path, help='bag directories')
     p.add_argument('--out', type=Path, default=Path('report'), help='output folder (default ./report)')
@@ -221,6 +229,9 @@ def main(argv: list[str] | None = None) -> int:
         os.environ.update(dds_environment())  # before any participant: the run's own DDS settings
     if args.command == 'stop':
         return _operator_stop(args.timeout, args.out)
+    if args.command == 'model':
+        from rlt_bringup.model_check import main as model_main
+        return model_main(args)
     if args.command == 'report':
         from rlt_analysis.report import main as report_main
         return report_main([str(b) for b in args.bags] + ['--out', str(args.out)]
@@ -267,6 +278,11 @@ def main(argv: list[str] | None = None) -> int:
         # offline runs the cores unpaced whatever the case says: its configuration is the accelerated one
         clock = args.clock if args.command == 'run' else 'accelerated'
         configs = {m: case.run_config(m, duration=args.duration, clock=clock, settings=settings) for m in runs}
+        first = next(iter(configs.values()))
+        for note in first.model_notes:  # the model is the same in every run of a case
+            print(f'rlt: model: {note}', file=sys.stderr, flush=True)
+        for warning in first.model_warnings:
+            print(f'rlt: warning: {first.numerical["model_file"]}: {warning}', file=sys.stderr, flush=True)
         out: Path = args.out or Path('results') / case.name
         try:
             out.mkdir(parents=True, exist_ok=True)

@@ -78,7 +78,8 @@ def run_config_document(rc: RunConfig, parameters: dict[str, dict[str, Any]] | N
         'case': {'name': rc.case_name, 'path': str(case_path), 'sha256': case_sha},
         'run': rc.label, 'method': rc.method, 'clock': rc.clock, 'reference_velocity': rc.reference_velocity,
         'parameters': parameters if parameters is not None else rc.params,
-        'numerical_model': _model_facts(n),
+        'numerical_model': dict(_model_facts(n), model_units=n.get('model_units', 'N-m-s'),
+                                notes=list(rc.model_notes), warnings=list(rc.model_warnings)),
         'ground_motion': {
             'file': gm.source, 'sha256': gm.sha256, 'parameter': n['ground_motion_file'],
             'units': n['ground_motion_units'], 'scale': gm.scale, 'target_pga_m_s2': n['target_pga'],

@@ -9,6 +9,7 @@ numerical_node:
     damping: 287900.0                           # model sdof: frame viscous damping C. [N*s/m] (>= 0.0)
     stiffness: 32000000.0                       # model sdof: frame stiffness K. [N/m] (> 0.0)
     model_file: ""                              # Model file: .npz or NAME_K.mtx (shear_building, matrices), a Python file defining build(ops) (opensees); path relative to the case file, or a package:// URI.
+    model_units: "N-m-s"                        # opensees: units of the model file (force-length-time, consistent: mass in force s^2/length); the target and the force are converted to SI at the boundary. (N-m-s | kip-in-s | kN-mm-s)
     stories: 5                                  # shear_building without model_file: number of stories. (>= 1, <= 1000000)
     story_mass: 324000.0                        # shear_building without model_file: mass of each floor. [kg] (> 0.0)
     story_stiffness: 100000000.0                # shear_building without model_file: stiffness of each story. [N/m] (> 0.0)

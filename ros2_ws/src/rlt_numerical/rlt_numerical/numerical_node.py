@@ -42,8 +42,14 @@ class NumericalNode(Node):
         self.gm = load_ground_motion(p['ground_motion_file'], units=p['ground_motion_units'], dt=p['dt'],
                                      target_pga=p['target_pga'], duration=p['duration'])
         # The model (sdof, shear building, matrices, OpenSees) and its integrator; the rest is model-blind.
-        self.cd = make_integrator(p, self.gm.acceleration, source=NODE_NAME)
+        # OpenSees' own output goes to this node's log, line by line, never into a one-line error.
+        self.cd = make_integrator(p, self.gm.acceleration, source=NODE_NAME,
+                                  on_output=lambda line: self.get_logger().warning(f'opensees: {line}'))
         self.substructure = describe(self.cd)
+        for note in self.substructure.get('build_notes', []):
+            self.get_logger().info(f'model: {note}')
+        for warning in self.substructure.get('warnings', []):
+            self.get_logger().warning(f'model: {warning}')
         self.total = self.cd.total_steps
         self.realtime = p['clock'] == 'realtime'
         self.done: Future = Future()

@@ -20,6 +20,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('stiffness', float, 3.2e7, 'model sdof: frame stiffness K.', 'N/m', 0.0, exclusive_minimum=True),
     ParamSpec('model_file', str, '', 'Model file: .npz or NAME_K.mtx (shear_building, matrices), a Python file '
               'defining build(ops) (opensees); path relative to the case file, or a package:// URI.'),
+    ParamSpec('model_units', str, 'N-m-s', 'opensees: units of the model file (force-length-time, consistent: '
+              'mass in force s^2/length); the target and the force are converted to SI at the boundary.',
+              choices=('N-m-s', 'kip-in-s', 'kN-mm-s')),
     ParamSpec('stories', int, 5, 'shear_building without model_file: number of stories.', '', 1, 1_000_000),
     ParamSpec('story_mass', float, 3.24e5, 'shear_building without model_file: mass of each floor.', 'kg', 0.0,
               exclusive_minimum=True),

@@ -67,7 +67,8 @@ def linear_model(p: Mapping[str, Any], base_dir: Path | None = None, source: str
 
 
 def make_integrator(p: Mapping[str, Any], ground_acceleration: np.ndarray, base_dir: Path | None = None,
-                    source: str = 'parameter') -> Integrator | CentralDifference:
+                    source: str = 'parameter',
+                    on_output: Callable[[str], None] | None = None) -> Integrator | CentralDifference:
     """The numerical substructure of a node's parameters, ready to ``start()``.
 
     Args:
@@ -75,13 +76,14 @@ def make_integrator(p: Mapping[str, Any], ground_acceleration: np.ndarray, base_
         ground_acceleration: ag_0 .. ag_{N-1} (m/s^2), shape ``(N,)``.
         base_dir: Directory relative ``model_file`` paths are relative to.
         source: Where the parameters came from, for messages.
+        on_output: opensees: receives each line of OpenSees' own output (the node's log).
 
     Raises:
         ConfigError: On an inconsistent model, file or integrator (one line naming it).
         ModelError: If the model cannot be built.
     """
     try:
-        return _make(p, ground_acceleration, base_dir, source)
+        return _make(p, ground_acceleration, base_dir, source, on_output)
     except ConfigError as exc:
         if exc.source != 'parameter':
             raise
@@ -90,7 +92,7 @@ def make_integrator(p: Mapping[str, Any], ground_acceleration: np.ndarray, base_
 
 
 def _make(p: Mapping[str, Any], ground_acceleration: np.ndarray, base_dir: Path | None,
-          source: str) -> Integrator | CentralDifference:
+          source: str, on_output: Callable[[str], None] | None = None) -> Integrator | CentralDifference:
     model, name, dt = p['model'], p['integrator'], p['dt']
     if model not in MODELS:
         raise ConfigError(source, 'model', f'unknown model {model!r} (known: {", ".join(MODELS)})')
@@ -100,7 +102,9 @@ def _make(p: Mapping[str, Any], ground_acceleration: np.ndarray, base_dir: Path 
         return CentralDifference(SdofFrame(p['mass'], p['damping'], p['stiffness']), dt, ground_acceleration)
     if model == 'opensees':
         from rlt_numerical.opensees_model import OpenSeesIntegrator
-        return OpenSeesIntegrator(model_path(p, base_dir, source), name, dt, ground_acceleration, alpha=p['alpha'])
+        from rlt_numerical.units import Units
+        return OpenSeesIntegrator(model_path(p, base_dir, source), name, dt, ground_acceleration, alpha=p['alpha'],
+                                  units=Units.parse(p.get('model_units', 'N-m-s'), source), on_output=on_output)
     return linear_integrator(name, linear_model(p, base_dir, source), dt, ground_acceleration, alpha=p['alpha'])
 
 
