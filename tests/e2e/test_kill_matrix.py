@@ -106,6 +106,7 @@ class Outcome:
     report_err: str = ''
     error: str = ''
     wall_s: float = 0.0
+    t_gone: float = 0.0  # when the run's last process had exited (monotonic)
     t_start: float = 0.0
 
 
@@ -241,6 +242,7 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
         end = time.monotonic() + 60
         while _procs(marker) and time.monotonic() < end:
             time.sleep(0.1)
+        o.t_gone = time.monotonic()  # rlt and every process of its run have exited: its domain is free
         o.left = sorted(_procs(marker).values())
         o.shm = _own_shm(out, shm0)
         if sc.target == 'rlt' and sc.sig == signal.SIGKILL:
@@ -435,8 +437,9 @@ def test_concurrent_runs_never_shared_a_domain(outcomes):
     spans = []
     for sc_id, o in outcomes.items():
         lock = o.out / '.rlt.lock'
-        if lock.is_file() and o.t_start:
-            spans.append((o.t_start, o.t_start + o.wall_s, json.loads(lock.read_text())['domain'], sc_id))
+        if lock.is_file() and o.t_start and o.t_gone:
+            # from the start of rlt to the exit of the run's last process (its checks after that take no domain)
+            spans.append((o.t_start, o.t_gone, json.loads(lock.read_text())['domain'], sc_id))
     overlapping = [(a, b) for i, a in enumerate(spans) for b in spans[i + 1:] if a[0] < b[1] and b[0] < a[1]]
     assert overlapping, 'no two runs overlapped in time'
     for a, b in overlapping:

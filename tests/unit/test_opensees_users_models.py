@@ -14,6 +14,7 @@ from rlt_common.errors import ConfigError
 from rlt_numerical.opensees_model import OpenSeesIntegrator
 from rlt_numerical.preflight import DAMPER_LIMIT, Level, check_damper
 from rlt_numerical.units import INCH_M, KIP_N, Units
+from test_opensees import hybrid  # the damper model closing the loop, as for the shipped models
 
 HERE = Path(__file__).resolve().parent
 M = HERE / 'models'
@@ -26,22 +27,6 @@ def record(n: int = 400) -> np.ndarray:
     """A short record (m/s^2) starting at rest, strong enough to move the small frame by millimetres."""
     t = np.arange(n) * DT
     return 3.0 * (np.sin(2 * math.pi * 1.3 * t) + 0.4 * np.sin(2 * math.pi * 4.1 * t)) * np.minimum(t / 0.5, 1.0)
-
-
-def damper(v: float) -> float:
-    return 4000.0 * math.copysign(abs(v) ** 0.5, v)  # the paper's damper (N, v in m/s)
-
-
-def hybrid(integ) -> tuple[np.ndarray, np.ndarray]:
-    """Targets d_1..d_N (m) and forces R_1..R_N (N) with the damper model closing the loop."""
-    d, r = [integ.start()], []
-    for i in range(1, integ.total_steps + 1):
-        r.append(damper(integ.target_velocity))
-        if i < integ.total_steps:
-            d.append(integ.step(r[-1]))
-        else:
-            integ.finish(r[-1])
-    return np.array(d), np.array(r)
 
 
 def run(name: str, integrator: str = 'alpha_os', units: Units = Units.N_M_S, ag=None, dt: float = DT, **kw):

@@ -95,13 +95,17 @@ class LinearModel:
             idx = [n - k, n - 1] if which == 'highest' else [0, k - 1]
             w2, phi = scipy.linalg.eigh(self.stiffness.toarray(), self.mass.toarray(), subset_by_index=idx)
         else:
+            # A fixed start vector: ARPACK's default is random, so a solve that converges did so by chance
+            # (seen here: the top mode of a 1000-story building failed one run in a few dozen).
+            v0 = np.random.default_rng(20260924).standard_normal(n)
             try:
                 if which == 'highest':
                     # The top of a large model's spectrum is clustered: a bounded budget, then give up.
                     w2, phi = spla.eigsh(self.stiffness, k=k, M=self.mass, which='LA', tol=1e-6,
-                                         maxiter=max(300, 20 * k))
+                                         maxiter=max(300, 20 * k), v0=v0)
                 else:  # shift-invert about 0 for the lowest modes
-                    w2, phi = spla.eigsh(self.stiffness, k=k, M=self.mass, sigma=-1e-6 * _scale(self), which='LM')
+                    w2, phi = spla.eigsh(self.stiffness, k=k, M=self.mass, sigma=-1e-6 * _scale(self), which='LM',
+                                         v0=v0)
             except (spla.ArpackNoConvergence, RuntimeError) as exc:
                 raise ModelError(f'{self.source}: eigenvalue solution did not converge ({exc})') from exc
             order = np.argsort(w2)

@@ -203,7 +203,8 @@ class _TracedOps:
 def _load_build(path: Path) -> Any:
     src = str(path)
     if not path.is_file():
-        raise ConfigError(src, '', 'OpenSees model file not found')
+        raise ConfigError(src, '', 'is a folder, not an OpenSees model file' if path.is_dir() else
+                          'OpenSees model file not found')
     import sys
     # As Python runs a script: its folder on the path, so that it (and its build) imports its own helpers.
     folder = str(path.resolve().parent)
