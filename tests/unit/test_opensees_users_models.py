@@ -102,9 +102,13 @@ def test_the_stability_check_does_not_depend_on_what_build_ran():
     np.testing.assert_array_equal(d1, d2)
 
 
-def test_a_kip_inch_model_equals_its_si_conversion(corrected):
+@pytest.mark.parametrize('name, units', [('frame_gravity_kip_in.py', Units.KIP_IN_S),
+                                         ('frame_gravity_kn_mm.py', Units.KN_MM_S)])
+def test_a_kip_inch_or_kn_mm_model_equals_its_si_conversion(corrected, name, units):
+    """The target leaves the model and the force enters it through the units' factors: both histories equal
+    the SI model's."""
     _, d0, r0 = corrected
-    integ, d, r = run('frame_gravity_kip_in.py', units=Units.KIP_IN_S)
+    integ, d, r = run(name, units=units)
     assert integ.facts.total_mass == pytest.approx(4.0e4, rel=1e-12)  # reported in kg
     np.testing.assert_allclose(d, d0, rtol=0, atol=1e-9 * np.max(np.abs(d0)))
     np.testing.assert_allclose(r, r0, rtol=0, atol=1e-9 * np.max(np.abs(r0)))
