@@ -442,6 +442,7 @@ class OpenSeesIntegrator(Integrator):
         ``GimmeMCK`` integrator forms M alone on a dense system, read back with ``printA``; the analysis is
         wiped after, and the probe's own OpenSees messages (a singular M cannot be factorised) dropped."""
         ops = self.ops
+        self._relay()  # what build said is the user's: handed over before the probe's own words are dropped
         ops.wipeAnalysis()
         try:
             ops.system('FullGeneral')
