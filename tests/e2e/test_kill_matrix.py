@@ -106,7 +106,8 @@ class Outcome:
     report_err: str = ''
     error: str = ''
     wall_s: float = 0.0
-    t_gone: float = 0.0  # when the run's last process had exited (monotonic)
+    t_claim: float = 0.0  # when rlt said its ROS domain (it holds it from then; monotonic)
+    t_exit: float = 0.0   # when rlt had exited (it releases the domain before; its nodes had gone)
     t_start: float = 0.0
 
 
@@ -192,6 +193,19 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
     err_buf: list[str] = []
     reader = threading.Thread(target=lambda: err_buf.append(p.stderr.read()), daemon=True)
     reader.start()
+
+    def watch_claim() -> None:
+        # rlt writes its domain into the results-folder lock right after it has claimed it
+        lock = out / '.rlt.lock'
+        while p.poll() is None:
+            try:
+                if '"domain"' in lock.read_text():
+                    o.t_claim = time.monotonic()
+                    return
+            except OSError:
+                pass
+            time.sleep(0.01)
+    threading.Thread(target=watch_claim, daemon=True).start()
     try:
         deadline = time.monotonic() + 120
         mcap = out / 'bags' / 'rlt' / 'rlt.mcap'
@@ -237,12 +251,14 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
             p.wait(timeout=30)
         else:
             p.wait(timeout=150)
+        o.t_exit = time.monotonic()  # rlt has exited: it released its domain before (its nodes had exited)
         o.code = p.returncode
         # every process of the run ends: the nodes when their supervisor dies, too
         end = time.monotonic() + 60
         while _procs(marker) and time.monotonic() < end:
             time.sleep(0.1)
-        o.t_gone = time.monotonic()  # rlt and every process of its run have exited: its domain is free
+        if sc.target == 'rlt' and sc.sig == signal.SIGKILL:
+            o.t_exit = time.monotonic()  # its orphaned nodes used the domain (their ports) until they had gone
         o.left = sorted(_procs(marker).values())
         o.shm = _own_shm(out, shm0)
         if sc.target == 'rlt' and sc.sig == signal.SIGKILL:
@@ -437,9 +453,9 @@ def test_concurrent_runs_never_shared_a_domain(outcomes):
     spans = []
     for sc_id, o in outcomes.items():
         lock = o.out / '.rlt.lock'
-        if lock.is_file() and o.t_start and o.t_gone:
-            # from the start of rlt to the exit of the run's last process (its checks after that take no domain)
-            spans.append((o.t_start, o.t_gone, json.loads(lock.read_text())['domain'], sc_id))
+        if lock.is_file() and o.t_claim and o.t_exit:
+            # the domain is held from the claim rlt reports to its release before it exits
+            spans.append((o.t_claim, o.t_exit, json.loads(lock.read_text())['domain'], sc_id))
     overlapping = [(a, b) for i, a in enumerate(spans) for b in spans[i + 1:] if a[0] < b[1] and b[0] < a[1]]
     assert overlapping, 'no two runs overlapped in time'
     for a, b in overlapping:
