@@ -42,7 +42,7 @@ def model_check(model: Path | str, case: str | None = None, units: str | None = 
     """
     from rlt_bringup.case import load_case
     from rlt_numerical.opensees_model import OpenSeesIntegrator
-    from rlt_numerical.preflight import Level, check_damper, expected_peak_velocity
+    from rlt_numerical.preflight import Level, check_damper, damper_ratio, expected_peak_velocity
     from rlt_numerical.units import Units
 
     c = load_case(case or DEFAULT_CASE)
@@ -88,10 +88,9 @@ def model_check(model: Path | str, case: str | None = None, units: str | None = 
         w(f'  central difference: dt limit {f.dt_limit:.6g} s (dt {num["dt"]:g} s: {verdict})\n')
     v, how = expected_peak_velocity(f, gm.acceleration, num['dt'])
     rule = check_damper(f, num['dt'], act['damper_coefficient'], act['damper_exponent'], v, how)
-    m = f.interface_mass if f.reference_mass is None else min(f.interface_mass, f.reference_mass)
-    if m > 0 and not f.element_mass:
-        c_eff = act['damper_coefficient'] * max(abs(v), 1e-6) ** (act['damper_exponent'] - 1.0)
-        w(f'  damper rule: dt c_eff / m = {num["dt"] * c_eff / m:.3g} (limit 2; damper c = '
+    ratio = damper_ratio(f, num['dt'], act['damper_coefficient'], act['damper_exponent'], v)
+    if ratio is not None:
+        w(f'  damper rule: dt c_eff / m = {ratio[0]:.3g} (limit 2; damper c = '
           f'{act["damper_coefficient"]:g}, exponent {act["damper_exponent"]:g}, at {v:.3g} m/s from the {how})\n')
     findings = list(integ.findings) + ([rule] if rule is not None else [])
     for note in f.notes:

@@ -143,6 +143,18 @@ def expected_peak_velocity(f: ModelFacts, ground_acceleration: np.ndarray, dt: f
     return vmax, f'first mode (T1 = {f.periods[0]:.4g} s, 5 % damping) under the record'
 
 
+def damper_ratio(f: ModelFacts, dt: float, coefficient: float, exponent: float,
+                 velocity: float) -> tuple[float, float, float, float] | None:
+    """``(dt c_eff / m, c_eff, m, v)`` of a damper ``c |v|^exponent`` at ``velocity`` (m/s) on the interface
+    mass (the lighter end's), or ``None`` when that mass is unknown (element masses) or zero."""
+    m = f.interface_mass if f.reference_mass is None else min(f.interface_mass, f.reference_mass)
+    if m <= 0.0 or f.element_mass or coefficient <= 0.0:
+        return None
+    v = max(abs(velocity), 1e-6)  # m/s: a record too weak to move it still has the damper's slope at 1 um/s
+    c_eff = coefficient * v ** (exponent - 1.0)
+    return dt * c_eff / m, c_eff, m, v
+
+
 def check_damper(f: ModelFacts, dt: float, coefficient: float, exponent: float, velocity: float,
                  how: str = '') -> Finding | None:
     """The ``dt c_eff / m`` rule for a damper ``c |v|^exponent`` (N, m/s) at ``velocity`` (m/s).
@@ -151,12 +163,10 @@ def check_damper(f: ModelFacts, dt: float, coefficient: float, exponent: float, 
         A warning from :data:`DAMPER_WARN`, an error from :data:`DAMPER_LIMIT`, else ``None`` (also when the
         interface mass is unknown: element masses).
     """
-    m = f.interface_mass if f.reference_mass is None else min(f.interface_mass, f.reference_mass)
-    if m <= 0.0 or f.element_mass or coefficient <= 0.0:
+    rule = damper_ratio(f, dt, coefficient, exponent, velocity)
+    if rule is None:
         return None
-    v = max(abs(velocity), 1e-6)  # m/s: a record too weak to move it still has the damper's slope at 1 um/s
-    c_eff = coefficient * v ** (exponent - 1.0)
-    ratio = dt * c_eff / m
+    ratio, c_eff, m, v = rule
     if ratio < DAMPER_WARN:
         return None
     node, dof = f.interface
