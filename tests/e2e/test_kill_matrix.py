@@ -360,7 +360,9 @@ def test_the_run_stops_cleanly(outcomes, sc):
             held[t] = held.get(t, 0) + 1
         for t, v in acc['topics'].items():
             assert v['recorded'] == held.get(t, 0), (t, v, held.get(t))
-        assert acc['lost_messages'] == 0 and acc['lossless'], acc
+        lossy = {t: (v['recorded'], v['published']) for t, v in acc['topics'].items()
+                 if v['published'] is not None and v['lost'] and not v['best_effort']}
+        assert acc['lost_messages'] == 0 and acc['lossless'], (lossy, acc)
         assert not acc['foreign_messages'] and not acc['dropped_by_nodes']
         # What ended the recording: the signal, when the recorder had one; else the nodes' own ends.
         signalled = sc.target in ('group', 'recorder_node') or (sc.target == 'rlt' and sc.sig == signal.SIGKILL)

@@ -123,6 +123,18 @@ def test_missing_message_is_reported_as_loss(tmp_path, ts):
     assert 'LOSS: 1 messages (/rlt/measurements 3/4)' in summary_line(acc)
 
 
+def test_a_topic_announced_but_never_subscribed_is_all_lost_and_named(tmp_path, ts):
+    rec = Recording(tmp_path / 'b', 'mcap', find_msg)
+    assert rec.add_topic('/rlt/publication_counts', 'rlt_msgs/msg/PublicationCount', [RELIABLE])
+    rec.write('/rlt/publication_counts', 1, counts(ts, '/restart_node', ['/rlt/setpoints'], [7]))
+    acc = rec.close('SIGINT')
+    # its QoS was never seen, so it cannot be excused as best effort
+    assert acc['never_subscribed'] == ['/rlt/setpoints'] and acc['lost_messages'] == 7 and not acc['lossless']
+    assert 'LOSS: 7 messages (/rlt/setpoints 0/7)' in summary_line(acc)
+    _, ok = write_bag(tmp_path / 'c', ts)
+    assert ok['never_subscribed'] == []
+
+
 def test_sqlite3_storage(tmp_path, ts):
     bag = tmp_path / 's'
     _, acc = write_bag(bag, ts, storage='sqlite3')

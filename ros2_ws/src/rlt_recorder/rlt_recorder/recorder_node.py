@@ -119,7 +119,11 @@ class RecorderNode(Node):
             self.rec.set_custom('rlt.run_config', text)
             self._pub_config = self.ledger.publisher(String, topics.RUN_CONFIG, qos.LATCHED)
             self._pub_config.publish(String(data=text))
-        self._pub_progress = (self.ledger.publisher(RecordProgress, topics.RECORD_PROGRESS, qos.PROGRESS)
+        # Flow control, not test data (as the heartbeats): not in the ledger. Best effort and repeated every
+        # 50 ms from start-up, its first reports may precede the recorder's own subscription to them, and a
+        # stop during start-up may close the bag before that subscription exists; counting them made such a
+        # stop report a loss of its own progress reports (seen once in CI: 10 'lost').
+        self._pub_progress = (self.create_publisher(RecordProgress, topics.RECORD_PROGRESS, qos.PROGRESS)
                               if self._pace else None)
         self._force_topic = self.resolve_topic_name(topics.RESTORING_FORCE)
         self._session_topics: set[str] = set()

@@ -221,12 +221,15 @@ class Recording:
         topics = {t: {'type': a.msgtype, 'recorded': a.recorded, 'published': a.published, 'lost': a.lost,
                       'publishers': sorted(a.publishers), 'best_effort': t in self._best_effort()}
                   for t, a in sorted(self.accounts.items())}
+        # Announced but never subscribed: the recorder never saw a publisher of it in the graph (its QoS is
+        # unknown, so it counts as reliable: all of it is lost).
+        never = sorted(t for t, a in self.accounts.items() if a.msgtype == '?' and a.published)
         checked = [v for v in topics.values() if v['published'] is not None and not v['best_effort']]
         lost = sum(max(0, v['lost']) for v in checked)
         unexpected = sum(max(0, -v['lost']) for v in checked)  # more than announced: an unknown publisher
         return {'topics': topics, 'nodes_announced': sorted(self.announcements),
                 'incomplete_announcements': sorted(self.incomplete_announcements),
-                'skipped_topics': dict(self.skipped), 'lost_messages': lost,
+                'skipped_topics': dict(self.skipped), 'lost_messages': lost, 'never_subscribed': never,
                 'unexpected_messages': unexpected,
                 'foreign_messages': dict(sorted(self.foreign.items())),
                 'dropped_by_nodes': {n: dict(sorted(d.items())) for n, d in sorted(self.dropped_by_nodes.items())},
