@@ -11,17 +11,17 @@ from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RestoringForce, TestStatus
 
-from rlt_actuator_sim.actuator_node import SETTLE_S, ActuatorNode, arm
+from rlt_actuator_sim.actuator_node import ActuatorNode, arm
 from rlt_bringup.case import load_case
 from rlt_bringup.offline import run_offline
 from rlt_common import qos, topics
-from rlt_common.safety import stop_profile
+from rlt_common.safety import SETTLE_TIME, stop_profile
 from rlt_numerical.numerical_node import NumericalNode
 from rlt_restart_module.restart_node import RestartNode
 from std_srvs.srv import Trigger
 
 CASE = Path(__file__).resolve().parents[2] / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml'
-SETTLE = round(SETTLE_S / 0.001)  # samples held at d_0 after an abort's return (1 kHz)
+SETTLE = round(SETTLE_TIME / 0.001)  # samples held at d_0 after an abort's return (1 kHz)
 
 
 def ArmedActuator(**kwargs) -> ActuatorNode:
@@ -300,7 +300,7 @@ def test_starved_actuator_holds_counts_and_returns_to_rest_by_itself():
     st = act.player.stats
     assert act.exit_code == 1 and act.player.stopped
     assert st.samples == 200 and st.underruns == 200 and st.longest_starvation == 200  # 0.2 s at 1 kHz
-    # back at d_0 and held there 0.2 s (SETTLE_S): the actuator (zeta wn = 80 1/s) at rest to a micrometre
+    # back at d_0 and held there 0.2 s (SETTLE_TIME): the actuator (zeta wn = 80 1/s) at rest to a micrometre
     assert act.player.last_command == 0.0 and abs(act.hw.actuator.state[0]) < 1e-6
     assert len(seen['meas']) == 20 and all(m.underruns == 0 for m in seen['meas'])
     aborted = [s for s in seen['status'] if s.state == TestStatus.STATE_ABORTED]
@@ -390,7 +390,7 @@ def test_abort_skips_the_buffered_stream_and_ramps_to_rest_at_once(how):
     st = act.player.stats
     assert act.player.stopped and act.player.last_command == 0.0
     ramp = len(stop_profile(0.01, 0.0, 0.0, 0.05, 10.0, 0.001))  # from rest at 10 mm, within the bounds
-    # the ramp right after, then the hold at d_0 (SETTLE_S) in which the actuator comes to rest
+    # the ramp right after, then the hold at d_0 (SETTLE_TIME) in which the actuator comes to rest
     assert st.samples < 1000 and st.ticks == st.samples + st.underruns + ramp + SETTLE
     if how == 'peer_aborted':
         assert act.exit_code == 1 and act.player.abort_reason == 'numerical_node aborted: diverged'

@@ -8,11 +8,12 @@ import pytest
 
 from rlt_actuator_sim.actuator import SecondOrderActuator
 from rlt_actuator_sim.hardware import SimulatedHardware
-from rlt_actuator_sim.playback import Player, bounded_stop
+from rlt_actuator_sim.playback import Player
 from rlt_actuator_sim.specimen import ViscousDamper
 from rlt_common.errors import SafetyError
 from rlt_common.looptiming import (BINS_PER_DECADE, N_BINS, LoopStats, decode_histogram, encode_histogram,
                                    hist_percentile, sleep_until)
+from rlt_common.safety import ReturnToRest
 from rlt_common.stream import Measurements, Phase, Setpoints
 from rlt_restart_module.core import ConventionalCore, CycleJudged, ForceReady, RestartLoadingCore, StreamConfig
 from rlt_restart_module.judgment import Decision, JudgmentConfig
@@ -26,7 +27,7 @@ def hardware():
     return hw
 
 
-STOP = bounded_stop(0.0, 0.05, 10.0, 0.001)
+STOP = ReturnToRest(0.0, 0.05, 10.0, 0.001, settle_time=0.0).profile
 
 
 def block(index, values, cycle=1, phase=Phase.LOAD, cycle_sample=0, held=False, count=None, end=False):
@@ -114,7 +115,7 @@ def test_underrun_holds_then_resumes_without_a_jump_and_is_reported():
 def test_starvation_aborts_along_a_bounded_ramp_to_the_initial_state():
     hw = hardware()
     limit, d, v_max, a_max = 25, 0.02, 0.05, 2.0
-    p = Player(hw, capacity=100, starvation_limit=limit, stop=bounded_stop(0.0, v_max, a_max, 0.001))
+    p = Player(hw, capacity=100, starvation_limit=limit, stop=ReturnToRest(0.0, v_max, a_max, 0.001, settle_time=0.0))
     p.push(block(0, np.full(10, d)))
     played = []
     while not p.stopped:

@@ -9,7 +9,7 @@ import pytest
 from rlt_actuator_sim.playback import end_outcome
 from rlt_common.errors import ConfigError, SafetyError
 from rlt_common.liveness import PeerWatch
-from rlt_common.safety import LimitChecker, SafetyLimits, stop_profile
+from rlt_common.safety import SETTLE_TIME, LimitChecker, ReturnToRest, SafetyLimits, stop_profile
 from rlt_restart_module.core import RestartLoadingCore, StreamConfig
 
 TS = 0.001
@@ -85,6 +85,34 @@ def test_stop_profile_durations():
     assert np.array_equal(stop_profile(0.0, 0.0, 0.0, 0.05, 1.0, TS), [0.0])  # already at rest there
     with pytest.raises(ValueError, match='max_velocity must be finite and > 0'):
         stop_profile(0.0, 0.0, 0.0, 0.0, 1.0, TS)
+
+
+def test_the_return_to_rest_is_the_bounded_profile_then_the_settle_hold():
+    Ts, v_max, a_max = 1e-3, 0.05, 10.0
+    rest = ReturnToRest(0.001, v_max, a_max, Ts)
+    assert rest.settle_time == SETTLE_TIME == 0.2 and rest.settle_samples == 200
+    last, before = 0.012, 0.01195  # moving at 0.05 m/s away from d_0
+    u = rest(last, before)
+    profile = rest.profile(last, before)
+    np.testing.assert_array_equal(u, np.concatenate((profile, np.full(200, 0.001))))
+    np.testing.assert_array_equal(profile, stop_profile(last, (last - before) / Ts, 0.001, v_max, a_max, Ts))
+    seq = np.concatenate(([before, last], u))
+    v = np.diff(seq) / Ts
+    # the motion under way is braked, never carried on: velocity and acceleration within their bounds
+    assert np.abs(v).max() <= v_max * (1 + 1e-9) and np.abs(np.diff(v) / Ts).max() <= a_max * (1 + 1e-9)
+    assert u[-201:].tolist() == [0.001] * 201  # the profile's last sample is d_0, then 200 held
+    # No hold asked: the profile alone; a hold shorter than a sample is still one sample.
+    np.testing.assert_array_equal(ReturnToRest(0.001, v_max, a_max, Ts, 0.0)(last, before), profile)
+    assert ReturnToRest(0.0, v_max, a_max, Ts, 1e-4).settle_samples == 1
+
+
+@pytest.mark.parametrize('field, value', [('max_velocity', 0.0), ('max_acceleration', -1.0),
+                                          ('sample_period', math.nan), ('settle_time', -0.1)])
+def test_a_return_to_rest_with_a_bad_bound_is_refused_naming_it(field, value):
+    kw = dict(target=0.0, max_velocity=0.05, max_acceleration=10.0, sample_period=1e-3, settle_time=0.2)
+    kw[field] = value
+    with pytest.raises(ConfigError, match=field):
+        ReturnToRest(**kw)
 
 
 def test_peer_watch_loses_a_silent_peer_only_after_the_timeout():

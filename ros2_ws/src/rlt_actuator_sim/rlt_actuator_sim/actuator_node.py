@@ -25,7 +25,7 @@ acceleration and jump limits, continued across blocks: :class:`~rlt_common.safet
 measurement after it (finite; stroke and force limits). A violation, a refused command, the restart node's
 heartbeat lost for ``heartbeat_timeout``, its (or any node's, in real time) ABORTED status, or the node
 being stopped (Ctrl-C) makes a **controlled abort**: the command returns from where it is to the initial
-state within ``abort_velocity`` and ``abort_acceleration`` (:func:`~rlt_common.safety.stop_profile`),
+state within ``abort_velocity`` and ``abort_acceleration`` (:class:`~rlt_common.safety.ReturnToRest`),
 its commands and measurements are published on ``rlt/abort_setpoints`` and ``rlt/abort_measurements``, and the status goes to
 ABORTED with the reason (exit code 1). A hardware that can no longer be commanded (a lost controller) is
 told to return to rest on its own (``HardwareInterface.abort``).
@@ -48,20 +48,18 @@ from rlt_msgs.msg import MeasurementBlock, SetpointBlock, TestStatus
 
 from rlt_actuator_sim.hardware import HardwareInterface, create_hardware
 from rlt_actuator_sim.params import PARAMETERS, check_abort_bounds
-from rlt_actuator_sim.playback import Player, PlayerStats, bounded_stop, end_outcome
+from rlt_actuator_sim.playback import Player, PlayerStats, end_outcome
 from rlt_common import qos, topics
 from rlt_common.convert import measurements_to_msg, setpoints_from_msg, setpoints_to_msg
 from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
 from rlt_common.errors import RltError
 from rlt_common.looptiming import LoopStats, loop_values, sleep_until
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
-from rlt_common.safety import LimitChecker, SafetyLimits, stop_profile
+from rlt_common.safety import LimitChecker, ReturnToRest, SafetyLimits
 from rlt_common.stream import Measurements, Phase, Setpoints
 from rlt_common.timebase import seconds_to_samples
 
 NODE_NAME = 'actuator_node'
-#: Hold at the initial state after an abort's return (s): the actuator's lag settles in it.
-SETTLE_S = 0.2
 
 
 class ActuatorNode(LifecycleNode):
@@ -120,8 +118,7 @@ class ActuatorNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self.armed = True
         self.limits = LimitChecker(self._safety, self.hw.initial_position)
-        self._stop_profile = bounded_stop(self.hw.initial_position, p['abort_velocity'], p['abort_acceleration'],
-                                          self.Ts, max(1, round(SETTLE_S / self.Ts)))
+        self._rest = ReturnToRest(self.hw.initial_position, p['abort_velocity'], p['abort_acceleration'], self.Ts)
         self.forwarding = self.realtime and self.hw.plays_on_own_clock
         if self.forwarding:
             self._start_forwarding()  # the controller's clock plays; its thread owns the link
@@ -255,11 +252,7 @@ class ActuatorNode(LifecycleNode):
         lim = self.limits
         note = 'specimen returned to the initial state and at rest'
         try:
-            d0 = self.hw.initial_position
-            u = stop_profile(lim.last_command, lim.last_velocity, d0, self.p['abort_velocity'],
-                             self.p['abort_acceleration'], self.Ts)
-            # then held at d_0 for SETTLE_S, so the record shows the actuator at rest there, not still settling
-            u = np.concatenate((u, np.full(max(1, round(SETTLE_S / self.Ts)), d0)))
+            u = self._rest(lim.last_command, lim.before_last_command)
             sp = Setpoints(0, 1, Phase.RESET, self.hw.samples_played, 0, len(u), False, False, True, u)
             m = self.hw.apply(sp)
             self._publish_abort(m)
@@ -286,7 +279,7 @@ class ActuatorNode(LifecycleNode):
         self._hw_failed = ''
         self._snapshot = PlayerStats()
         self.player = Player(self.hw, seconds_to_samples(p['buffer_depth'], Ts),
-                             max(1, seconds_to_samples(p['starvation_limit'], Ts)), self._stop_profile)
+                             max(1, seconds_to_samples(p['starvation_limit'], Ts)), self._rest)
         self.loop_stats = LoopStats(Ts, window=max(10, round(p['diagnostics_period'] / Ts)))  # one report's ticks
         self._first_block = threading.Event()
         self._outcome: tuple[bool, str] | None = None  # set by the playback thread, acted on by the executor

@@ -38,10 +38,10 @@ import numpy as np
 from rlt_actuator_sim import protocol as pr
 from rlt_actuator_sim.channel import Channel, Faults
 from rlt_actuator_sim.hardware import SimulatedHardware, simulated_from_params
-from rlt_actuator_sim.playback import Player, bounded_stop
+from rlt_actuator_sim.playback import Player
 from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
 from rlt_common.errors import ConfigError, ProtocolError, RltError, SafetyError
-from rlt_common.safety import command_before_last
+from rlt_common.safety import SETTLE_TIME, ReturnToRest, command_before_last
 from rlt_common.stream import Measurements, Phase, Setpoints
 
 
@@ -88,7 +88,7 @@ class ControllerCore:
         heartbeat_period: Period of the controller's own heartbeats while a session is open (s).
         abort_velocity: Speed bound of the return to the initial state on an abort (m/s).
         abort_acceleration: Acceleration bound of that return (m/s^2).
-        settle: Samples held at the initial state after that return, so the actuator is at rest.
+        settle_time: Hold at the initial state after that return, so the actuator is at rest (s).
         max_datagram: Largest feedback datagram sent (bytes).
         history: Samples of feedback kept for resending.
         buffer_depth: Real time: samples the trajectory queue may hold.
@@ -97,7 +97,7 @@ class ControllerCore:
 
     def __init__(self, hardware: SimulatedHardware, clock: str = 'accelerated', heartbeat_timeout: float = 1.0,
                  heartbeat_period: float = 0.1, abort_velocity: float = 0.05, abort_acceleration: float = 10.0,
-                 settle: int = 200, max_datagram: int = pr.DEFAULT_MAX_DATAGRAM,
+                 settle_time: float = SETTLE_TIME, max_datagram: int = pr.DEFAULT_MAX_DATAGRAM,
                  history: int = 1 << 20, buffer_depth: int = 1 << 22, starvation_limit: int = 1000) -> None:
         if clock not in ('accelerated', 'realtime'):
             raise ConfigError('controller_emulator', 'clock', f'{clock!r} is not accelerated or realtime')
@@ -106,8 +106,7 @@ class ControllerCore:
         self.heartbeat_timeout = heartbeat_timeout
         self.heartbeat_period = heartbeat_period
         Ts = hardware.actuator.sample_period
-        self.stop = bounded_stop(hardware.initial_position, abort_velocity, abort_acceleration, Ts)
-        self.settle = settle
+        self.rest = ReturnToRest(hardware.initial_position, abort_velocity, abort_acceleration, Ts, settle_time)
         self.fb_cap = pr.feedback_capacity(max_datagram)
         self.buffer_depth = buffer_depth
         self.starvation_limit = starvation_limit
@@ -339,7 +338,8 @@ class ControllerCore:
                 out += self._play_now(sp)
             return out
         if self._player is None or self._player.stopped:
-            self._player = Player(self.hw, self.buffer_depth, self.starvation_limit, self.stop,
+            # the player's return, then the hold played here once it has stopped (also after a stop at rest)
+            self._player = Player(self.hw, self.buffer_depth, self.starvation_limit, self.rest.profile,
                                   first_sample=self.next_sample, held_command=self._last_command)
             self._player_end = self.next_sample
         try:
@@ -379,7 +379,7 @@ class ControllerCore:
                 self.stats.aborts += 1
             if p.stopped:  # back at the initial state: hold it until the actuator is at rest
                 self.next_sample = self.hw.samples_played
-                self._ramp, self._ramp_pos = np.full(self.settle, self.hw.initial_position), 0
+                self._ramp, self._ramp_pos = self.rest.hold(), 0
                 return []
         if m is None:
             return []
@@ -419,7 +419,7 @@ class ControllerCore:
             self._player.abort(reason)  # ramps from its last command; played by tick()
             return
         d0 = self.hw.initial_position
-        ramp = np.concatenate((self.stop(self._last_command, self._prev_command), np.full(self.settle, d0)))
+        ramp = self.rest(self._last_command, self._prev_command)
         if self.clock == 'accelerated':
             sp = Setpoints(0, 1, Phase.RESET, self.next_sample, 0, len(ramp), False, False, False, ramp)
             self._store(self.hw.apply(sp))
@@ -551,11 +551,10 @@ def main(argv: list[str] | None = None, prog: str = 'controller_emulator') -> in
     try:
         args = parse_options(sys.argv[1:] if argv is None else argv, prog)
         p = _model_params(args.params_file)
-        Ts = float(p['sample_period'])  # type: ignore[arg-type]
         core = ControllerCore(simulated_from_params(p), args.clock or str(p['clock']), args.heartbeat_timeout,
                               abort_velocity=args.abort_velocity or float(p['abort_velocity']),  # type: ignore[arg-type]
                               abort_acceleration=args.abort_acceleration or float(p['abort_acceleration']),  # type: ignore[arg-type]
-                              settle=round(0.2 / Ts), max_datagram=args.max_datagram)
+                              max_datagram=args.max_datagram)
         ch = Channel((args.bind, args.port), faults=args.faults)
     except RltError as exc:
         print(f'{prog}: error: {exc}', file=sys.stderr)

@@ -17,7 +17,7 @@ Per tick:
 * the stream has starved for ``starvation_limit`` consecutive ticks: the player **aborts** on its own, with
   no help from the ROS side: it brings the command from where it is (position and velocity) back to the
   initial state along the ``stop`` profile (bounded velocity and acceleration,
-  :func:`rlt_common.safety.stop_profile`) and stops at rest.
+  :class:`rlt_common.safety.ReturnToRest`) and stops at rest.
 
 The player starts its clock at the first block and plays nothing before it (the specimen rests at d_0).
 """
@@ -33,20 +33,10 @@ import numpy as np
 
 from rlt_actuator_sim.hardware import HardwareInterface
 from rlt_common.errors import SafetyError
-from rlt_common.safety import stop_profile
 from rlt_common.stream import Measurements, Setpoints
 
 #: ``(last command, the command before it) -> commands to rest at the initial state`` (m), shape ``(n,)``.
-StopProfile = Callable[[float, float], np.ndarray]
-
-
-def bounded_stop(target: float, max_velocity: float, max_acceleration: float, sample_period: float,
-                 settle: int = 0) -> StopProfile:
-    """The abort profile of a loading system: to ``target`` within the velocity and acceleration bounds, then
-    ``settle`` samples held there (the actuator's lag dies out: the record ends at rest, not settling)."""
-    hold = np.full(settle, float(target))
-    return lambda last, before: np.concatenate((stop_profile(last, (last - before) / sample_period, target,
-                                                             max_velocity, max_acceleration, sample_period), hold))
+StopProfile = Callable[[float, float], np.ndarray]  # e.g. a rlt_common.safety.ReturnToRest
 
 
 @dataclass
@@ -87,7 +77,7 @@ class Player:
         hardware: An active :class:`~rlt_actuator_sim.hardware.HardwareInterface`.
         capacity: Buffer depth (samples), >= 1; a block that would overflow it is refused.
         starvation_limit: Consecutive underrun ticks after which the player aborts, >= 1.
-        stop: The abort profile (:func:`bounded_stop`), from the last two commands.
+        stop: The abort profile from the last two commands (a :class:`rlt_common.safety.ReturnToRest`).
         first_sample: Stream index of the first block (0: from the start of the test; a controller that
             queues trajectory after trajectory continues the test's count).
         held_command: Command held before the first block (m); default: the initial position.

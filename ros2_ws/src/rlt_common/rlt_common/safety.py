@@ -3,8 +3,8 @@ stop that brings the command back to the initial state with bounded velocity and
 
 Nothing here knows about ROS or the hardware: the actuator node checks every block with
 :meth:`SafetyLimits.check_commands` before it leaves the software and every measurement with
-:meth:`SafetyLimits.check_measurements`; any node that must stop the specimen plays
-:func:`stop_profile` from the last command.
+:meth:`SafetyLimits.check_measurements`; anything that must stop the specimen (the restart core, the
+actuator node, its player, the controller emulator) plays :class:`ReturnToRest` from its last two commands.
 
 Velocity and acceleration of a command are its backward differences at the sample period ``Ts``
 (``v_k = (u_k - u_{k-1}) / Ts``, ``a_k = (v_k - v_{k-1}) / Ts``), continued across blocks from the last
@@ -15,11 +15,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 
 from rlt_common.errors import ConfigError, SafetyError
 from rlt_common.stream import Setpoints
+
+#: Hold at the initial state after a return to rest (s): the actuator's lag dies out in it, so the record
+#: ends at rest there, not still settling.
+SETTLE_TIME: Final = 0.2
 
 
 @dataclass(frozen=True)
@@ -129,6 +134,11 @@ class LimitChecker:
         return float(self._prev[1])
 
     @property
+    def before_last_command(self) -> float:
+        """The command played before :attr:`last_command` (m)."""
+        return float(self._prev[0])
+
+    @property
     def last_velocity(self) -> float:
         return float((self._prev[1] - self._prev[0]) / self.limits.sample_period)
 
@@ -201,3 +211,57 @@ def stop_profile(position: float, velocity: float, target: float, max_velocity: 
         ps, vs, ts = ps + vs * dur + 0.5 * acc * dur * dur, vs + acc * dur, ts + dur
     u[-1] = target
     return u
+
+
+@dataclass(frozen=True)
+class ReturnToRest:
+    """The return to rest of one loading system, the only one in the project: :func:`stop_profile` to
+    ``target`` from the last two commands, then ``settle_time`` held there.
+
+    Called as ``rest(last, before)`` it gives the whole return (profile and hold); :meth:`profile` and
+    :meth:`hold` give its two parts, for a player that plays the hold once it has stopped.
+
+    Attributes:
+        target: d_0, where the specimen rests (m).
+        max_velocity: Speed bound of the return (m/s), > 0.
+        max_acceleration: Acceleration bound (m/s^2), > 0.
+        sample_period: Ts (s), > 0.
+        settle_time: Hold at ``target`` after the profile (s), >= 0; at least one sample when > 0.
+    """
+
+    target: float
+    max_velocity: float
+    max_acceleration: float
+    sample_period: float
+    settle_time: float = SETTLE_TIME
+
+    def __post_init__(self) -> None:
+        for name in ('max_velocity', 'max_acceleration', 'sample_period'):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError('safety', name, f'must be a finite number > 0, got {v!r}')
+        if not (math.isfinite(self.settle_time) and self.settle_time >= 0):
+            raise ConfigError('safety', 'settle_time', f'must be a finite number >= 0, got {self.settle_time!r}')
+
+    @property
+    def settle_samples(self) -> int:
+        """Samples of the hold: ``settle_time / Ts`` rounded, at least 1 when ``settle_time`` > 0."""
+        return max(1, round(self.settle_time / self.sample_period)) if self.settle_time > 0 else 0
+
+    def profile(self, last: float, before: float) -> np.ndarray:
+        """The bounded commands to rest at ``target``, shape ``(n,)`` with n >= 1, the last exactly ``target``.
+
+        Args:
+            last: The last command played, u_k (m).
+            before: The one before it, u_{k-1} (m): the motion under way is ``(last - before) / Ts``.
+        """
+        return stop_profile(last, (last - before) / self.sample_period, self.target, self.max_velocity,
+                            self.max_acceleration, self.sample_period)
+
+    def hold(self) -> np.ndarray:
+        """The settle hold: ``target`` repeated :attr:`settle_samples` times (m)."""
+        return np.full(self.settle_samples, float(self.target))
+
+    def __call__(self, last: float, before: float) -> np.ndarray:
+        """The whole return: :meth:`profile` then :meth:`hold` (m), shape ``(n + settle_samples,)``."""
+        return np.concatenate((self.profile(last, before), self.hold()))

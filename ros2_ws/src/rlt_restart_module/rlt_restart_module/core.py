@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rlt_common.errors import ConfigError, ProtocolError, SafetyError
-from rlt_common.safety import command_before_last, stop_profile
+from rlt_common.safety import ReturnToRest, command_before_last
 from rlt_common.stream import Measurements, Phase, Setpoints
 from rlt_common.timebase import samples_per_step, samples_until, seconds_to_samples
 from rlt_restart_module.cycle_builder import CycleBuilder, check_period, fixed_period_wait
@@ -306,7 +306,7 @@ class StreamCore:
     def abort(self, reason: str) -> None:
         """Stop the test: drop what is not yet sent, return to the initial state from the last command and
         its velocity within ``abort_velocity`` and ``abort_acceleration``
-        (:func:`rlt_common.safety.stop_profile`), then send the end block."""
+        (:class:`rlt_common.safety.ReturnToRest`), then send the end block."""
         if self._end_queued:
             if not self.abort_reason:
                 self.abort_reason = reason
@@ -315,8 +315,9 @@ class StreamCore:
         self._queue.clear()
         c = self.config
         if self._last_command != self.d0 or self._prev_command != self.d0:
-            stop = stop_profile(self._last_command, (self._last_command - self._prev_command) / c.sample_period,
-                                self.d0, c.abort_velocity, c.abort_acceleration, c.sample_period)
+            # no settle hold here: the end block that follows holds d_0 until the actuator has stopped
+            rest = ReturnToRest(self.d0, c.abort_velocity, c.abort_acceleration, c.sample_period, settle_time=0.0)
+            stop = rest(self._last_command, self._prev_command)
             self._queue.append(_Segment(self._wait_cycle, self._wait_attempt, Phase.RESET, -1, len(stop), stop))
         self._queue_end()
 
