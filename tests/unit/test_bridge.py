@@ -214,7 +214,7 @@ def test_realtime_upload_feeds_the_controller_clock_ahead(faulty):
     the simulated backend's playing the same commands back to back."""
     f = Faults(0.05, 0.05, 0.05, seed=8) if faulty else None
     link = Link('upload', f, Faults(0.05, 0.05, 0.05, seed=9) if faulty else None, clock='realtime')
-    link.core.starvation_limit = 100_000  # a hold would show in the comparison; do not also abort on it
+    link.core.starvation_ticks = 100_000  # a hold would show in the comparison; do not also abort on it
     n = 3000
     cmd = 0.01 * np.sin(np.arange(n) * 0.004)
     ref = sim()

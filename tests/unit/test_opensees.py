@@ -10,7 +10,7 @@ import pytest
 from rlt_common.errors import ConfigError
 from rlt_common.params import defaults
 from rlt_numerical.integrators import AlphaOS
-from rlt_numerical.params import PARAMETERS
+from rlt_numerical.params import PARAMETERS, NumericalParams
 from rlt_numerical.structure import CentralDifference, SdofFrame
 from rlt_numerical.substructure import make_integrator, reference_response, sdof_model
 
@@ -154,7 +154,7 @@ def _peak_column_strain(p: dict, ag: np.ndarray) -> tuple[float, np.ndarray]:
     """Largest extreme-fibre strain at the base of the first column over the hybrid run, and the targets."""
     import runpy
     depth = runpy.run_path(p['model_file'])['COLUMN'][0]  # the model file's own section depth (m)
-    integ = make_integrator(p, ag)
+    integ = make_integrator(NumericalParams.from_values(p), ag)
     ops = integ.ops
     peak = 0.0
     d = [integ.start()]
@@ -178,7 +178,7 @@ def test_steel_frame_yields_under_the_case_record_and_not_under_a_small_one():
     strain_small, small = _peak_column_strain(p, gm.acceleration / 20.0)
     assert strain_big > 1.3 * yield_strain
     assert strain_small < yield_strain
-    assert 2 * math.pi / make_integrator(p, np.zeros(5)).modes(1)[0] == pytest.approx(1.0, abs=0.35)  # T1 ~ 1 s
+    assert 2 * math.pi / make_integrator(NumericalParams.from_values(p), np.zeros(5)).modes(1)[0] == pytest.approx(1.0, abs=0.35)  # T1 ~ 1 s
     ratio = np.max(np.abs(big)) / (20.0 * np.max(np.abs(small)))
     assert abs(ratio - 1.0) > 0.05
     assert np.max(np.abs(big)) < 0.25  # within the actuator's stroke

@@ -79,7 +79,7 @@ def test_player_ticks_equal_block_playback():
     blocks.append(block(300, [cmd[-1]], phase=Phase.WAIT, held=True, count=40, cycle_sample=300))
     ref_hw = hardware()
     ref = [ref_hw.apply(b) for b in blocks]
-    p = Player(hardware(), capacity=1000, starvation_limit=10, stop=STOP)
+    p = Player(hardware(), capacity=1000, starvation_ticks=10, stop=STOP)
     for b in blocks:
         p.push(b)
     got = []
@@ -96,7 +96,7 @@ def test_player_ticks_equal_block_playback():
 
 def test_underrun_holds_then_resumes_without_a_jump_and_is_reported():
     hw = hardware()
-    p = Player(hw, capacity=100, starvation_limit=50, stop=STOP)
+    p = Player(hw, capacity=100, starvation_ticks=50, stop=STOP)
     p.push(block(0, np.linspace(0.0, 0.009, 10)))
     outs = [p.tick() for _ in range(10)]
     assert outs[-1] is not None and outs[-1].underruns == 0
@@ -115,7 +115,7 @@ def test_underrun_holds_then_resumes_without_a_jump_and_is_reported():
 def test_starvation_aborts_along_a_bounded_ramp_to_the_initial_state():
     hw = hardware()
     limit, d, v_max, a_max = 25, 0.02, 0.05, 2.0
-    p = Player(hw, capacity=100, starvation_limit=limit, stop=ReturnToRest(0.0, v_max, a_max, 0.001, settle_time=0.0))
+    p = Player(hw, capacity=100, starvation_ticks=limit, stop=ReturnToRest(0.0, v_max, a_max, 0.001, settle_time=0.0))
     p.push(block(0, np.full(10, d)))
     played = []
     while not p.stopped:
@@ -135,7 +135,7 @@ def test_starvation_aborts_along_a_bounded_ramp_to_the_initial_state():
 
 
 def test_player_refuses_overflow_gaps_and_bad_commands_before_playing_them():
-    p = Player(hardware(), capacity=20, starvation_limit=5, stop=STOP)
+    p = Player(hardware(), capacity=20, starvation_ticks=5, stop=STOP)
     p.push(block(0, np.zeros(15)))
     with pytest.raises(SafetyError, match=r'overflow the look-ahead buffer \(15 \+ 10 > buffer_depth 20'):
         p.push(block(15, np.zeros(10)))
@@ -150,7 +150,7 @@ def test_player_refuses_overflow_gaps_and_bad_commands_before_playing_them():
 
 def test_abort_before_the_first_block_moves_nothing():
     hw = hardware()
-    p = Player(hw, capacity=20, starvation_limit=5, stop=STOP)
+    p = Player(hw, capacity=20, starvation_ticks=5, stop=STOP)
     p.abort('operator stop')
     assert p.stopped and p.tick() is None and hw.samples_played == 0
 

@@ -46,14 +46,16 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from rclpy.task import Future
 from rlt_msgs.msg import MeasurementBlock, SetpointBlock, TestStatus
 
-from rlt_actuator_sim.hardware import HardwareInterface, create_hardware
-from rlt_actuator_sim.params import PARAMETERS, check_abort_bounds
+from rlt_actuator_sim.backends import create_hardware
+from rlt_actuator_sim.hardware import HardwareInterface
+from rlt_actuator_sim.params import PARAMETERS, ActuatorParams, check_abort_bounds
 from rlt_actuator_sim.playback import Player, PlayerStats, end_outcome
 from rlt_common import qos, topics
 from rlt_common.convert import measurements_to_msg, setpoints_from_msg, setpoints_to_msg
 from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
 from rlt_common.errors import RltError
 from rlt_common.looptiming import LoopStats, loop_values, sleep_until
+from rlt_common.modes import ClockMode
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.safety import LimitChecker, ReturnToRest, SafetyLimits
 from rlt_common.stream import Measurements, Phase, Setpoints
@@ -67,29 +69,28 @@ class ActuatorNode(LifecycleNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self.p = declare_parameters(self, PARAMETERS)
-        p = self.p
+        self.p = p = ActuatorParams.from_values(declare_parameters(self, PARAMETERS))
         check_abort_bounds(p, NODE_NAME)
-        self.realtime = p['clock'] == 'realtime'
-        self.Ts = p['sample_period']
+        self.realtime = p.clock is ClockMode.REALTIME
+        self.Ts = p.sample_period
         self.hw: HardwareInterface | None = None
         self.limits: LimitChecker | None = None
         self.armed = False
         self.forwarding = False
         self.done: Future = Future()
         self.exit_code = 0
-        self.session = p['session']
+        self.session = p.session
         self._stopping = ''
         self._exiting_now = False
-        self.ledger = PublicationLedger(self, p['session'], p['recorded'])
-        self.status = StatusReporter(self, '', p['clock'], self.ledger)
-        self.pub_meas = self.ledger.publisher(MeasurementBlock, topics.MEASUREMENTS, qos.stream(p['clock']))
+        self.ledger = PublicationLedger(self, p.session, p.recorded)
+        self.status = StatusReporter(self, '', p.clock, self.ledger)
+        self.pub_meas = self.ledger.publisher(MeasurementBlock, topics.MEASUREMENTS, qos.stream(p.clock))
         self.pub_abort_sp = self.ledger.publisher(SetpointBlock, topics.ABORT_SETPOINTS, qos.RECORD)
         self.pub_abort = self.ledger.publisher(MeasurementBlock, topics.ABORT_MEASUREMENTS, qos.RECORD)
         self.sub_sp = None
         self.sub_status = self.ledger.subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
-        self.heartbeats = Heartbeats(self, lambda: self.status.state, ('restart_node',), p['heartbeat_period'],
-                                     p['heartbeat_timeout'], self._on_peer_lost, session=self.session)
+        self.heartbeats = Heartbeats(self, lambda: self.status.state, ('restart_node',), p.heartbeat_period,
+                                     p.heartbeat_timeout, self._on_peer_lost, session=self.session)
         self._service_timer = None
         self._thread: threading.Thread | None = None
         self.status.publish(TestStatus.STATE_STARTING, message='unconfigured: configure, then activate to arm')
@@ -99,13 +100,13 @@ class ActuatorNode(LifecycleNode):
         p = self.p
         try:
             self.hw = create_hardware(p)
-            lim = SafetyLimits(p['stroke_limit'], p['velocity_limit'], p['acceleration_limit'], p['jump_limit'],
-                               p['force_limit'], self.Ts)
+            lim = SafetyLimits(p.stroke_limit, p.velocity_limit, p.acceleration_limit, p.jump_limit,
+                               p.force_limit, self.Ts)
         except RltError as exc:
             self._refuse(str(exc))
             return TransitionCallbackReturn.FAILURE
         self._safety = lim
-        self.status.publish(TestStatus.STATE_STARTING, message=f'configured ({p["hardware"]} hardware): activate '
+        self.status.publish(TestStatus.STATE_STARTING, message=f'configured ({p.hardware} hardware): activate '
                                                                 'to arm')
         return TransitionCallbackReturn.SUCCESS
 
@@ -118,7 +119,7 @@ class ActuatorNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self.armed = True
         self.limits = LimitChecker(self._safety, self.hw.initial_position)
-        self._rest = ReturnToRest(self.hw.initial_position, p['abort_velocity'], p['abort_acceleration'], self.Ts)
+        self._rest = ReturnToRest(self.hw.initial_position, p.abort_velocity, p.abort_acceleration, self.Ts)
         self.forwarding = self.realtime and self.hw.plays_on_own_clock
         if self.forwarding:
             self._start_forwarding()  # the controller's clock plays; its thread owns the link
@@ -128,8 +129,8 @@ class ActuatorNode(LifecycleNode):
             self._service_timer = self.create_timer(0.05, self._service)
         # Only this session's blocks are ever played: another run's (or a stale one's) are dropped unread.
         self.sub_sp = self.ledger.subscription(SetpointBlock, topics.SETPOINTS, self._on_setpoints,
-                                               qos.stream(p['clock']))
-        self.status.publish(TestStatus.STATE_READY, message=f'armed: {p["hardware"]} hardware active, at rest at '
+                                               qos.stream(p.clock))
+        self.status.publish(TestStatus.STATE_READY, message=f'armed: {p.hardware} hardware active, at rest at '
                                                             f'{self.hw.initial_position:.6g} m')
         return TransitionCallbackReturn.SUCCESS
 
@@ -182,8 +183,8 @@ class ActuatorNode(LifecycleNode):
     def _stop_time(self) -> float:
         """Upper bound of an abort profile's duration from anywhere in the stroke (s)."""
         p = self.p
-        v, a = p['abort_velocity'], p['abort_acceleration']
-        return (p['velocity_limit'] / a) + 2.0 * p['stroke_limit'] / v + 2.0 * v / a
+        v, a = p.abort_velocity, p.abort_acceleration
+        return (p.velocity_limit / a) + 2.0 * p.stroke_limit / v + 2.0 * v / a
 
     # -- setpoints ----------------------------------------------------------------------------------
     def _on_setpoints(self, msg: SetpointBlock) -> None:
@@ -225,7 +226,7 @@ class ActuatorNode(LifecycleNode):
     def _on_peer_lost(self, peer: str, silence: float) -> None:
         if self.done.done() or not self.armed:
             return
-        why = f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout {self.p["heartbeat_timeout"]} s)'
+        why = f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout {self.p.heartbeat_timeout} s)'
         if self.realtime:
             self._abort_playback(why)
         else:
@@ -278,9 +279,9 @@ class ActuatorNode(LifecycleNode):
         self._abort_request = ''
         self._hw_failed = ''
         self._snapshot = PlayerStats()
-        self.player = Player(self.hw, seconds_to_samples(p['buffer_depth'], Ts),
-                             max(1, seconds_to_samples(p['starvation_limit'], Ts)), self._rest)
-        self.loop_stats = LoopStats(Ts, window=max(10, round(p['diagnostics_period'] / Ts)))  # one report's ticks
+        self.player = Player(self.hw, seconds_to_samples(p.buffer_depth, Ts),
+                             max(1, seconds_to_samples(p.starvation_limit, Ts)), self._rest)
+        self.loop_stats = LoopStats(Ts, window=max(10, round(p.diagnostics_period / Ts)))  # one report's ticks
         self._first_block = threading.Event()
         self._outcome: tuple[bool, str] | None = None  # set by the playback thread, acted on by the executor
         # Fewest and most samples buffered since the last report (the end's drain excluded; inf: no tick).
@@ -289,7 +290,7 @@ class ActuatorNode(LifecycleNode):
         self._thread_cpu = 0.0
         self._abort_block: Measurements | None = None
         self.diag = DiagnosticsPublisher(self, self.ledger)
-        self._diag_timer = self.create_timer(p['diagnostics_period'], self._publish_diagnostics)
+        self._diag_timer = self.create_timer(p.diagnostics_period, self._publish_diagnostics)
         self._outcome_timer = self.create_timer(0.02, self._check_outcome)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._playback, name='rlt-playback', daemon=True)
@@ -318,14 +319,14 @@ class ActuatorNode(LifecycleNode):
     def _playback(self) -> None:
         """1 kHz deadline loop: tick ``k`` at ``t0 + k Ts`` (late ticks run back to back, never skipped)."""
         Ts = self.Ts
-        spin = self.p['loop_spin']
+        spin = self.p.loop_spin
         player, stats = self.player, self.loop_stats
         self._first_block.wait()
         # Start with a margin: once start_depth is buffered, or start_depth after the first block.
-        start_level = seconds_to_samples(self.p['start_depth'], Ts)
+        start_level = seconds_to_samples(self.p.start_depth, Ts)
         t_first = time.monotonic()
         self._drain_inbox()
-        while (player.stats.level < start_level and time.monotonic() - t_first < self.p['start_depth']
+        while (player.stats.level < start_level and time.monotonic() - t_first < self.p.start_depth
                and not player.abort_reason and not self._stop.is_set()):
             time.sleep(Ts)
             self._drain_inbox()
@@ -403,13 +404,13 @@ class ActuatorNode(LifecycleNode):
         self._abort_block = None
         self._first_block = threading.Event()
         self._stop = threading.Event()
-        self.loop_stats = LoopStats(Ts, window=max(10, round(p['diagnostics_period'] / Ts)))
+        self.loop_stats = LoopStats(Ts, window=max(10, round(p.diagnostics_period / Ts)))
         self._link = {'samples_played': 0, 'blocks_received': 0, 'underruns': 0, 'buffer_level_samples': 0,
                       'buffer_level_min_samples': math.inf, 'buffer_level_max_samples': 0}
         self._t_start = 0.0
         self._thread_cpu = 0.0
         self.diag = DiagnosticsPublisher(self, self.ledger)
-        self._diag_timer = self.create_timer(p['diagnostics_period'], self._publish_link_diagnostics)
+        self._diag_timer = self.create_timer(p.diagnostics_period, self._publish_link_diagnostics)
         self._outcome_timer = self.create_timer(0.02, self._check_outcome)
         self._thread = threading.Thread(target=self._forward, name='rlt-forward', daemon=True)
         self._thread.start()
@@ -418,7 +419,7 @@ class ActuatorNode(LifecycleNode):
         """Every tick: checked blocks to the controller as trajectories, its feedback back as measurements.
         The controller starts once ``start_depth`` is uploaded (or that long after the first block)."""
         Ts, hw, link, stats = self.Ts, self.hw, self._link, self.loop_stats
-        start_level = seconds_to_samples(self.p['start_depth'], Ts)
+        start_level = seconds_to_samples(self.p.start_depth, Ts)
         reason, ok = '', False
         end_block: Setpoints | None = None
         try:
@@ -434,7 +435,7 @@ class ActuatorNode(LifecycleNode):
         try:
             while not self._stop.is_set() and not reason:
                 deadline = t0 + k * Ts
-                wake = sleep_until(deadline, self.p['loop_spin'])
+                wake = sleep_until(deadline, self.p.loop_spin)
                 stats.add(wake - deadline, wake)
                 k += 1
                 if self._abort_request:
@@ -446,8 +447,8 @@ class ActuatorNode(LifecycleNode):
                     hw.submit(sp)
                     link['blocks_received'] += 1
                     draining = draining or sp.end_of_test
-                if not started and (hw.uploaded_ahead >= start_level or time.monotonic() - t_first >= self.p[
-                        'start_depth']):
+                if not started and (hw.uploaded_ahead >= start_level
+                                    or time.monotonic() - t_first >= self.p.start_depth):
                     hw.start()
                     started = True
                 level = hw.uploaded_ahead
@@ -483,7 +484,7 @@ class ActuatorNode(LifecycleNode):
         values: dict[str, float | int | str] = {
             'clock': 'controller', 'samples_played': link['samples_played'], 'blocks_received':
             link['blocks_received'], 'underruns': link['underruns'], 'underrun_events': link['underruns'],
-            'buffer_capacity_samples': seconds_to_samples(self.p['buffer_depth'], self.Ts),
+            'buffer_capacity_samples': seconds_to_samples(self.p.buffer_depth, self.Ts),
             'buffer_level_samples': link['buffer_level_samples'],
             'buffer_level_min_samples': _finite(link['buffer_level_min_samples']),
             'buffer_level_max_samples': link['buffer_level_max_samples'], 'inbox_blocks': len(self._inbox)}
@@ -587,7 +588,7 @@ class ActuatorNode(LifecycleNode):
         (self.get_logger().info if ok else self.get_logger().error)(message)
         self.exit_code = 0 if ok else 1
         self.heartbeats.stop()  # the last one says how it ended
-        if self.p['exit_on_finish'] or not ok or self._stopping:
+        if self.p.exit_on_finish or not ok or self._stopping:
             self.done.set_result(ok)
 
 

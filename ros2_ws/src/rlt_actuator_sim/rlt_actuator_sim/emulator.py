@@ -31,13 +31,15 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping, NoReturn
+from typing import NoReturn
 
 import numpy as np
 
 from rlt_actuator_sim import protocol as pr
 from rlt_actuator_sim.channel import Channel, Faults
-from rlt_actuator_sim.hardware import SimulatedHardware, simulated_from_params
+from rlt_actuator_sim.backends import simulated_from_params
+from rlt_actuator_sim.hardware import SimulatedHardware
+from rlt_actuator_sim.params import ActuatorParams
 from rlt_actuator_sim.playback import Player
 from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
 from rlt_common.errors import ConfigError, ProtocolError, RltError, SafetyError
@@ -91,14 +93,16 @@ class ControllerCore:
         settle_time: Hold at the initial state after that return, so the actuator is at rest (s).
         max_datagram: Largest feedback datagram sent (bytes).
         history: Samples of feedback kept for resending.
-        buffer_depth: Real time: samples the trajectory queue may hold.
-        starvation_limit: Real time: ticks the queue may stay empty while playing before aborting.
+        buffer_samples: Real time: samples the trajectory queue may hold (the actuator node's
+            ``buffer_depth`` is the same in seconds).
+        starvation_ticks: Real time: ticks the queue may stay empty while playing before aborting (the
+            actuator node's ``starvation_limit`` in seconds).
     """
 
     def __init__(self, hardware: SimulatedHardware, clock: str = 'accelerated', heartbeat_timeout: float = 1.0,
                  heartbeat_period: float = 0.1, abort_velocity: float = 0.05, abort_acceleration: float = 10.0,
                  settle_time: float = SETTLE_TIME, max_datagram: int = pr.DEFAULT_MAX_DATAGRAM,
-                 history: int = 1 << 20, buffer_depth: int = 1 << 22, starvation_limit: int = 1000) -> None:
+                 history: int = 1 << 20, buffer_samples: int = 1 << 22, starvation_ticks: int = 1000) -> None:
         if clock not in ('accelerated', 'realtime'):
             raise ConfigError('controller_emulator', 'clock', f'{clock!r} is not accelerated or realtime')
         self.hw = hardware
@@ -108,8 +112,8 @@ class ControllerCore:
         Ts = hardware.actuator.sample_period
         self.rest = ReturnToRest(hardware.initial_position, abort_velocity, abort_acceleration, Ts, settle_time)
         self.fb_cap = pr.feedback_capacity(max_datagram)
-        self.buffer_depth = buffer_depth
-        self.starvation_limit = starvation_limit
+        self.buffer_samples = buffer_samples
+        self.starvation_ticks = starvation_ticks
         self.stats = ControllerStats()
         self._hist_n = history
         self._hist_idx = np.full(history, -1, dtype=np.int64)
@@ -339,7 +343,7 @@ class ControllerCore:
             return out
         if self._player is None or self._player.stopped:
             # the player's return, then the hold played here once it has stopped (also after a stop at rest)
-            self._player = Player(self.hw, self.buffer_depth, self.starvation_limit, self.rest.profile,
+            self._player = Player(self.hw, self.buffer_samples, self.starvation_ticks, self.rest.profile,
                                   first_sample=self.next_sample, held_command=self._last_command)
             self._player_end = self.next_sample
         try:
@@ -468,9 +472,7 @@ def serve(core: ControllerCore, channel: Channel, stop: 'callable[[], bool]' = l
             return
 
 
-def _model_params(path: Path | None) -> Mapping[str, object]:
-    from rlt_actuator_sim.params import PARAMETERS
-    from rlt_common.params import validate
+def _model_params(path: Path | None) -> ActuatorParams:
     values: dict[str, object] = {}
     if path is not None:
         import yaml
@@ -481,7 +483,7 @@ def _model_params(path: Path | None) -> Mapping[str, object]:
         node = doc.get('actuator_node', doc) if isinstance(doc, dict) else {}
         values = dict((node or {}).get('ros__parameters', node) or {})
         values.pop('hardware', None)
-    return validate(PARAMETERS, {k: v for k, v in values.items()}, str(path or 'defaults'))
+    return ActuatorParams.validated(values, str(path or 'defaults'))
 
 
 class _Parser(argparse.ArgumentParser):
@@ -551,9 +553,9 @@ def main(argv: list[str] | None = None, prog: str = 'controller_emulator') -> in
     try:
         args = parse_options(sys.argv[1:] if argv is None else argv, prog)
         p = _model_params(args.params_file)
-        core = ControllerCore(simulated_from_params(p), args.clock or str(p['clock']), args.heartbeat_timeout,
-                              abort_velocity=args.abort_velocity or float(p['abort_velocity']),  # type: ignore[arg-type]
-                              abort_acceleration=args.abort_acceleration or float(p['abort_acceleration']),  # type: ignore[arg-type]
+        core = ControllerCore(simulated_from_params(p), args.clock or p.clock.value, args.heartbeat_timeout,
+                              abort_velocity=args.abort_velocity or p.abort_velocity,
+                              abort_acceleration=args.abort_acceleration or p.abort_acceleration,
                               max_datagram=args.max_datagram)
         ch = Channel((args.bind, args.port), faults=args.faults)
     except RltError as exc:
@@ -565,8 +567,8 @@ def main(argv: list[str] | None = None, prog: str = 'controller_emulator') -> in
     host, port = ch.address
     if args.port_file is not None:
         args.port_file.write_text(f'{port}\n')
-    print(f'{prog}: listening on {host}:{port} (clock {core.clock}, model wn {p["natural_frequency"]} rad/s, '
-          f'c {p["damper_coefficient"]}, alpha {p["damper_exponent"]})', file=sys.stderr, flush=True)
+    print(f'{prog}: listening on {host}:{port} (clock {core.clock}, model wn {p.natural_frequency} rad/s, '
+          f'c {p.damper_coefficient}, alpha {p.damper_exponent})', file=sys.stderr, flush=True)
     stop_by: list[float] = []
 
     def stop() -> bool:

@@ -3,15 +3,14 @@ external controller is :mod:`rlt_actuator_sim.udp_bridge`).
 
 The restart-loading node never talks to hardware directly: it streams :class:`~rlt_common.stream.Setpoints`
 blocks, and whatever implements :class:`HardwareInterface` plays them and returns
-:class:`~rlt_common.stream.Measurements`. A backend is chosen by the ``hardware`` parameter; a bridge to a
-real controller registers itself in :data:`BACKENDS` and nothing else changes (as in ros2_control, where one
-hardware interface is simulated or real by configuration).
+:class:`~rlt_common.stream.Measurements`. A backend is chosen by the ``hardware`` parameter
+(:mod:`rlt_actuator_sim.backends`); a bridge to a real controller registers itself there and nothing else
+changes (as in ros2_control, where one hardware interface is simulated or real by configuration).
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Callable, Mapping
 
 import numpy as np
 
@@ -219,37 +218,3 @@ class SimulatedHardware(HardwareInterface):
             f += float(self._rng.normal(0.0, self.force_noise))
         self._next_sample += 1
         return d, v, f
-
-
-HardwareFactory = Callable[[Mapping[str, object]], HardwareInterface]
-
-
-def simulated_from_params(p: Mapping[str, object]) -> SimulatedHardware:
-    """The simulated backend from the actuator node's parameters (the controller emulator runs it too)."""
-    actuator = SecondOrderActuator(float(p['natural_frequency']), float(p['damping_ratio']),  # type: ignore[arg-type]
-                                   float(p['sample_period']))  # type: ignore[arg-type]
-    damper = ViscousDamper(float(p['damper_coefficient']), float(p['damper_exponent']))  # type: ignore[arg-type]
-    return SimulatedHardware(actuator, damper, float(p['stroke_limit']),  # type: ignore[arg-type]
-                             float(p['displacement_noise']), float(p['force_noise']),  # type: ignore[arg-type]
-                             int(p['noise_seed']))  # type: ignore[arg-type]
-
-
-def _udp(p: Mapping[str, object]) -> HardwareInterface:
-    from rlt_actuator_sim.udp_bridge import udp_from_params  # it imports this module
-    return udp_from_params(p)
-
-
-#: Hardware backends by the name given in the ``hardware`` parameter.
-BACKENDS: dict[str, HardwareFactory] = {'simulated': simulated_from_params, 'udp': _udp}
-
-
-def create_hardware(params: Mapping[str, object]) -> HardwareInterface:
-    """Build the backend named by ``params['hardware']`` from the actuator node's parameters.
-
-    Raises:
-        ConfigError: If no such backend is registered.
-    """
-    name = str(params['hardware'])
-    if name not in BACKENDS:
-        raise ConfigError('actuator_node', 'hardware', f'unknown backend {name!r} (known: {", ".join(BACKENDS)})')
-    return BACKENDS[name](params)

@@ -2,18 +2,36 @@
 
 from __future__ import annotations
 
-from rlt_common.params import RUN_PARAMETERS, ParamSpec
+from enum import StrEnum
+from dataclasses import dataclass
+
+from rlt_common.modes import ClockMode
+from rlt_common.params import Params, choices, RUN_PARAMETERS, ParamSpec
+
+class HardwareKind(StrEnum):
+    """What plays the commands."""
+
+    SIMULATED = 'simulated'  #: the simulated actuator and damper, in process
+    UDP = 'udp'              #: a real-time controller, through the UDP bridge
+
+
+class BridgeMode(StrEnum):
+    """How the UDP bridge hands a block to the controller."""
+
+    STREAM = 'stream'  #: each block as it comes
+    UPLOAD = 'upload'  #: a whole loading uploaded, then started
+
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('hardware', str, 'simulated', 'Hardware backend playing the setpoints: the simulated actuator and '
               'damper, or a UDP bridge to an external real-time controller (or rlt emulator).',
-              choices=('simulated', 'udp')),
+              choices=choices(HardwareKind)),
     ParamSpec('controller_host', str, '127.0.0.1', 'udp: address of the controller.'),
     ParamSpec('controller_port', int, 47000, 'udp: UDP port of the controller.', '', 1, 65535),
     ParamSpec('bridge_mode', str, 'stream', 'udp: stream (each setpoint played on arrival; in real time one per '
               'tick of this node) or upload (each block sent as a numbered trajectory, acknowledged, then played on '
               "the controller's clock; in real time the controller's queue is the look-ahead buffer).",
-              choices=('stream', 'upload')),
+              choices=choices(BridgeMode)),
     ParamSpec('bridge_timeout', float, 0.02, 'udp: wait for an answer before resending.', 's', 0.0, 10.0,
               exclusive_minimum=True),
     ParamSpec('bridge_retries', int, 50, 'udp: resends of one request before the controller counts as lost.', '',
@@ -42,7 +60,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('force_noise', float, 0.0, 'Standard deviation of force measurement noise.', 'N', 0.0, 1.0e9),
     ParamSpec('noise_seed', int, 0, 'Seed of the measurement-noise generator.', '', 0, 2**31 - 1),
     ParamSpec('clock', str, 'accelerated', 'Test clock of the run; selects the stream QoS (real time needs a '
-              'deeper history).', choices=('accelerated', 'realtime')),
+              'deeper history).', choices=choices(ClockMode)),
     ParamSpec('buffer_depth', float, 1.0, 'Real time: look-ahead buffer of setpoints played on the actuator '
               "side's own clock; sized for host stalls of up to 0.56 s plus the stream's lead (restart_node."
               'stream_lead must not exceed it).', 's', 0.0, 4.0, exclusive_minimum=True),
@@ -76,7 +94,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
 ) + RUN_PARAMETERS
 
 
-def check_abort_bounds(p: dict, source: str, key_prefix: str = '') -> None:
+def check_abort_bounds(p: ActuatorParams, source: str, key_prefix: str = '') -> None:
     """Refuse an abort return faster than the limits it protects (it would trip them on the way to rest).
 
     Args:
@@ -90,6 +108,52 @@ def check_abort_bounds(p: dict, source: str, key_prefix: str = '') -> None:
     from rlt_common.errors import ConfigError
     for bound, limit, unit in (('abort_velocity', 'velocity_limit', 'm/s'),
                                ('abort_acceleration', 'acceleration_limit', 'm/s^2')):
-        if p[bound] > p[limit]:
-            raise ConfigError(source, f'{key_prefix}{bound}', f'{p[bound]!r} {unit} exceeds {limit} {p[limit]!r} '
+        if getattr(p, bound) > getattr(p, limit):
+            raise ConfigError(source, f'{key_prefix}{bound}', f'{getattr(p, bound)!r} {unit} exceeds {limit} '
+                              f'{getattr(p, limit)!r} '
                               f'{unit}: the return to rest after an abort must stay within the limits')
+
+
+@dataclass(frozen=True)
+class ActuatorParams(Params):
+    """The parameters of ``actuator_node``, typed and frozen (one field per spec of :data:`PARAMETERS`, in order;
+    descriptions, units and ranges are there). Build with :meth:`~rlt_common.params.Params.validated` or
+    :meth:`~rlt_common.params.Params.from_values`."""
+
+    SPECS = PARAMETERS
+
+    hardware: HardwareKind
+    controller_host: str
+    controller_port: int
+    bridge_mode: BridgeMode
+    bridge_timeout: float  # s
+    bridge_retries: int
+    controller_heartbeat_period: float  # s
+    controller_heartbeat_timeout: float  # s
+    max_datagram: int  # B
+    sample_period: float  # s
+    natural_frequency: float  # rad/s
+    damping_ratio: float
+    damper_coefficient: float  # N*(s/m)^alpha
+    damper_exponent: float
+    stroke_limit: float  # m
+    displacement_noise: float  # m
+    force_noise: float  # N
+    noise_seed: int
+    clock: ClockMode
+    buffer_depth: float  # s
+    start_depth: float  # s
+    starvation_limit: float  # s
+    velocity_limit: float  # m/s
+    acceleration_limit: float  # m/s^2
+    jump_limit: float  # m
+    force_limit: float  # N
+    abort_velocity: float  # m/s
+    abort_acceleration: float  # m/s^2
+    heartbeat_period: float  # s
+    heartbeat_timeout: float  # s
+    loop_spin: float  # s
+    diagnostics_period: float  # s
+    exit_on_finish: bool
+    session: int
+    recorded: bool

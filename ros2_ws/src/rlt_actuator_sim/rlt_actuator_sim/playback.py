@@ -14,7 +14,8 @@ Per tick:
   resumes where it paused (the tick is inserted, the trajectory is not skipped, so the command never
   jumps); the next block's measurements report how many hold ticks preceded it (``underruns``), and the
   restart-loading core repeats a load disturbed this way. Underruns are counted;
-* the stream has starved for ``starvation_limit`` consecutive ticks: the player **aborts** on its own, with
+* the stream has starved for ``starvation_ticks`` consecutive ticks (the node's ``starvation_limit``, in
+  seconds): the player **aborts** on its own, with
   no help from the ROS side: it brings the command from where it is (position and velocity) back to the
   initial state along the ``stop`` profile (bounded velocity and acceleration,
   :class:`rlt_common.safety.ReturnToRest`) and stops at rest.
@@ -76,20 +77,20 @@ class Player:
     Args:
         hardware: An active :class:`~rlt_actuator_sim.hardware.HardwareInterface`.
         capacity: Buffer depth (samples), >= 1; a block that would overflow it is refused.
-        starvation_limit: Consecutive underrun ticks after which the player aborts, >= 1.
+        starvation_ticks: Consecutive underrun ticks after which the player aborts, >= 1.
         stop: The abort profile from the last two commands (a :class:`rlt_common.safety.ReturnToRest`).
         first_sample: Stream index of the first block (0: from the start of the test; a controller that
             queues trajectory after trajectory continues the test's count).
         held_command: Command held before the first block (m); default: the initial position.
     """
 
-    def __init__(self, hardware: HardwareInterface, capacity: int, starvation_limit: int, stop: StopProfile,
+    def __init__(self, hardware: HardwareInterface, capacity: int, starvation_ticks: int, stop: StopProfile,
                  first_sample: int = 0, held_command: float | None = None) -> None:
-        if capacity < 1 or starvation_limit < 1:
-            raise ValueError(f'capacity {capacity} and starvation_limit {starvation_limit} must be >= 1')
+        if capacity < 1 or starvation_ticks < 1:
+            raise ValueError(f'capacity {capacity} and starvation_ticks {starvation_ticks} must be >= 1')
         self.hw = hardware
         self.capacity = capacity
-        self.starvation_limit = starvation_limit
+        self.starvation_ticks = starvation_ticks
         self.stop = stop
         self.d0 = hardware.initial_position
         self.stats = PlayerStats()
@@ -166,9 +167,9 @@ class Player:
             self._pending_underruns += 1
             st.longest_starvation = max(st.longest_starvation, self._run)
             st.level_min = 0
-            if self._run >= self.starvation_limit:
+            if self._run >= self.starvation_ticks:
                 self.abort(f'setpoint stream starved for {self._run} ticks (starvation limit '
-                           f'{self.starvation_limit}) after stream sample {self._next_index - 1}; '
+                           f'{self.starvation_ticks}) after stream sample {self._next_index - 1}; '
                            f'{st.underruns} underruns in all')
             return None
         self._run = 0

@@ -33,7 +33,6 @@ import math
 import threading
 import time
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 
@@ -634,12 +633,3 @@ def _reason(code: int) -> str:
         return NackReason(code).name.lower().replace('_', ' ')
     except ValueError:
         return f'reason {code}'
-
-
-def udp_from_params(p: Mapping[str, object]) -> UdpHardware:
-    """The UDP backend from the actuator node's parameters."""
-    return UdpHardware(str(p['controller_host']), int(p['controller_port']), str(p['bridge_mode']),  # type: ignore[arg-type]
-                       float(p['sample_period']), float(p['stroke_limit']),  # type: ignore[arg-type]
-                       float(p['bridge_timeout']), int(p['bridge_retries']),  # type: ignore[arg-type]
-                       float(p['controller_heartbeat_period']), float(p['controller_heartbeat_timeout']),  # type: ignore[arg-type]
-                       int(p['max_datagram']))  # type: ignore[arg-type]

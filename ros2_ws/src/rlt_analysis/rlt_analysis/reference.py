@@ -10,7 +10,7 @@ import numpy as np
 
 from rlt_actuator_sim.specimen import ViscousDamper
 from rlt_common.params import defaults
-from rlt_numerical.params import PARAMETERS as NUMERICAL_PARAMETERS
+from rlt_numerical.params import PARAMETERS as NUMERICAL_PARAMETERS, NumericalParams
 from rlt_numerical.structure import VelocityMethod
 from rlt_numerical.substructure import reference_response
 
@@ -24,5 +24,5 @@ def reference_histories(numerical: Mapping[str, Any], ground_acceleration: np.nd
         numerical: numerical_node parameters; missing ones (a bag recorded before they existed) take their
             defaults.
     """
-    p = {**defaults(NUMERICAL_PARAMETERS), **numerical}
+    p = NumericalParams.from_values({**defaults(NUMERICAL_PARAMETERS), **numerical})
     return reference_response(p, ground_acceleration, damper.force_scalar, velocity, base_dir)

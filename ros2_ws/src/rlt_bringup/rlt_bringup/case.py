@@ -31,14 +31,14 @@ from typing import Any
 
 import yaml
 
-from rlt_actuator_sim.params import PARAMETERS as ACTUATOR_PARAMETERS, check_abort_bounds
+from rlt_actuator_sim.params import PARAMETERS as ACTUATOR_PARAMETERS, ActuatorParams, check_abort_bounds
 from rlt_common.errors import ConfigError
 from rlt_common.params import ParamSpec, validate
 from rlt_common.timebase import samples_per_step
 from rlt_numerical.ground_motion import GroundMotion, load_ground_motion
-from rlt_numerical.params import PARAMETERS as NUMERICAL_PARAMETERS
+from rlt_numerical.params import PARAMETERS as NUMERICAL_PARAMETERS, NumericalParams
 from rlt_restart_module.cycle_builder import check_period
-from rlt_restart_module.params import PARAMETERS as RESTART_PARAMETERS
+from rlt_restart_module.params import PARAMETERS as RESTART_PARAMETERS, RestartParams
 
 NODE_SPECS: dict[str, tuple[ParamSpec, ...]] = {
     'numerical_node': NUMERICAL_PARAMETERS,
@@ -109,10 +109,23 @@ class RunConfig:
     def actuator(self) -> dict[str, Any]:
         return self.params['actuator_node']
 
+    # Typed views of the same values (built on each access: the dicts above stay the editable source).
+    @property
+    def numerical_params(self) -> NumericalParams:
+        return NumericalParams.from_values(self.numerical)
+
+    @property
+    def restart_params(self) -> RestartParams:
+        return RestartParams.from_values(self.restart)
+
+    @property
+    def actuator_params(self) -> ActuatorParams:
+        return ActuatorParams.from_values(self.actuator)
+
     def substructure(self):
         """The numerical substructure's integrator, built from the parameters (model, integrator, files)."""
         from rlt_numerical.substructure import make_integrator
-        return make_integrator(self.numerical, self.ground_motion().acceleration, Path(self.case_path).parent,
+        return make_integrator(self.numerical_params, self.ground_motion().acceleration, Path(self.case_path).parent,
                                f'{self.case_path}: nodes.numerical_node')
 
     def ground_motion(self) -> GroundMotion:
@@ -200,7 +213,7 @@ class Case:
             raise ConfigError(src, 'nodes.restart_node.stream_lead',
                               f'{rst["stream_lead"]!r} s plus one stream_period ({rst["stream_period"]!r} s) exceeds '
                               f'the actuator\'s buffer_depth {act["buffer_depth"]!r} s')
-        check_abort_bounds(act, src, 'nodes.actuator_node.')
+        check_abort_bounds(rc.actuator_params, src, 'nodes.actuator_node.')
         for bound, limit in (('abort_velocity', 'velocity_limit'), ('abort_acceleration', 'acceleration_limit')):
             if rst[bound] > act[limit]:
                 raise ConfigError(src, f'nodes.restart_node.{bound}', f'{rst[bound]!r} exceeds the actuator\'s '

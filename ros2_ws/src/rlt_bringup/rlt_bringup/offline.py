@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from typing import Callable
 
-from rlt_actuator_sim.hardware import create_hardware
+from rlt_actuator_sim.backends import create_hardware
 from rlt_bringup.case import RunConfig
 from rlt_bringup.results import MethodHistory
 from rlt_common.errors import ProtocolError, RltError
@@ -36,9 +36,9 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> MethodHistor
     cd = rc.substructure()
     n_steps = cd.total_steps
     hist = MethodHistory.empty(rc.label, n_steps, num['dt'])
-    hw = create_hardware(rc.actuator)
+    hw = create_hardware(rc.actuator_params)
     hw.activate()
-    core = make_core(rc.method, config_from_params(rst), paced=False)
+    core = make_core(rc.method, config_from_params(rc.restart_params), paced=False)
     delay = num['compute_delay']
     block = rst['block_size']
     compute_times: list[float] = []

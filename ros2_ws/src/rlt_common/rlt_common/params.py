@@ -5,17 +5,32 @@ A node's parameters are a tuple of :class:`ParamSpec`. The rclpy side (:mod:`rlt
 spec into a declared parameter with a ``ParameterDescriptor`` carrying the description and range; the
 pure side (:func:`validate`) checks a plain mapping with the same rules, so a bad case file is refused
 with the same one-line message a node would give.
+
+Once checked, a node's values become one typed, frozen object (a :class:`Params` dataclass, one per node,
+its fields named and typed as the specs, a mode as an :class:`enum.Enum`): the code behind the edge reads
+``p.clock is ClockMode.REALTIME``, never ``p['clock'] == 'realtime'``. :func:`spec_mismatches` proves a
+dataclass and its specs agree (a unit test runs it for every node).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import enum
+import functools
 import math
+import typing
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any, ClassVar, Mapping, Sequence, TypeVar
 
 from rlt_common.errors import ConfigError
 
 ParamValue = bool | int | float | str
+_P = TypeVar('_P', bound='Params')
+
+
+def choices(modes: type[enum.Enum]) -> tuple[str, ...]:
+    """The values of a mode enum, as a string parameter's ``choices``."""
+    return tuple(str(m.value) for m in modes)
 
 
 @dataclass(frozen=True)
@@ -125,6 +140,92 @@ def validate(specs: Sequence[ParamSpec], values: Mapping[str, Any] | None, sourc
             raise ConfigError(source, _shown(key) if not isinstance(key, str) else key,
                               f'unknown parameter (known: {", ".join(sorted(by_name))})')
         out[key] = by_name[key].check(value, source)
+    return out
+
+
+class Params:
+    """Base of a node's typed parameters: a frozen dataclass whose fields are the node's specs, in order.
+
+    A subclass sets :attr:`SPECS` and declares one field per spec, typed ``bool``, ``int``, ``float``, ``str``
+    or, for a string with choices, the :class:`enum.Enum` whose values are those choices.
+    """
+
+    SPECS: ClassVar[tuple[ParamSpec, ...]] = ()
+
+    @classmethod
+    def from_values(cls: type[_P], values: Mapping[str, ParamValue]) -> _P:
+        """Build from a complete mapping of checked values (:func:`validate`, or a node's declared ones).
+
+        Raises:
+            ConfigError: When a name is missing or a mode is not one of its enum's values.
+        """
+        kinds = _field_kinds(cls)
+        kw: dict[str, Any] = {}
+        for name, kind in kinds.items():
+            if name not in values:
+                raise ConfigError(cls.__name__, name, 'missing')
+            v = values[name]
+            if isinstance(kind, type) and issubclass(kind, enum.Enum) and not isinstance(v, kind):
+                try:
+                    v = kind(v)
+                except ValueError:
+                    raise ConfigError(cls.__name__, name, f'{_shown(v)} is not one of '
+                                      f'{", ".join(choices(kind))}') from None
+            kw[name] = v
+        return cls(**kw)
+
+    @classmethod
+    def validated(cls: type[_P], values: Mapping[str, Any] | None, source: str) -> _P:
+        """:func:`validate` ``values`` (partial; defaults filled in) against :attr:`SPECS`, then build."""
+        return cls.from_values(validate(cls.SPECS, values, source))
+
+    @classmethod
+    def defaults(cls: type[_P]) -> _P:
+        """Every parameter at its default."""
+        return cls.from_values(defaults(cls.SPECS))
+
+    def as_dict(self) -> dict[str, ParamValue]:
+        """``{name: value}`` as ROS declares them (a mode as its string)."""
+        out: dict[str, ParamValue] = {}
+        for name in _field_kinds(type(self)):
+            v = getattr(self, name)
+            out[name] = v.value if isinstance(v, enum.Enum) else v
+        return out
+
+    def replace(self: _P, **changes: Any) -> _P:
+        """A copy with ``changes`` (checked against the specs, as any value)."""
+        values = self.as_dict()
+        values.update(changes)
+        return type(self).validated(values, type(self).__name__)
+
+
+@functools.cache
+def _field_kinds(cls: type) -> dict[str, Any]:
+    """``{field name: its resolved type}``, in field order (a dataclass's annotations are strings here)."""
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+
+
+def spec_mismatches(cls: type[Params]) -> list[str]:
+    """Where a :class:`Params` dataclass and its :attr:`~Params.SPECS` disagree (empty: they agree).
+
+    They agree when the fields are the specs in order, a field's type is the spec's type, or an enum (of
+    ``str`` values) exactly when the spec is a string with choices, its values being those choices.
+    """
+    kinds = _field_kinds(cls)
+    out = []
+    names = [s.name for s in cls.SPECS]
+    if list(kinds) != names:
+        out.append(f'{cls.__name__}: fields {list(kinds)} are not the specs {names}')
+    for s in cls.SPECS:
+        kind = kinds.get(s.name)
+        if kind is None:
+            continue
+        if s.choices:
+            if not (isinstance(kind, type) and issubclass(kind, enum.Enum)) or choices(kind) != s.choices:
+                out.append(f'{cls.__name__}.{s.name}: {kind} is not an enum of {s.choices}')
+        elif kind is not s.type:
+            out.append(f'{cls.__name__}.{s.name}: {kind} is not {s.type.__name__}')
     return out
 
 

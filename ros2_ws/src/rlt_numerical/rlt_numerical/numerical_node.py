@@ -20,9 +20,10 @@ from std_srvs.srv import Trigger
 from rlt_common import qos, topics
 from rlt_common.convert import from_time, to_time
 from rlt_common.errors import RltError
+from rlt_common.modes import ClockMode
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_numerical.ground_motion import load_ground_motion
-from rlt_numerical.params import PARAMETERS
+from rlt_numerical.params import PARAMETERS, NumericalParams
 from rlt_numerical.substructure import describe, make_integrator
 
 NODE_NAME = 'numerical_node'
@@ -37,10 +38,9 @@ class NumericalNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self.p = declare_parameters(self, PARAMETERS)
-        p = self.p
-        self.gm = load_ground_motion(p['ground_motion_file'], units=p['ground_motion_units'], dt=p['dt'],
-                                     target_pga=p['target_pga'], duration=p['duration'])
+        self.p = p = NumericalParams.from_values(declare_parameters(self, PARAMETERS))
+        self.gm = load_ground_motion(p.ground_motion_file, units=p.ground_motion_units.value, dt=p.dt,
+                                     target_pga=p.target_pga, duration=p.duration)
         # The model (sdof, shear building, matrices, OpenSees) and its integrator; the rest is model-blind.
         # OpenSees' own output goes to this node's log, line by line, never into a one-line error.
         self.cd = make_integrator(p, self.gm.acceleration, source=NODE_NAME,
@@ -51,18 +51,18 @@ class NumericalNode(Node):
         for warning in self.substructure.get('warnings', []):
             self.get_logger().warning(f'model: {warning}')
         self.total = self.cd.total_steps
-        self.realtime = p['clock'] == 'realtime'
+        self.realtime = p.clock is ClockMode.REALTIME
         self.done: Future = Future()
         self.exit_code = 0
         self._started = False
-        self._start_requested = not p['wait_for_start']
+        self._start_requested = not p.wait_for_start
         self._t_wall0 = time.monotonic()
         self._t_test0 = 0.0
         self._stopping = ''
-        self.session = p['session']
+        self.session = p.session
 
-        self.ledger = PublicationLedger(self, p['session'], p['recorded'])
-        self.status = StatusReporter(self, '', p['clock'], self.ledger)
+        self.ledger = PublicationLedger(self, p.session, p.recorded)
+        self.status = StatusReporter(self, '', p.clock, self.ledger)
         self.pub_target = self.ledger.publisher(LoadingTarget, topics.TARGET, qos.LOCKSTEP)
         self.pub_state = self.ledger.publisher(NumericalState, topics.NUMERICAL_STATE, qos.RECORD)
         self.sub_force = self.ledger.subscription(RestoringForce, topics.RESTORING_FORCE, self._on_force, qos.LOCKSTEP)
@@ -70,13 +70,13 @@ class NumericalNode(Node):
         self.sub_status = self.ledger.subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
         self._timer = self.create_timer(0.02, self._poll_start)
         # From a thread of its own: a step that computes for seconds does not silence it.
-        self.heartbeats = Heartbeats(self, lambda: self.status.state, ('restart_node',), p['heartbeat_period'],
-                                     p['heartbeat_timeout'], self._on_peer_lost, session=self.session)
+        self.heartbeats = Heartbeats(self, lambda: self.status.state, ('restart_node',), p.heartbeat_period,
+                                     p.heartbeat_timeout, self._on_peer_lost, session=self.session)
         self.status.publish(TestStatus.STATE_STARTING, total_steps=self.total,
-                            message=f'{self.total} steps of {p["dt"]} s, PGA {self.gm.pga:.4g} m/s^2, '
-                                    f'record {self.gm.source}, model {p["model"]} ({self.substructure.get("dofs", "?")} '
-                                    f'DOFs), integrator {p["integrator"]}')
-        self.get_logger().info(f'{self.total} steps, dt {p["dt"]} s, PGA {self.gm.pga:.4g} m/s^2 from {self.gm.source}; '
+                            message=f'{self.total} steps of {p.dt} s, PGA {self.gm.pga:.4g} m/s^2, '
+                                    f'record {self.gm.source}, model {p.model} ({self.substructure.get("dofs", "?")} '
+                                    f'DOFs), integrator {p.integrator}')
+        self.get_logger().info(f'{self.total} steps, dt {p.dt} s, PGA {self.gm.pga:.4g} m/s^2 from {self.gm.source}; '
                                f'substructure {self.substructure}')
 
     # -- start ------------------------------------------------------------------------------------
@@ -101,8 +101,8 @@ class NumericalNode(Node):
             self._t_wall0 = time.monotonic()
             self.status.publish(TestStatus.STATE_RUNNING, total_steps=self.total, message='started')
             self._compute(lambda: self.cd.start(), t_force=0.0)
-        elif time.monotonic() - self._t_wall0 > self.p['peer_timeout']:
-            self._finish(False, f'restart node did not connect within peer_timeout = {self.p["peer_timeout"]} s')
+        elif time.monotonic() - self._t_wall0 > self.p.peer_timeout:
+            self._finish(False, f'restart node did not connect within peer_timeout = {self.p.peer_timeout} s')
 
     def _on_status(self, msg: TestStatus) -> None:
         if msg.state != TestStatus.STATE_ABORTED:
@@ -115,7 +115,7 @@ class NumericalNode(Node):
     def _on_peer_lost(self, peer: str, silence: float) -> None:
         if self._started:
             self._finish(False, f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout '
-                                f'{self.p["heartbeat_timeout"]} s)')
+                                f'{self.p.heartbeat_timeout} s)')
 
     def request_stop(self, reason: str) -> None:
         """Controlled stop (a signal, the supervisor's death): ABORTED with ``reason``; the restart node then
@@ -170,7 +170,7 @@ class NumericalNode(Node):
             self._finish(False, str(exc))
             return
         compute = time.perf_counter() - t0
-        delay = self.p['compute_delay']
+        delay = self.p.compute_delay
         if self.realtime and delay > compute:
             time.sleep(delay - compute)  # the emulated slow model really takes this long
         step = self.cd.i
@@ -180,12 +180,12 @@ class NumericalNode(Node):
             t_avail = time.monotonic() - self._t_wall0
         else:
             # Test time the step took: the emulated delay, or the real computation when that is longer.
-            t_avail = t_force + (max(delay, compute) if self.p['delay_includes_compute'] else delay)
+            t_avail = t_force + (max(delay, compute) if self.p.delay_includes_compute else delay)
         msg = LoadingTarget()
         msg.session = self.session
         msg.header.stamp = to_time(t_avail)
         msg.step, msg.total_steps = step, self.total
-        msg.step_time = step * self.p['dt']
+        msg.step_time = step * self.p.dt
         msg.displacement = d_next
         msg.compute_time = compute
         msg.emulated_delay = delay
@@ -196,7 +196,7 @@ class NumericalNode(Node):
         msg = NumericalState()
         msg.session = self.session
         msg.header.stamp = to_time(t)
-        msg.step, msg.step_time = i, i * self.p['dt']
+        msg.step, msg.step_time = i, i * self.p.dt
         msg.displacement, msg.velocity, msg.acceleration = d, v, a
         msg.ground_acceleration, msg.restoring_force = ag, r
         self.pub_state.publish(msg)
@@ -209,7 +209,7 @@ class NumericalNode(Node):
         (self.get_logger().info if ok else self.get_logger().error)(message)
         self.exit_code = 0 if ok else 1
         self.heartbeats.stop()  # the last one says how it ended
-        if self.p['exit_on_finish'] or self._stopping:
+        if self.p.exit_on_finish or self._stopping:
             self.done.set_result(ok)
 
 

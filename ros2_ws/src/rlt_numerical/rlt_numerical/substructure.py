@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -30,10 +30,8 @@ from rlt_common.errors import ConfigError
 from rlt_numerical.ground_motion import resolve_path
 from rlt_numerical.integrators import INTEGRATORS, Integrator, linear_integrator
 from rlt_numerical.models import LinearModel, load_matrices, shear_building
+from rlt_numerical.params import IntegratorKind, ModelKind, NumericalParams
 from rlt_numerical.structure import CentralDifference, SdofFrame, VelocityMethod, pure_numerical_reference
-
-MODELS = ('sdof', 'shear_building', 'matrices', 'opensees')
-
 
 def sdof_model(frame: SdofFrame) -> LinearModel:
     """The frame as a one-DOF :class:`LinearModel` (damper between the mass and the ground)."""
@@ -41,32 +39,32 @@ def sdof_model(frame: SdofFrame) -> LinearModel:
     return LinearModel(one(frame.mass), one(frame.damping), one(frame.stiffness), np.ones(1), np.ones(1), 'sdof')
 
 
-def model_path(p: Mapping[str, Any], base_dir: Path | None, source: str = 'parameter') -> Path:
+def model_path(p: NumericalParams, base_dir: Path | None, source: str = 'parameter') -> Path:
     """The ``model_file`` parameter as a path (``package://`` URIs and ``base_dir``-relative paths resolved)."""
-    if not p['model_file']:
-        raise ConfigError(source, 'model_file', f'model {p["model"]} needs a model_file')
-    return resolve_path(p['model_file'], base_dir)
+    if not p.model_file:
+        raise ConfigError(source, 'model_file', f'model {p.model} needs a model_file')
+    return resolve_path(p.model_file, base_dir)
 
 
-def linear_model(p: Mapping[str, Any], base_dir: Path | None = None, source: str = 'parameter') -> LinearModel:
+def linear_model(p: NumericalParams, base_dir: Path | None = None, source: str = 'parameter') -> LinearModel:
     """The linear model the parameters describe (``model`` sdof, shear_building or matrices)."""
-    modes = (p['rayleigh_mode_1'], p['rayleigh_mode_2'])
-    common = dict(damping_ratio=p['damping_ratio'], rayleigh_modes=modes, damper_dof=p['damper_dof'],
-                  damper_reference_dof=p['damper_reference_dof'])
-    if p['model'] == 'sdof':
-        return sdof_model(SdofFrame(p['mass'], p['damping'], p['stiffness']))
-    if p['model'] == 'shear_building':
-        if p['model_file']:
+    modes = (p.rayleigh_mode_1, p.rayleigh_mode_2)
+    common = dict(damping_ratio=p.damping_ratio, rayleigh_modes=modes, damper_dof=p.damper_dof,
+                  damper_reference_dof=p.damper_reference_dof)
+    if p.model is ModelKind.SDOF:
+        return sdof_model(SdofFrame(p.mass, p.damping, p.stiffness))
+    if p.model is ModelKind.SHEAR_BUILDING:
+        if p.model_file:
             return load_matrices(model_path(p, base_dir, source), **common)
-        n = p['stories']
-        return shear_building(np.full(n, p['story_mass']), np.full(n, p['story_stiffness']), source=f'{n}-story shear building',
+        n = p.stories
+        return shear_building(np.full(n, p.story_mass), np.full(n, p.story_stiffness), source=f'{n}-story shear building',
                               **common)
-    if p['model'] == 'matrices':
+    if p.model is ModelKind.MATRICES:
         return load_matrices(model_path(p, base_dir, source), **common)
-    raise ConfigError(source, 'model', f'{p["model"]!r} is not a linear model')
+    raise ConfigError(source, 'model', f'{p.model!r} is not a linear model')
 
 
-def make_integrator(p: Mapping[str, Any], ground_acceleration: np.ndarray, base_dir: Path | None = None,
+def make_integrator(p: NumericalParams, ground_acceleration: np.ndarray, base_dir: Path | None = None,
                     source: str = 'parameter',
                     on_output: Callable[[str], None] | None = None) -> Integrator | CentralDifference:
     """The numerical substructure of a node's parameters, ready to ``start()``.
@@ -91,21 +89,18 @@ def make_integrator(p: Mapping[str, Any], ground_acceleration: np.ndarray, base_
         raise ConfigError(source, exc.key, exc.problem) from exc
 
 
-def _make(p: Mapping[str, Any], ground_acceleration: np.ndarray, base_dir: Path | None,
+def _make(p: NumericalParams, ground_acceleration: np.ndarray, base_dir: Path | None,
           source: str, on_output: Callable[[str], None] | None = None) -> Integrator | CentralDifference:
-    model, name, dt = p['model'], p['integrator'], p['dt']
-    if model not in MODELS:
-        raise ConfigError(source, 'model', f'unknown model {model!r} (known: {", ".join(MODELS)})')
-    if name not in INTEGRATORS:
+    name, dt = p.integrator.value, p.dt
+    if name not in INTEGRATORS:  # the enum and the integrators' table are two lists: say which is behind
         raise ConfigError(source, 'integrator', f'unknown integrator {name!r} (known: {", ".join(INTEGRATORS)})')
-    if model == 'sdof' and name == 'central_difference':
-        return CentralDifference(SdofFrame(p['mass'], p['damping'], p['stiffness']), dt, ground_acceleration)
-    if model == 'opensees':
+    if p.model is ModelKind.SDOF and p.integrator is IntegratorKind.CENTRAL_DIFFERENCE:
+        return CentralDifference(SdofFrame(p.mass, p.damping, p.stiffness), dt, ground_acceleration)
+    if p.model is ModelKind.OPENSEES:
         from rlt_numerical.opensees_model import OpenSeesIntegrator
-        from rlt_numerical.units import Units
-        return OpenSeesIntegrator(model_path(p, base_dir, source), name, dt, ground_acceleration, alpha=p['alpha'],
-                                  units=Units.parse(p.get('model_units', 'N-m-s'), source), on_output=on_output)
-    return linear_integrator(name, linear_model(p, base_dir, source), dt, ground_acceleration, alpha=p['alpha'])
+        return OpenSeesIntegrator(model_path(p, base_dir, source), name, dt, ground_acceleration, alpha=p.alpha,
+                                  units=p.model_units, on_output=on_output)
+    return linear_integrator(name, linear_model(p, base_dir, source), dt, ground_acceleration, alpha=p.alpha)
 
 
 def describe(integ: Integrator | CentralDifference) -> dict[str, object]:
@@ -116,7 +111,7 @@ def describe(integ: Integrator | CentralDifference) -> dict[str, object]:
     return integ.describe()
 
 
-def reference_response(p: Mapping[str, Any], ground_acceleration: np.ndarray, damper_force: Callable[[float], float],
+def reference_response(p: NumericalParams, ground_acceleration: np.ndarray, damper_force: Callable[[float], float],
                        velocity: VelocityMethod = 'implicit', base_dir: Path | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The pure-numerical reference: the model with the damper model in it, no actuator.
 
@@ -129,8 +124,8 @@ def reference_response(p: Mapping[str, Any], ground_acceleration: np.ndarray, da
     Returns:
         ``(d, R)``, each shape ``(N + 1,)``: targets d_0 .. d_N (m) and forces R_0 .. R_N (N).
     """
-    if p['model'] == 'sdof' and p['integrator'] == 'central_difference':
-        return pure_numerical_reference(SdofFrame(p['mass'], p['damping'], p['stiffness']), p['dt'],
+    if p.model is ModelKind.SDOF and p.integrator is IntegratorKind.CENTRAL_DIFFERENCE:
+        return pure_numerical_reference(SdofFrame(p.mass, p.damping, p.stiffness), p.dt,
                                         ground_acceleration, damper_force, velocity)
     integ = make_integrator(p, ground_acceleration, base_dir)
     n = integ.total_steps

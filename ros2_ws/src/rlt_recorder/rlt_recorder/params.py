@@ -2,11 +2,21 @@
 
 from __future__ import annotations
 
-from rlt_common.params import SESSION, ParamSpec
+from enum import StrEnum
+from dataclasses import dataclass
+
+from rlt_common.params import Params, choices, SESSION, ParamSpec
+
+class Storage(StrEnum):
+    """The rosbag2 storage a bag is written in."""
+
+    MCAP = 'mcap'
+    SQLITE3 = 'sqlite3'
+
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('bag_path', str, '', 'Bag directory to create; it must not exist (required).'),
-    ParamSpec('storage', str, 'mcap', 'rosbag2 storage plugin.', choices=('mcap', 'sqlite3')),
+    ParamSpec('storage', str, 'mcap', 'rosbag2 storage plugin.', choices=choices(Storage)),
     ParamSpec('run_config_file', str, '', "JSON file with the run's full configuration, stored in the bag "
               "(custom data and the latched rlt/run_config topic); empty for none."),
     ParamSpec('discovery_period', float, 0.1, 'How often the graph is searched for new topics.', 's', 0.0, 10.0,
@@ -26,3 +36,24 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'stops the test when it falls silent).', 's', 0.01, 10.0),
     SESSION,
 )
+
+
+@dataclass(frozen=True)
+class RecorderParams(Params):
+    """The parameters of ``recorder_node``, typed and frozen (one field per spec of :data:`PARAMETERS`, in order;
+    descriptions, units and ranges are there). Build with :meth:`~rlt_common.params.Params.validated` or
+    :meth:`~rlt_common.params.Params.from_values`."""
+
+    SPECS = PARAMETERS
+
+    bag_path: str
+    storage: Storage
+    run_config_file: str
+    discovery_period: float  # s
+    history_depth: int
+    stop_after_nodes: str
+    pace_topics: str
+    drain_time: float  # s
+    stop_timeout: float  # s
+    heartbeat_period: float  # s
+    session: int

@@ -40,7 +40,7 @@ from std_msgs.msg import String
 from rlt_common import qos, topics
 from rlt_common.errors import BagError, ConfigError
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, log_one_line_error
-from rlt_recorder.params import PARAMETERS
+from rlt_recorder.params import PARAMETERS, RecorderParams
 from rlt_recorder.recording import Recording, summary_line
 
 NODE_NAME = 'recorder_node'
@@ -85,30 +85,30 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self.p = declare_parameters(self, PARAMETERS)
-        if not self.p['bag_path']:
+        self.p = RecorderParams.from_values(declare_parameters(self, PARAMETERS))
+        if not self.p.bag_path:
             raise ConfigError(NODE_NAME, 'bag_path', 'required: the bag directory to create')
         self.stop_reason = ''
         self.exit_code = 0
-        self.session = self.p['session']
+        self.session = self.p.session
         self.last_step = 0  # the last step whose restoring force is in the bag
         self._seen_nodes: set[str] = set()
         self._absent_since: float | None = None
         self._last_msg = time.monotonic()
-        self._expected = {n.strip().lstrip('/') for n in self.p['stop_after_nodes'].split(',') if n.strip()}
+        self._expected = {n.strip().lstrip('/') for n in self.p.stop_after_nodes.split(',') if n.strip()}
         self._subs: dict[str, Any] = {}
         self._counts_topic = self.resolve_topic_name(topics.PUBLICATION_COUNTS)
-        self._pace = [self.resolve_topic_name(t.strip()) for t in self.p['pace_topics'].split(',') if t.strip()]
+        self._pace = [self.resolve_topic_name(t.strip()) for t in self.p.pace_topics.split(',') if t.strip()]
         self._pace_unreported = 0
         self._progress_topic = self.resolve_topic_name(topics.RECORD_PROGRESS)
         self._quiet_exempt = {self._progress_topic, self.resolve_topic_name(topics.HEARTBEAT)}
         self.account: dict[str, Any] = {}
-        self.rec = Recording(Path(self.p['bag_path']), self.p['storage'], find_msg_file)
+        self.rec = Recording(Path(self.p.bag_path), self.p.storage.value, find_msg_file)
         self.ledger = PublicationLedger(self, self.session)  # its own status and configuration go into the account
         self.status = StatusReporter(self, '', '', self.ledger)
         self._pub_config = None
-        if self.p['run_config_file']:
-            cfg = Path(self.p['run_config_file'])
+        if self.p.run_config_file:
+            cfg = Path(self.p.run_config_file)
             try:
                 text = cfg.read_text()
                 json.loads(text)
@@ -128,9 +128,9 @@ class RecorderNode(Node):
         self._force_topic = self.resolve_topic_name(topics.RESTORING_FORCE)
         self._session_topics: set[str] = set()
         self._discover()
-        self._timer = self.create_timer(self.p['discovery_period'], self._discover)
+        self._timer = self.create_timer(self.p.discovery_period, self._discover)
         # Its heartbeat: the restart node stops the test when the recorder dies or hangs.
-        self.heartbeats = Heartbeats(self, lambda: self.status.state, (), self.p['heartbeat_period'], 3600.0,
+        self.heartbeats = Heartbeats(self, lambda: self.status.state, (), self.p.heartbeat_period, 3600.0,
                                      lambda _peer, _silence: None, session=self.session)
         if self._pub_progress is not None:
             self._progress_timer = self.create_timer(0.05, lambda: self._report_progress(repeat=True))
@@ -164,7 +164,7 @@ class RecorderNode(Node):
             reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
             latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
             profile = QoSProfile(
-                history=HistoryPolicy.KEEP_LAST, depth=self.p['history_depth'],
+                history=HistoryPolicy.KEEP_LAST, depth=self.p.history_depth,
                 reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                 durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
             self._subs[topic] = self.create_subscription(
@@ -309,7 +309,7 @@ def main(args: list[str] | None = None) -> int:
                 break
             if signals.requested:
                 if stop_by is None:
-                    stop_by = time.monotonic() + node.p['stop_timeout']
+                    stop_by = time.monotonic() + node.p.stop_timeout
                     node.stopping(signals.first)
                 alive = supervised and os.getppid() == supervisor
                 if signals.graph_ended or node.nodes_ended(alive) or time.monotonic() > stop_by:
@@ -318,7 +318,7 @@ def main(args: list[str] | None = None) -> int:
         if not signals.exit_now:
             # Drain: take what is still queued until the graph has been quiet for drain_time (at most 30 s).
             deadline = time.monotonic() + 30.0
-            while (rclpy.ok() and node.quiet_for() < node.p['drain_time'] and time.monotonic() < deadline
+            while (rclpy.ok() and node.quiet_for() < node.p.drain_time and time.monotonic() < deadline
                    and not signals.exit_now):
                 executor.spin_once(timeout_sec=0.05)
         node.request_stop(', '.join(signals.names) or 'shut down')

@@ -31,11 +31,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rlt_common.errors import ConfigError, ProtocolError, SafetyError
+from rlt_common.modes import Method
 from rlt_common.safety import ReturnToRest, command_before_last
 from rlt_common.stream import Measurements, Phase, Setpoints
 from rlt_common.timebase import samples_per_step, samples_until, seconds_to_samples
 from rlt_restart_module.cycle_builder import CycleBuilder, check_period, fixed_period_wait
 from rlt_restart_module.judgment import Decision, JudgmentConfig, decide, repeatability_error
+from rlt_restart_module.params import RestartParams
 
 
 @dataclass(frozen=True)
@@ -510,25 +512,24 @@ class ConventionalCore(StreamCore):
                            float(sp.command[-1]), 1, math.nan, flagged, idx, idx * self.config.sample_period)]
 
 
-def config_from_params(p: dict) -> StreamConfig:
-    """StreamConfig from the restart node's validated parameters (the fixed period applies to restart
-    loading only)."""
+def config_from_params(p: RestartParams) -> StreamConfig:
+    """StreamConfig from the restart node's parameters (the fixed period applies to restart loading only)."""
     return StreamConfig(
-        sample_period=p['sample_period'], dt=p['dt'], initial_displacement=p['initial_displacement'],
-        reset_duration=p['reset_duration'], reset_profile=p['reset_profile'],
-        cycle_period=p['cycle_period'] if p['method'] == 'rlt' else 0.0, settle_time=p['settle_time'],
-        stroke_limit=p['stroke_limit'], abort_velocity=p['abort_velocity'], abort_acceleration=p['abort_acceleration'],
-        judgment=JudgmentConfig(p['repeat_tolerance'], p['force_floor'], p['max_attempts'], p['exhausted_policy']))
+        sample_period=p.sample_period, dt=p.dt, initial_displacement=p.initial_displacement,
+        reset_duration=p.reset_duration, reset_profile=p.reset_profile.value,
+        cycle_period=p.cycle_period if p.method is Method.RLT else 0.0, settle_time=p.settle_time,
+        stroke_limit=p.stroke_limit, abort_velocity=p.abort_velocity, abort_acceleration=p.abort_acceleration,
+        judgment=JudgmentConfig(p.repeat_tolerance, p.force_floor, p.max_attempts, p.exhausted_policy))
 
 
-def make_core(method: str, config: StreamConfig, paced: bool) -> StreamCore:
+def make_core(method: Method | str, config: StreamConfig, paced: bool) -> StreamCore:
     """The stream core for ``method`` (``rlt`` or ``rtht``).
 
     Raises:
         ConfigError: On an unknown method.
     """
-    if method == 'rlt':
-        return RestartLoadingCore(config, paced)
-    if method == 'rtht':
-        return ConventionalCore(config, paced)
-    raise ConfigError('restart_node', 'method', f'unknown method {method!r} (known: rlt, rtht)')
+    try:
+        m = Method(method)
+    except ValueError:
+        raise ConfigError('restart_node', 'method', f'unknown method {method!r} (known: rlt, rtht)') from None
+    return RestartLoadingCore(config, paced) if m is Method.RLT else ConventionalCore(config, paced)

@@ -14,11 +14,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import Enum
+from enum import Enum, StrEnum
 
 import numpy as np
 
 from rlt_common.errors import ConfigError
+
+
+class ExhaustedPolicy(StrEnum):
+    """What happens when a cycle's loadings are exhausted without a repeatable force."""
+
+    ABORT = 'abort'    #: stop the test
+    ACCEPT = 'accept'  #: accept the last attempt, flagged
 
 
 class Decision(Enum):
@@ -38,13 +45,13 @@ class JudgmentConfig:
         tolerance: Largest accepted normalised RMS difference e_i (-), >= 0.
         force_floor: F_floor (N), > 0.
         max_attempts: Loadings allowed per cycle, >= 1.
-        exhausted_policy: ``abort`` or ``accept``.
+        exhausted_policy: :class:`ExhaustedPolicy` (or its string).
     """
 
     tolerance: float = 0.02
     force_floor: float = 1.0
     max_attempts: int = 3
-    exhausted_policy: str = 'abort'
+    exhausted_policy: ExhaustedPolicy = ExhaustedPolicy.ABORT
 
     def __post_init__(self) -> None:
         if not (self.tolerance >= 0 and math.isfinite(self.tolerance)):
@@ -53,8 +60,11 @@ class JudgmentConfig:
             raise ConfigError('restart_node', 'force_floor', f'must be > 0 N, got {self.force_floor!r}')
         if self.max_attempts < 1:
             raise ConfigError('restart_node', 'max_attempts', f'must be >= 1, got {self.max_attempts!r}')
-        if self.exhausted_policy not in ('abort', 'accept'):
-            raise ConfigError('restart_node', 'exhausted_policy', f'must be abort or accept, got {self.exhausted_policy!r}')
+        try:
+            object.__setattr__(self, 'exhausted_policy', ExhaustedPolicy(self.exhausted_policy))
+        except ValueError:
+            raise ConfigError('restart_node', 'exhausted_policy',
+                              f'must be abort or accept, got {self.exhausted_policy!r}') from None
 
 
 def repeatability_error(current: np.ndarray, previous: np.ndarray | None, force_floor: float) -> float:
@@ -78,4 +88,4 @@ def decide(error: float, attempt: int, config: JudgmentConfig) -> Decision:
         return Decision.ACCEPT
     if attempt < config.max_attempts:
         return Decision.REPEAT
-    return Decision.ACCEPT_FLAGGED if config.exhausted_policy == 'accept' else Decision.ABORT
+    return Decision.ACCEPT_FLAGGED if config.exhausted_policy is ExhaustedPolicy.ACCEPT else Decision.ABORT

@@ -2,14 +2,26 @@
 
 from __future__ import annotations
 
-from rlt_common.params import RUN_PARAMETERS, ParamSpec
+from enum import StrEnum
+from dataclasses import dataclass
+
+from rlt_common.modes import ClockMode, Method
+from rlt_common.params import Params, choices, RUN_PARAMETERS, ParamSpec
 from rlt_common.stream import STREAM_DEPTH
+from rlt_restart_module.judgment import ExhaustedPolicy
+
+class ResetProfile(StrEnum):
+    """Shape of the static reset in time."""
+
+    QUADRATIC = 'quadratic'
+
+
 
 PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('method', str, 'rlt', 'Loading method: rlt (restart loading) or rtht (conventional, no restarts).',
-              choices=('rlt', 'rtht')),
+              choices=choices(Method)),
     ParamSpec('clock', str, 'accelerated', 'Test clock: accelerated (unpaced, flow-controlled) or realtime '
-              '(1 kHz wall clock).', choices=('accelerated', 'realtime')),
+              '(1 kHz wall clock).', choices=choices(ClockMode)),
     ParamSpec('sample_period', float, 0.001, 'Setpoint sample period (1 kHz).', 's', 0.0, 1.0,
               exclusive_minimum=True),
     ParamSpec('dt', float, 0.01, 'Integration step of the numerical substructure; a whole multiple of '
@@ -18,7 +30,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               -10.0, 10.0),
     ParamSpec('reset_duration', float, 1.0, 'Duration of the static reset to the initial state.', 's', 0.0,
               3600.0, exclusive_minimum=True),
-    ParamSpec('reset_profile', str, 'quadratic', 'Shape of the reset in time.', choices=('quadratic',)),
+    ParamSpec('reset_profile', str, 'quadratic', 'Shape of the reset in time.', choices=choices(ResetProfile)),
     ParamSpec('cycle_period', float, 38.0, 'Fixed restart period (load + reset + wait); 0 for none.', 's', 0.0,
               1.0e6),
     ParamSpec('settle_time', float, 0.0, 'Least wait at the initial state after each reset.', 's', 0.0, 3600.0),
@@ -29,7 +41,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('max_attempts', int, 3, 'Loadings allowed per cycle before the exhausted policy applies.', '', 1,
               1000),
     ParamSpec('exhausted_policy', str, 'abort', 'When attempts are exhausted: abort the test or accept the last '
-              'attempt with a flag.', choices=('abort', 'accept')),
+              'attempt with a flag.', choices=choices(ExhaustedPolicy)),
     ParamSpec('stroke_limit', float, 0.25, 'Largest |target| accepted; a target beyond it aborts the test.', 'm',
               0.0, 10.0, exclusive_minimum=True),
     ParamSpec('abort_velocity', float, 0.05, 'Speed bound of the return to the initial state when the test aborts '
@@ -66,3 +78,43 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'long.', 's', 0.0, 86400.0, exclusive_minimum=True),
     ParamSpec('exit_on_finish', bool, True, 'Exit once the test has finished or aborted.'),
 ) + RUN_PARAMETERS
+
+
+@dataclass(frozen=True)
+class RestartParams(Params):
+    """The parameters of ``restart_node``, typed and frozen (one field per spec of :data:`PARAMETERS`, in order;
+    descriptions, units and ranges are there). Build with :meth:`~rlt_common.params.Params.validated` or
+    :meth:`~rlt_common.params.Params.from_values`."""
+
+    SPECS = PARAMETERS
+
+    method: Method
+    clock: ClockMode
+    sample_period: float  # s
+    dt: float  # s
+    initial_displacement: float  # m
+    reset_duration: float  # s
+    reset_profile: ResetProfile
+    cycle_period: float  # s
+    settle_time: float  # s
+    repeat_tolerance: float
+    force_floor: float  # N
+    max_attempts: int
+    exhausted_policy: ExhaustedPolicy
+    stroke_limit: float  # m
+    abort_velocity: float  # m/s
+    abort_acceleration: float  # m/s^2
+    heartbeat_period: float  # s
+    heartbeat_timeout: float  # s
+    block_size: int
+    stream_window: int
+    record_window: int
+    stream_period: float  # s
+    stream_lead: float  # s
+    hold_lead: float  # s
+    loop_spin: float  # s
+    diagnostics_period: float  # s
+    peer_timeout: float  # s
+    exit_on_finish: bool
+    session: int
+    recorded: bool

@@ -36,12 +36,13 @@ from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
 from rlt_common.errors import ConfigError, RltError
 from rlt_common.looptiming import LoopStats, loop_values
 from rlt_common.qos import STREAM_REALTIME
+from rlt_common.modes import ClockMode
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.stream import Setpoints
 from rlt_common.timebase import seconds_to_samples
 from rlt_restart_module.core import CycleJudged, ForceReady, TestEnded, config_from_params, make_core
 from rlt_restart_module.judgment import Decision
-from rlt_restart_module.params import PARAMETERS
+from rlt_restart_module.params import PARAMETERS, RestartParams
 
 NODE_NAME = 'restart_node'
 
@@ -51,11 +52,10 @@ class RestartNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        self.p = declare_parameters(self, PARAMETERS)
-        p = self.p
-        self.realtime = p['clock'] == 'realtime'
-        self.core = make_core(p['method'], config_from_params(p), paced=self.realtime)
-        self.Ts = p['sample_period']
+        self.p = p = RestartParams.from_values(declare_parameters(self, PARAMETERS))
+        self.realtime = p.clock is ClockMode.REALTIME
+        self.core = make_core(p.method, config_from_params(p), paced=self.realtime)
+        self.Ts = p.sample_period
         self.done: Future = Future()
         self.exit_code = 0
         self._lock = threading.RLock()
@@ -65,22 +65,22 @@ class RestartNode(Node):
         self._connected = False
         self._thread: threading.Thread | None = None
         self._closing = False
-        self.session = p['session']
+        self.session = p.session
         self._stopping = ''
         # Real time fills one message in place (publishing serialises it before returning).
         self._sp_msg = SetpointBlock(session=self.session)
 
-        self.ledger = PublicationLedger(self, p['session'], p['recorded'])
-        self.status = StatusReporter(self, p['method'], p['clock'], self.ledger)
-        self.pub_sp = self.ledger.publisher(SetpointBlock, topics.SETPOINTS, qos.stream(p['clock']))
+        self.ledger = PublicationLedger(self, p.session, p.recorded)
+        self.status = StatusReporter(self, p.method, p.clock, self.ledger)
+        self.pub_sp = self.ledger.publisher(SetpointBlock, topics.SETPOINTS, qos.stream(p.clock))
         self.pub_force = self.ledger.publisher(RestoringForce, topics.RESTORING_FORCE, qos.LOCKSTEP)
         self.pub_clock = self.ledger.publisher(Clock, topics.CLOCK, qos.CLOCK) if not self.realtime else None
         self.sub_target = self.ledger.subscription(LoadingTarget, topics.TARGET, self._on_target, qos.LOCKSTEP)
         self.sub_meas = self.ledger.subscription(MeasurementBlock, topics.MEASUREMENTS, self._on_measurements,
-                                                 qos.stream(p['clock']))
+                                                 qos.stream(p.clock))
         self.sub_status = self.ledger.subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
         # Pacing by the recorder (accelerated mode only: a real-time stream must never wait).
-        self._record_window = 0 if self.realtime else p['record_window']
+        self._record_window = 0 if self.realtime else p.record_window
         self._sent_blocks = 0
         self._answered_blocks = 0
         self._recorded = (0, 0)  # setpoint and measurement blocks the recorder reports written
@@ -91,28 +91,28 @@ class RestartNode(Node):
         self._timer = self.create_timer(0.05, self._watchdog)
         self.srv_stop = self.create_service(Trigger, topics.STOP, self._on_stop)
         # A recorded run stops when its recorder dies or hangs: a test must never go on unrecorded.
-        peers = ('numerical_node', 'actuator_node') + (('recorder_node',) if p['recorded'] else ())
-        self.heartbeats = Heartbeats(self, lambda: self.status.state, peers, p['heartbeat_period'],
-                                     p['heartbeat_timeout'], self._on_peer_lost, session=self.session)
+        peers = ('numerical_node', 'actuator_node') + (('recorder_node',) if p.recorded else ())
+        self.heartbeats = Heartbeats(self, lambda: self.status.state, peers, p.heartbeat_period,
+                                     p.heartbeat_timeout, self._on_peer_lost, session=self.session)
         if self.realtime:
             Ts = self.Ts
-            self._lead = seconds_to_samples(p['stream_lead'], Ts)
-            self._hold_lead = min(self._lead, max(1, seconds_to_samples(p['hold_lead'], Ts)))
-            self._block = max(1, seconds_to_samples(p['stream_period'], Ts))
+            self._lead = seconds_to_samples(p.stream_lead, Ts)
+            self._hold_lead = min(self._lead, max(1, seconds_to_samples(p.hold_lead, Ts)))
+            self._block = max(1, seconds_to_samples(p.stream_period, Ts))
             if self._lead // self._block + 2 > STREAM_REALTIME.depth:
-                raise ConfigError(NODE_NAME, 'stream_lead', f'{p["stream_lead"]} s is {self._lead // self._block} '
+                raise ConfigError(NODE_NAME, 'stream_lead', f'{p.stream_lead} s is {self._lead // self._block} '
                                   f'blocks in flight; the stream QoS history holds {STREAM_REALTIME.depth}')
             self._wake = threading.Event()
             # Recent-window figures over one diagnostics period of ticks.
-            self.loop_stats = LoopStats(p['stream_period'], window=max(10, round(p['diagnostics_period'] /
-                                                                                 p['stream_period'])))
+            self.loop_stats = LoopStats(p.stream_period, window=max(10, round(p.diagnostics_period /
+                                                                                 p.stream_period)))
             self.latency = LoopStats(float('inf'))  # send -> measurement received, per block
             self._lead_window = math.inf  # fewest samples in flight since the last report (inf: none sent)
             self._t_start = 0.0
             self._thread_cpu = 0.0
             self.diag = DiagnosticsPublisher(self, self.ledger)
-            self._diag_timer = self.create_timer(p['diagnostics_period'], self._publish_diagnostics)
-        self.status.publish(TestStatus.STATE_STARTING, message=f'{p["method"]}, {p["clock"]} clock')
+            self._diag_timer = self.create_timer(p.diagnostics_period, self._publish_diagnostics)
+        self.status.publish(TestStatus.STATE_STARTING, message=f'{p.method}, {p.clock} clock')
 
     # -- connections and watchdog ----------------------------------------------------------------
     def _peer_connected(self) -> bool:
@@ -132,15 +132,15 @@ class RestartNode(Node):
                         self._thread.start()
                     else:
                         self._pump()
-                elif time.monotonic() - self._last_answer > self.p['peer_timeout']:
-                    self._end(False, f'actuator did not connect within peer_timeout = {self.p["peer_timeout"]} s')
+                elif time.monotonic() - self._last_answer > self.p.peer_timeout:
+                    self._end(False, f'actuator did not connect within peer_timeout = {self.p.peer_timeout} s')
                 return
             waiting = bool(self._in_flight) or (self.realtime and not self.core.finished)
-            if waiting and time.monotonic() - self._last_answer > self.p['peer_timeout']:
-                self._end(False, f'no measurements for {self.p["peer_timeout"]} s (peer_timeout); actuator lost')
+            if waiting and time.monotonic() - self._last_answer > self.p.peer_timeout:
+                self._end(False, f'no measurements for {self.p.peer_timeout} s (peer_timeout); actuator lost')
             elif (self._record_wait_since is not None
-                  and time.monotonic() - self._record_wait_since > self.p['peer_timeout']):
-                self._end(False, f'the recorder reported no progress for {self.p["peer_timeout"]} s (peer_timeout); '
+                  and time.monotonic() - self._record_wait_since > self.p.peer_timeout):
+                self._end(False, f'the recorder reported no progress for {self.p.peer_timeout} s (peer_timeout); '
                                  'stopped with the specimen at rest rather than test without a record')
 
     def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -183,15 +183,15 @@ class RestartNode(Node):
         """Upper bound of :meth:`request_stop` (s): the streamed return, or the actuator's own abort, or the
         heartbeat watch of a silent actuator."""
         p = self.p
-        ramp = 2.0 * p['stroke_limit'] / p['abort_velocity'] + 2.0 * p['abort_velocity'] / p['abort_acceleration']
-        return ramp + p['heartbeat_timeout'] + p['stream_lead'] + 5.0
+        ramp = 2.0 * p.stroke_limit / p.abort_velocity + 2.0 * p.abort_velocity / p.abort_acceleration
+        return ramp + p.heartbeat_timeout + p.stream_lead + 5.0
 
     def exit_now(self, reason: str) -> None:
         """Exit without waiting; the actuator side returns to rest on its own watch."""
         self._stopping = self._stopping or reason
 
     def _on_peer_lost(self, peer: str, silence: float) -> None:
-        why = f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout {self.p["heartbeat_timeout"]} s)'
+        why = f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout {self.p.heartbeat_timeout} s)'
         with self._lock:
             if self.done.done() or self.core.finished:
                 return
@@ -289,8 +289,8 @@ class RestartNode(Node):
         if self.realtime or not self._connected:
             return
         sent = False
-        while len(self._in_flight) < self.p['stream_window'] and self._record_allows():
-            sp = self.core.next_block(self.p['block_size'])
+        while len(self._in_flight) < self.p.stream_window and self._record_allows():
+            sp = self.core.next_block(self.p.block_size)
             if sp is None:
                 break
             self._send(sp)
@@ -359,7 +359,7 @@ class RestartNode(Node):
         (self.get_logger().info if ok else self.get_logger().error)(message)
         self.exit_code = 0 if ok else 1
         self.heartbeats.stop()  # the last one says how it ended
-        if self.p['exit_on_finish'] or self._stopping:
+        if self.p.exit_on_finish or self._stopping:
             self.done.set_result(ok)
 
     # -- real-time stream ---------------------------------------------------------------------------
@@ -369,7 +369,7 @@ class RestartNode(Node):
         Each pass sends known commands while fewer than ``stream_lead`` samples are unanswered, and holds
         while fewer than ``hold_lead`` are. Nothing is logged here; timing goes to :attr:`loop_stats`.
         """
-        period, spin = self.p['stream_period'], self.p['loop_spin']
+        period, spin = self.p.stream_period, self.p.loop_spin
         lead, hold_lead, block = self._lead, self._hold_lead, self._block
         stats, core, lock, wake_ev = self.loop_stats, self.core, self._lock, self._wake
         gc.freeze()  # what exists now is never collected again: gen-2 passes get short

@@ -1,0 +1,43 @@
+"""The hardware backends of the actuator node, by the ``hardware`` parameter: the simulated actuator and
+damper (:mod:`rlt_actuator_sim.hardware`) and the UDP bridge to a real-time controller
+(:mod:`rlt_actuator_sim.udp_bridge`).
+
+This module sits above both, so neither imports the other; a bridge to another controller adds its factory
+to :data:`BACKENDS` and nothing else changes.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from rlt_actuator_sim.actuator import SecondOrderActuator
+from rlt_actuator_sim.hardware import HardwareInterface, SimulatedHardware
+from rlt_actuator_sim.params import ActuatorParams, HardwareKind
+from rlt_actuator_sim.specimen import ViscousDamper
+from rlt_actuator_sim.udp_bridge import UdpHardware
+
+HardwareFactory = Callable[[ActuatorParams], HardwareInterface]
+
+
+def simulated_from_params(p: ActuatorParams) -> SimulatedHardware:
+    """The simulated backend from the actuator node's parameters (the controller emulator runs it too)."""
+    actuator = SecondOrderActuator(p.natural_frequency, p.damping_ratio, p.sample_period)
+    damper = ViscousDamper(p.damper_coefficient, p.damper_exponent)
+    return SimulatedHardware(actuator, damper, p.stroke_limit, p.displacement_noise, p.force_noise, p.noise_seed)
+
+
+def udp_from_params(p: ActuatorParams) -> UdpHardware:
+    """The UDP bridge from the actuator node's parameters."""
+    return UdpHardware(p.controller_host, p.controller_port, p.bridge_mode.value, p.sample_period, p.stroke_limit,
+                       p.bridge_timeout, p.bridge_retries, p.controller_heartbeat_period,
+                       p.controller_heartbeat_timeout, p.max_datagram)
+
+
+#: Hardware backends by the value of the ``hardware`` parameter.
+BACKENDS: dict[HardwareKind, HardwareFactory] = {HardwareKind.SIMULATED: simulated_from_params,
+                                                 HardwareKind.UDP: udp_from_params}
+
+
+def create_hardware(p: ActuatorParams) -> HardwareInterface:
+    """Build the backend ``p.hardware`` names from the actuator node's parameters."""
+    return BACKENDS[p.hardware](p)
