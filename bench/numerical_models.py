@@ -59,9 +59,9 @@ def _lattice(nx: int, ny: int, nz: int):
 
 
 def scaling() -> None:
+    from rlt_common.errors import ConfigError
     from rlt_numerical.integrators import linear_integrator
     from rlt_numerical.models import shear_building, uniform_shear_building_for_mode
-    from rlt_common.errors import ConfigError
     rng = np.random.default_rng(0)
     print('1. MDOF backend: per-step compute time (ms, mean / max over the steps) against DOFs')
     print(f'{"model":28s} {"DOFs":>6s} {"build s":>8s} | {"cr":>15s} | {"alpha_os":>15s} | {"central_difference":>24s}')

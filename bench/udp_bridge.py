@@ -39,7 +39,8 @@ def _sim() -> SimulatedHardware:
 
 def _blocks(n: int, size: int = 4096) -> list[Setpoints]:
     cmd = 0.02 * np.sin(2 * np.pi * 0.7 * np.arange(n) * TS)
-    return [Setpoints(1, 1, Phase.LOAD, k, k, min(size, n - k), False, False, False, cmd[k:k + size])
+    return [Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=k, cycle_sample=k, count=min(size, n - k),
+                      held=False, end_of_cycle=False, end_of_test=False, command=cmd[k:k + size])
             for k in range(0, n, size)]
 
 

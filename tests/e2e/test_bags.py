@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+
 from rlt_cli import CASE, RLT, rlt, run_env
 
 GRAPH_TOPICS = {'/rlt/target', '/rlt/setpoints', '/rlt/measurements', '/rlt/restoring_force',

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rlt_cli import RLT, node_pid, rlt, run_domain, run_env
 
 from rlt_analysis.bag import BagSource
+from rlt_cli import RLT, node_pid, rlt, run_env
 
 FAULTS = '--drop 0.03 --duplicate 0.03 --reorder 0.03 --fault-seed 7'
 

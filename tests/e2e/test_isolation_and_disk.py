@@ -3,16 +3,14 @@ and the record is never silently incomplete: a bag that cannot fit is refused be
 disk that fills during the test stops it with the specimen at rest, naming the cause."""
 
 import json
-import os
 import subprocess
 import time
 from pathlib import Path
 
 import pytest
-from rlt_cli import RLT, rlt, run_domain, run_env
 
 from rlt_analysis.bag import BagSource
-
+from rlt_cli import RLT, rlt, run_domain, run_env
 
 
 def _start(out: Path, *extra: str, env: dict[str, str] | None = None) -> subprocess.Popen:

@@ -35,12 +35,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rlt_cli import RLT, rlt, run_env
 
 from rlt_analysis.bag import BagSource
+from rlt_cli import RLT, rlt, run_env
 from rlt_common.stopping import ORPHANED
 from rlt_recorder.mcap_storage import CHUNK_SIZE
-
 
 NODE_EXE = {'actuator_node': 'rlt_actuator_sim/actuator_node', 'restart_node': 'rlt_restart_module/restart_node',
             'numerical_node': 'rlt_numerical/numerical_node', 'recorder_node': 'rlt_recorder/recorder_node',
@@ -379,7 +378,7 @@ def test_the_run_stops_cleanly(outcomes, sc):
         assert aborted or {'numerical_node', 'restart_node', 'actuator_node'} <= finished, aborted
     elif recorder_killed:
         # The record ends with the recorder; the monitor saw the death and stopped the test.
-        assert f'recorder_node exited with code -9' in o.stderr, o.stderr
+        assert 'recorder_node exited with code -9' in o.stderr, o.stderr
     else:
         assert any(cause in a for a in aborted), (cause, aborted)
 

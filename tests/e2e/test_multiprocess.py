@@ -5,6 +5,7 @@ import subprocess
 
 import numpy as np
 import pytest
+
 from rlt_cli import CASE, rlt
 
 

@@ -9,9 +9,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from rlt_cli import RLT, node_pid, rlt, run_domain, run_env
 
 from rlt_analysis.bag import BagSource
+from rlt_cli import RLT, node_pid, rlt, run_domain, run_env
 
 # Five cycles of a 1.4-s fixed period: each cycle's load (<= 51 ms) + reset (1.2 s) covers the 1-s lead
 # plus the 23-ms computation, so the waits are the period's, as when accelerated.

@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+
 from rlt_cli import rlt
 
 

@@ -9,16 +9,16 @@ import pytest
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
-from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RestoringForce, TestStatus
+from std_srvs.srv import Trigger
 
 from rlt_actuator_sim.actuator_node import ActuatorNode, arm
 from rlt_bringup.case import load_case
 from rlt_bringup.offline import run_offline
 from rlt_common import qos, topics
 from rlt_common.safety import SETTLE_TIME, stop_profile
+from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RestoringForce, TestStatus
 from rlt_numerical.numerical_node import NumericalNode
 from rlt_restart_module.restart_node import RestartNode
-from std_srvs.srv import Trigger
 
 CASE = Path(__file__).resolve().parents[2] / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml'
 SETTLE = round(SETTLE_TIME / 0.001)  # samples held at d_0 after an abort's return (1 kHz)
@@ -264,6 +264,7 @@ def test_starved_actuator_holds_counts_and_returns_to_rest_by_itself():
     """A stream that stops (its publisher stalled): the player holds, counts underruns, and after
     starvation_limit aborts along its ramp to the initial state, with everything on /diagnostics."""
     from diagnostic_msgs.msg import DiagnosticArray
+
     from rlt_msgs.msg import SetpointBlock
     ctx = rclpy.Context()
     rclpy.init(context=ctx)

@@ -11,14 +11,14 @@ import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from rlt_msgs.msg import Heartbeat, MeasurementBlock, SetpointBlock, TestStatus
+from std_srvs.srv import Trigger
 
 from rlt_actuator_sim.actuator_node import ActuatorNode, arm
 from rlt_bringup.case import load_case
 from rlt_common import qos, topics
+from rlt_msgs.msg import Heartbeat, MeasurementBlock, SetpointBlock, TestStatus
 from rlt_numerical.numerical_node import NumericalNode
 from rlt_restart_module.restart_node import RestartNode
-from std_srvs.srv import Trigger
 
 CASE = Path(__file__).resolve().parents[2] / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml'
 TS = 0.001
@@ -76,7 +76,8 @@ def _block(index, values):
     from rlt_common.convert import setpoints_to_msg
     from rlt_common.stream import Phase, Setpoints
     v = np.asarray(values, dtype=float)
-    return setpoints_to_msg(Setpoints(1, 1, Phase.LOAD, index, index, len(v), False, False, False, v), TS)
+    return setpoints_to_msg(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=index, cycle_sample=index,
+                                      count=len(v), held=False, end_of_cycle=False, end_of_test=False, command=v), TS)
 
 
 def test_nothing_moves_before_the_actuator_is_configured_and_activated():

@@ -9,13 +9,13 @@ import numpy as np
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
-from rlt_msgs.msg import RestoringForce
 
 from rlt_actuator_sim.actuator_node import ActuatorNode, arm
 from rlt_bringup.case import load_case
 from rlt_bringup.offline import run_offline
 from rlt_common import qos, topics
 from rlt_common.ros import SessionFence
+from rlt_msgs.msg import RestoringForce
 from rlt_numerical.numerical_node import NumericalNode
 from rlt_restart_module.restart_node import RestartNode
 

@@ -141,8 +141,9 @@ def _blocks():
     k = 0
     for n in (4096, 4096, 1, 3000, 4096, 4711):
         held = n == 3000
-        yield Setpoints(1, 1, Phase.WAIT if held else Phase.LOAD, k, 0, n, held, False, k + n == 20000,
-                        cmd[k:k + 1] if held else cmd[k:k + n])
+        yield Setpoints(cycle=1, attempt=1, phase=Phase.WAIT if held else Phase.LOAD, sample_index=k, cycle_sample=0,
+                        count=n, held=held, end_of_cycle=False, end_of_test=k + n == 20000,
+                        command=cmd[k:k + 1] if held else cmd[k:k + n])
         k += n
 
 
@@ -219,7 +220,8 @@ def test_realtime_upload_feeds_the_controller_clock_ahead(faulty):
     cmd = 0.01 * np.sin(np.arange(n) * 0.004)
     ref = sim()
     ref.activate()
-    expect = ref.apply(Setpoints(1, 1, Phase.LOAD, 0, 0, n, False, False, True, cmd))
+    expect = ref.apply(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=0, cycle_sample=0, count=n,
+                                 held=False, end_of_cycle=False, end_of_test=True, command=cmd))
     got, held = {}, 0
     try:
         br = link.bridge
@@ -229,7 +231,8 @@ def test_realtime_upload_feeds_the_controller_clock_ahead(faulty):
         while len(got) < n:
             assert time.monotonic() < deadline, f'{len(got)} of {n} samples back'
             while k < n and k < (time.monotonic() - t0) * 1000 + 500:
-                br.submit(Setpoints(1, 1, Phase.LOAD, k, k, 10, False, False, k + 10 == n, cmd[k:k + 10]))
+                br.submit(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=k, cycle_sample=k, count=10,
+                                    held=False, end_of_cycle=False, end_of_test=k + 10 == n, command=cmd[k:k + 10]))
                 k += 10
             if k >= 300 and not br._go:
                 br.start()
@@ -252,9 +255,11 @@ def test_bridge_refuses_what_must_not_leave_and_a_controller_that_is_not_there()
     try:
         link.bridge.activate()
         with pytest.raises(SafetyError, match='exceeds the stroke limit 0.25 m'):
-            link.bridge.apply(Setpoints(1, 1, Phase.LOAD, 0, 0, 2, False, False, False, np.array([0.0, 0.3])))
+            link.bridge.apply(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=0, cycle_sample=0, count=2,
+                                        held=False, end_of_cycle=False, end_of_test=False, command=np.array([0.0, 0.3])))
         with pytest.raises(SafetyError, match='non-finite command'):
-            link.bridge.apply(Setpoints(1, 1, Phase.LOAD, 0, 0, 1, False, False, False, np.array([np.nan])))
+            link.bridge.apply(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=0, cycle_sample=0, count=1,
+                                        held=False, end_of_cycle=False, end_of_test=False, command=np.array([np.nan])))
         assert link.core.stats.commands == 0  # nothing reached the controller
     finally:
         link.close()

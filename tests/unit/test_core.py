@@ -9,8 +9,14 @@ from rlt_actuator_sim.actuator import SecondOrderActuator
 from rlt_actuator_sim.hardware import SimulatedHardware
 from rlt_actuator_sim.specimen import ViscousDamper
 from rlt_common.stream import Phase
-from rlt_restart_module.core import (ConventionalCore, CycleJudged, ForceReady, RestartLoadingCore, StreamConfig,  # noqa: E501
-                                     TestEnded)
+from rlt_restart_module.core import (  # noqa: E501
+    ConventionalCore,
+    CycleJudged,
+    ForceReady,
+    RestartLoadingCore,
+    StreamConfig,
+    TestEnded,
+)
 from rlt_restart_module.judgment import Decision, JudgmentConfig
 
 

@@ -8,8 +8,6 @@ runs more).
 """
 
 import os
-import random
-import struct
 import tempfile
 from pathlib import Path
 

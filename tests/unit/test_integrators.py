@@ -10,8 +10,14 @@ import scipy.sparse as sp
 
 from rlt_common.errors import ConfigError
 from rlt_numerical.integrators import AlphaOS, CentralDifferenceMdof, ChenRicles, central_difference_limit
-from rlt_numerical.models import (LinearModel, lattice_model, load_matrices, save_model_npz, shear_building,
-                                  uniform_shear_building_for_mode)
+from rlt_numerical.models import (
+    LinearModel,
+    lattice_model,
+    load_matrices,
+    save_model_npz,
+    shear_building,
+    uniform_shear_building_for_mode,
+)
 from rlt_numerical.structure import CentralDifference, SdofFrame
 from rlt_numerical.substructure import sdof_model
 

@@ -55,8 +55,8 @@ def test_every_chunk_summary_and_data_section_carries_a_crc_that_independent_rea
         summary = r.get_summary()
         assert len(summary.chunk_indexes) >= 8
     with f.open('rb') as fh:
-        from mcap.stream_reader import StreamReader
         from mcap.records import Chunk, DataEnd
+        from mcap.stream_reader import StreamReader
         recs = list(StreamReader(fh, validate_crcs=True).records)
         assert all(c.uncompressed_crc != 0 for c in recs if isinstance(c, Chunk))
         data_end = next(r for r in recs if isinstance(r, DataEnd))

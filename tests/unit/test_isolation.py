@@ -3,7 +3,6 @@ results-folder locks, session ids, and the disk-space estimate of a run's bag.""
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import time

@@ -1,8 +1,8 @@
 """The OpenSeesPy backend: the hybrid coupling against the project's own integrators, the shipped example
 models, the stability check and the model-file errors."""
 
-from pathlib import Path
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +12,7 @@ from rlt_common.params import defaults
 from rlt_numerical.integrators import AlphaOS
 from rlt_numerical.params import PARAMETERS, NumericalParams
 from rlt_numerical.structure import CentralDifference, SdofFrame
-from rlt_numerical.substructure import make_integrator, reference_response, sdof_model
+from rlt_numerical.substructure import make_integrator, sdof_model
 
 SRC = Path(__file__).resolve().parents[2] / 'ros2_ws' / 'src'
 
@@ -158,7 +158,7 @@ def _peak_column_strain(p: dict, ag: np.ndarray) -> tuple[float, np.ndarray]:
     ops = integ.ops
     peak = 0.0
     d = [integ.start()]
-    for i in range(1, integ.total_steps):
+    for _ in range(1, integ.total_steps):
         d.append(integ.step(damper(integ.target_velocity)))
         axial, curvature = ops.eleResponse(1, 'section', 1, 'deformation')[:2]
         peak = max(peak, abs(axial) + abs(curvature) * depth / 2)

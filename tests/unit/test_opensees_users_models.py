@@ -9,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_opensees import hybrid  # the damper model closing the loop, as for the shipped models
 
 from rlt_common.errors import ConfigError
 from rlt_numerical.opensees_model import OpenSeesIntegrator
 from rlt_numerical.preflight import DAMPER_LIMIT, Level, check_damper
 from rlt_numerical.units import INCH_M, KIP_N, Units
-from test_opensees import hybrid  # the damper model closing the loop, as for the shipped models
 
 HERE = Path(__file__).resolve().parent
 M = HERE / 'models'

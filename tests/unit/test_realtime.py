@@ -11,8 +11,15 @@ from rlt_actuator_sim.hardware import SimulatedHardware
 from rlt_actuator_sim.playback import Player
 from rlt_actuator_sim.specimen import ViscousDamper
 from rlt_common.errors import SafetyError
-from rlt_common.looptiming import (BINS_PER_DECADE, N_BINS, LoopStats, decode_histogram, encode_histogram,
-                                   hist_percentile, sleep_until)
+from rlt_common.looptiming import (
+    BINS_PER_DECADE,
+    N_BINS,
+    LoopStats,
+    decode_histogram,
+    encode_histogram,
+    hist_percentile,
+    sleep_until,
+)
 from rlt_common.safety import ReturnToRest
 from rlt_common.stream import Measurements, Phase, Setpoints
 from rlt_restart_module.core import ConventionalCore, CycleJudged, ForceReady, RestartLoadingCore, StreamConfig
@@ -32,7 +39,8 @@ STOP = ReturnToRest(0.0, 0.05, 10.0, 0.001, settle_time=0.0).profile
 
 def block(index, values, cycle=1, phase=Phase.LOAD, cycle_sample=0, held=False, count=None, end=False):
     v = np.atleast_1d(np.asarray(values, dtype=float))
-    return Setpoints(cycle, 1, phase, index, cycle_sample, count or len(v), held, end, end, v)
+    return Setpoints(cycle=cycle, attempt=1, phase=phase, sample_index=index, cycle_sample=cycle_sample,
+                     count=count or len(v), held=held, end_of_cycle=end, end_of_test=end, command=v)
 
 
 # -- loop statistics ---------------------------------------------------------------------------------------
@@ -178,7 +186,8 @@ def _run_paced(core, targets, underrun_at=None, underruns=3):
         sp = core.next_block(10, hold=True)
         m = hw.apply(sp)
         if underrun_at is not None and (sp.cycle, sp.attempt, sp.cycle_sample) == underrun_at:
-            m = Measurements(sp, m.displacement, m.velocity, m.force, underruns)
+            m = Measurements(setpoints=sp, displacement=m.displacement, velocity=m.velocity, force=m.force,
+                             underruns=underruns)
         for ev in core.on_measurements(m):
             events.append(ev)
             if isinstance(ev, ForceReady) and ev.step < len(targets):
@@ -210,7 +219,7 @@ def test_rtht_flags_a_ramp_paused_midway_only():
         sp = core.next_block(5, hold=True)  # 5-sample blocks: the ramp's second half can be paused
         m = hw.apply(sp)
         if sp.phase is Phase.LOAD and sp.cycle_sample == 5:
-            m = Measurements(sp, m.displacement, m.velocity, m.force, 2)
+            m = Measurements(setpoints=sp, displacement=m.displacement, velocity=m.velocity, force=m.force, underruns=2)
         for ev in core.on_measurements(m):
             if isinstance(ev, ForceReady):
                 flagged = ev.flagged

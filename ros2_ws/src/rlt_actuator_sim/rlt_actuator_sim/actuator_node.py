@@ -26,9 +26,9 @@ measurement after it (finite; stroke and force limits). A violation, a refused c
 heartbeat lost for ``heartbeat_timeout``, its (or any node's, in real time) ABORTED status, or the node
 being stopped (Ctrl-C) makes a **controlled abort**: the command returns from where it is to the initial
 state within ``abort_velocity`` and ``abort_acceleration`` (:class:`~rlt_common.safety.ReturnToRest`),
-its commands and measurements are published on ``rlt/abort_setpoints`` and ``rlt/abort_measurements``, and the status goes to
-ABORTED with the reason (exit code 1). A hardware that can no longer be commanded (a lost controller) is
-told to return to rest on its own (``HardwareInterface.abort``).
+its commands and measurements are published on ``rlt/abort_setpoints`` and ``rlt/abort_measurements``, and
+the status goes to ABORTED with the reason (exit code 1). A hardware that can no longer be commanded (a lost
+controller) is told to return to rest on its own (``HardwareInterface.abort``).
 """
 
 from __future__ import annotations
@@ -39,12 +39,11 @@ import math
 import threading
 import time
 from collections import deque
+from typing import Any
 
 import numpy as np
-
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.task import Future
-from rlt_msgs.msg import MeasurementBlock, SetpointBlock, TestStatus
 
 from rlt_actuator_sim.backends import create_hardware
 from rlt_actuator_sim.hardware import HardwareInterface
@@ -53,13 +52,14 @@ from rlt_actuator_sim.playback import Player, PlayerStats, end_outcome
 from rlt_common import qos, topics
 from rlt_common.convert import measurements_to_msg, setpoints_from_msg, setpoints_to_msg
 from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
-from rlt_common.errors import RltError
+from rlt_common.errors import ProtocolError, RltError
 from rlt_common.looptiming import LoopStats, loop_values, sleep_until
 from rlt_common.modes import ClockMode
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.safety import LimitChecker, ReturnToRest, SafetyLimits
 from rlt_common.stream import Measurements, Phase, Setpoints
 from rlt_common.timebase import seconds_to_samples
+from rlt_msgs.msg import MeasurementBlock, SetpointBlock, TestStatus
 
 NODE_NAME = 'actuator_node'
 
@@ -73,8 +73,8 @@ class ActuatorNode(LifecycleNode):
         check_abort_bounds(p, NODE_NAME)
         self.realtime = p.clock is ClockMode.REALTIME
         self.Ts = p.sample_period
-        self.hw: HardwareInterface | None = None
-        self.limits: LimitChecker | None = None
+        self._hw: HardwareInterface | None = None  # from configure to cleanup
+        self._limits: LimitChecker | None = None  # once armed
         self.armed = False
         self.forwarding = False
         self.done: Future = Future()
@@ -91,15 +91,29 @@ class ActuatorNode(LifecycleNode):
         self.sub_status = self.ledger.subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
         self.heartbeats = Heartbeats(self, lambda: self.status.state, ('restart_node',), p.heartbeat_period,
                                      p.heartbeat_timeout, self._on_peer_lost, session=self.session)
-        self._service_timer = None
+        self._service_timer: Any = None  # rclpy Timer while armed
         self._thread: threading.Thread | None = None
         self.status.publish(TestStatus.STATE_STARTING, message='unconfigured: configure, then activate to arm')
 
     # -- lifecycle ----------------------------------------------------------------------------------
+
+    @property
+    def hw(self) -> HardwareInterface:
+        """The hardware, from configure to cleanup."""
+        if self._hw is None:
+            raise ProtocolError(f'{NODE_NAME}: no hardware: the node is not configured')
+        return self._hw
+
+    @property
+    def limits(self) -> LimitChecker:
+        """The interlocks, once armed."""
+        if self._limits is None:
+            raise ProtocolError(f'{NODE_NAME}: no limits: the node is not armed')
+        return self._limits
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         p = self.p
         try:
-            self.hw = create_hardware(p)
+            self._hw = create_hardware(p)
             lim = SafetyLimits(p.stroke_limit, p.velocity_limit, p.acceleration_limit, p.jump_limit,
                                p.force_limit, self.Ts)
         except RltError as exc:
@@ -118,7 +132,7 @@ class ActuatorNode(LifecycleNode):
             self._refuse(f'cannot arm: {exc}')
             return TransitionCallbackReturn.FAILURE
         self.armed = True
-        self.limits = LimitChecker(self._safety, self.hw.initial_position)
+        self._limits = LimitChecker(self._safety, self.hw.initial_position)
         self._rest = ReturnToRest(self.hw.initial_position, p.abort_velocity, p.abort_acceleration, self.Ts)
         self.forwarding = self.realtime and self.hw.plays_on_own_clock
         if self.forwarding:
@@ -139,7 +153,7 @@ class ActuatorNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.hw = None
+        self._hw = None
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -176,7 +190,7 @@ class ActuatorNode(LifecycleNode):
         self._release()
 
     def _release(self) -> None:
-        if self.armed and self.hw is not None:
+        if self.armed and self._hw is not None:
             self.armed = False
             self.hw.deactivate()
 
@@ -234,7 +248,7 @@ class ActuatorNode(LifecycleNode):
 
     def _service(self) -> None:
         """Hardware housekeeping (a bridge's heartbeats); a lost hardware ends the test."""
-        if self.hw is None or not self.armed or self.done.done():
+        if self._hw is None or not self.armed or self.done.done():
             return
         try:
             self.hw.service()
@@ -254,7 +268,8 @@ class ActuatorNode(LifecycleNode):
         note = 'specimen returned to the initial state and at rest'
         try:
             u = self._rest(lim.last_command, lim.before_last_command)
-            sp = Setpoints(0, 1, Phase.RESET, self.hw.samples_played, 0, len(u), False, False, True, u)
+            sp = Setpoints(cycle=0, attempt=1, phase=Phase.RESET, sample_index=self.hw.samples_played, cycle_sample=0,
+                           count=len(u), held=False, end_of_cycle=False, end_of_test=True, command=u)
             m = self.hw.apply(sp)
             self._publish_abort(m)
         except RltError as exc:
@@ -382,9 +397,11 @@ class ActuatorNode(LifecycleNode):
         self._snapshot = copy.copy(st)
         if ramp:
             u = np.array([r[0] for r in ramp])
-            sp = Setpoints(0, 1, Phase.RESET, ramp_start, 0, len(ramp), False, False, True, u)
+            sp = Setpoints(cycle=0, attempt=1, phase=Phase.RESET, sample_index=ramp_start, cycle_sample=0,
+                           count=len(ramp), held=False, end_of_cycle=False, end_of_test=True, command=u)
             arr = np.array([r[1:] for r in ramp])
-            self._abort_block = Measurements(sp, arr[:, 0].copy(), arr[:, 1].copy(), arr[:, 2].copy())
+            self._abort_block = Measurements(setpoints=sp, displacement=arr[:, 0].copy(), velocity=arr[:, 1].copy(),
+                                             force=arr[:, 2].copy())
         if self._hw_failed:
             self._outcome = (False, f'{player.abort_reason or self._hw_failed}; the hardware was told to return to '
                                     f'the initial state on its own ({st.samples} samples played)')
@@ -480,7 +497,7 @@ class ActuatorNode(LifecycleNode):
 
     def _publish_link_diagnostics(self) -> None:
         link = dict(self._link)
-        st = self.hw.stats if self.hw is not None else None
+        st = getattr(self._hw, 'stats', None)  # the UDP bridge's link statistics
         values: dict[str, float | int | str] = {
             'clock': 'controller', 'samples_played': link['samples_played'], 'blocks_received':
             link['blocks_received'], 'underruns': link['underruns'], 'underrun_events': link['underruns'],
@@ -567,7 +584,7 @@ class ActuatorNode(LifecycleNode):
         if self.realtime and self._thread is not None:
             self._abort_playback(reason)
             self._stop.set()
-        if self.hw is not None and self.armed:
+        if self._hw is not None and self.armed:
             self.hw.abort()
 
     def destroy_node(self) -> None:
@@ -584,7 +601,7 @@ class ActuatorNode(LifecycleNode):
             return
         self._release()
         self.status.publish(TestStatus.STATE_FINISHED if ok else TestStatus.STATE_ABORTED,
-                            samples=self.hw.samples_played if self.hw is not None else 0, message=message)
+                            samples=self._hw.samples_played if self._hw is not None else 0, message=message)
         (self.get_logger().info if ok else self.get_logger().error)(message)
         self.exit_code = 0 if ok else 1
         self.heartbeats.stop()  # the last one says how it ended

@@ -8,7 +8,7 @@ to :data:`BACKENDS` and nothing else changes.
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from rlt_actuator_sim.actuator import SecondOrderActuator
 from rlt_actuator_sim.hardware import HardwareInterface, SimulatedHardware

@@ -132,6 +132,8 @@ class Channel:
             self._out(held)
 
     def _raw(self, data: bytes) -> None:
+        if self.peer is None:  # send() refuses before a peer is known; a held datagram keeps its peer
+            return
         try:
             self.sock.sendto(data, self.peer)
             self.sent += 1

@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NoReturn
@@ -36,8 +37,8 @@ from typing import NoReturn
 import numpy as np
 
 from rlt_actuator_sim import protocol as pr
-from rlt_actuator_sim.channel import Channel, Faults
 from rlt_actuator_sim.backends import simulated_from_params
+from rlt_actuator_sim.channel import Channel, Faults
 from rlt_actuator_sim.hardware import SimulatedHardware
 from rlt_actuator_sim.params import ActuatorParams
 from rlt_actuator_sim.playback import Player
@@ -45,7 +46,6 @@ from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
 from rlt_common.errors import ConfigError, ProtocolError, RltError, SafetyError
 from rlt_common.safety import SETTLE_TIME, ReturnToRest, command_before_last
 from rlt_common.stream import Measurements, Phase, Setpoints
-
 
 #: Trajectories the emulator keeps uploaded and not yet started (a whole second of 10-ms blocks, and more).
 MAX_TRAJECTORIES = 4096
@@ -252,8 +252,8 @@ class ControllerCore:
             return [self._dg(MessageType.NACK, reason=int(NackReason.NOT_ACTIVE), flags=self.status)]
         if self._ramp is not None or (self._player is not None and not self._player.stopped) or self.refuse_sessions:
             return self._nack(NackReason.BUSY)  # still moving (or stopping): a new session starts from rest only
-        d, v = (float(x) for x in self.hw.actuator.state)
-        if abs(d - self.hw.initial_position) > 1e-5 or abs(v) > 1e-4:
+        d0, v0 = (float(x) for x in self.hw.actuator.state)
+        if abs(d0 - self.hw.initial_position) > 1e-5 or abs(v0) > 1e-4:
             return self._nack(NackReason.NOT_AT_REST)
         self.hw.activate()  # sample 0, at rest at the initial position (checked above: no teleporting)
         self._hist_idx[:] = -1
@@ -268,8 +268,9 @@ class ControllerCore:
                          values=np.array([self.hw.actuator.sample_period, self.hw.initial_position]))]
 
     def _as_setpoints(self, d: Datagram) -> Setpoints:
-        return Setpoints(0, 1, Phase.LOAD, d.sample_index, 0, d.count, d.held, False, bool(d.flags & Flag.END),
-                         d.values)
+        return Setpoints(cycle=0, attempt=1, phase=Phase.LOAD, sample_index=d.sample_index, cycle_sample=0,
+                         count=d.count, held=d.held, end_of_cycle=False, end_of_test=bool(d.flags & Flag.END),
+                         command=d.values)
 
     def _command(self, d: Datagram, now: float) -> list[Datagram]:
         self.stats.commands += 1
@@ -361,7 +362,9 @@ class ControllerCore:
         nothing); returns the feedback of a block when its last sample has been played."""
         if self._ramp is not None:
             u = float(self._ramp[self._ramp_pos])
-            self.hw.apply(Setpoints(0, 1, Phase.RESET, self.next_sample, 0, 1, False, False, False, np.array([u])))
+            self.hw.apply(Setpoints(cycle=0, attempt=1, phase=Phase.RESET, sample_index=self.next_sample,
+                                    cycle_sample=0, count=1, held=False, end_of_cycle=False, end_of_test=False,
+                                    command=np.array([u])))
             self.next_sample += 1
             self._ramp_pos += 1
             self._prev_command, self._last_command = self._last_command, u
@@ -425,7 +428,8 @@ class ControllerCore:
         d0 = self.hw.initial_position
         ramp = self.rest(self._last_command, self._prev_command)
         if self.clock == 'accelerated':
-            sp = Setpoints(0, 1, Phase.RESET, self.next_sample, 0, len(ramp), False, False, False, ramp)
+            sp = Setpoints(cycle=0, attempt=1, phase=Phase.RESET, sample_index=self.next_sample, cycle_sample=0,
+                           count=len(ramp), held=False, end_of_cycle=False, end_of_test=False, command=ramp)
             self._store(self.hw.apply(sp))
             self.next_sample += len(ramp)
             self._last_command = d0
@@ -433,7 +437,7 @@ class ControllerCore:
             self._ramp, self._ramp_pos = ramp, 0
 
 
-def serve(core: ControllerCore, channel: Channel, stop: 'callable[[], bool]' = lambda: False,
+def serve(core: ControllerCore, channel: Channel, stop: Callable[[], bool] = lambda: False,
           once: bool = False) -> None:
     """Run ``core`` on ``channel`` until ``stop()`` (or, with ``once``, until a session has ended).
 
@@ -489,7 +493,7 @@ def _model_params(path: Path | None) -> ActuatorParams:
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are :class:`ConfigError` (one line naming the option), not an exit."""
 
-    def error(self, message: str) -> 'NoReturn':  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         raise ConfigError(self.prog, '', message)
 
 

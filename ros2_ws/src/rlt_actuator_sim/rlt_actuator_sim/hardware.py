@@ -16,7 +16,7 @@ import numpy as np
 
 from rlt_actuator_sim.actuator import SecondOrderActuator
 from rlt_actuator_sim.specimen import ViscousDamper
-from rlt_common.errors import ConfigError, SafetyError
+from rlt_common.errors import SafetyError
 from rlt_common.stream import Measurements, Setpoints
 
 
@@ -102,14 +102,14 @@ class HardwareInterface(ABC):
     def samples_played(self) -> int:
         """Samples applied since activation."""
 
-    def service(self) -> None:
+    def service(self) -> None:  # noqa: B027 - an optional hook: a backend without housekeeping keeps it
         """Housekeeping between blocks, called periodically by the node (a bridge's heartbeats).
 
         Raises:
             SafetyError: If the hardware is lost (e.g. the controller went silent).
         """
 
-    def abort(self) -> None:
+    def abort(self) -> None:  # noqa: B027 - an optional hook: the simulated backend has nothing to tell
         """Make the hardware return to the initial state on its own and stop (a controller that can; the
         simulated backend is returned by the node's own abort ramp instead)."""
 
@@ -197,7 +197,7 @@ class SimulatedHardware(HardwareInterface):
         if self.force_noise > 0:
             f = f + self._rng.normal(0.0, self.force_noise, f.shape)
         self._next_sample += block.count
-        return Measurements(block, d, v, f)
+        return Measurements(setpoints=block, displacement=d, velocity=v, force=f)
 
     def check(self, block: Setpoints) -> None:
         check_stroke(block, self.stroke_limit)

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from enum import StrEnum
 from dataclasses import dataclass
+from enum import StrEnum
 
 from rlt_common.modes import ClockMode
-from rlt_common.params import Params, choices, RUN_PARAMETERS, ParamSpec
+from rlt_common.params import RUN_PARAMETERS, Params, ParamSpec, choices
+
 
 class HardwareKind(StrEnum):
     """What plays the commands."""
@@ -38,7 +39,8 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               0, 100000),
     ParamSpec('controller_heartbeat_period', float, 0.1, 'udp: heartbeat to the controller when nothing else is '
               'sent.', 's', 0.001, 10.0),
-    ParamSpec('controller_heartbeat_timeout', float, 1.0, "udp: the controller's silence that aborts the test (the controller "
+    ParamSpec('controller_heartbeat_timeout', float, 1.0, "udp: the controller's silence that aborts the test (the "
+              'controller '
               'returns to rest on its own after the same silence of the bridge).', 's', 0.0, 60.0,
               exclusive_minimum=True),
     ParamSpec('max_datagram', int, 1472, 'udp: largest datagram sent (1472: one Ethernet frame; loopback allows '

@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -195,7 +195,8 @@ class Player:
             return None
         self._queue.popleft()
         self._pos = 0
-        out = Measurements(block, self._d, self._v, self._f, self._pending_underruns)
+        out = Measurements(setpoints=block, displacement=self._d, velocity=self._v, force=self._f,
+                           underruns=self._pending_underruns)
         self._pending_underruns = 0
         if block.end_of_test:
             self.finished = True

@@ -41,7 +41,7 @@ from rlt_actuator_sim.channel import Channel, Faults
 from rlt_actuator_sim.hardware import HardwareInterface, admit, check_stroke
 from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
 from rlt_common.errors import ProtocolError, SafetyError
-from rlt_common.stream import Measurements, Setpoints
+from rlt_common.stream import Measurements, Phase, Setpoints
 
 
 @dataclass
@@ -275,7 +275,8 @@ class UdpHardware(HardwareInterface):
             if not self._active:
                 raise SafetyError('actuator is not active')
             k = self._next_sample
-            sp = Setpoints(0, 1, 0, k, 0, 1, False, False, False, np.array([command]))  # type: ignore[arg-type]
+            sp = Setpoints(cycle=0, attempt=1, phase=Phase.LOAD, sample_index=k, cycle_sample=0, count=1,
+                           command=np.array([command]))
             m = self._stream(sp)
             self._next_sample = k + 1
             return float(m.displacement[0]), float(m.velocity[0]), float(m.force[0])
@@ -493,7 +494,7 @@ class UdpHardware(HardwareInterface):
                 self._measured += fb.block.count
             return out
 
-    def _send_block(self, pend: '_Pending', b: int) -> None:
+    def _send_block(self, pend: _Pending, b: int) -> None:
         s0, c, v = pend.chunks[b]
         blk = pend.fb.block
         f = (int(Flag.HOLD) if blk.held else 0) | (int(Flag.END) if blk.end_of_test and b == len(pend.chunks) - 1
@@ -501,18 +502,18 @@ class UdpHardware(HardwareInterface):
         self._send(Datagram(MessageType.UPLOAD, sample_index=s0, count=c, flags=f, values=v, trajectory=pend.tid,
                             block=b, blocks=len(pend.chunks)))
 
-    def _send_start(self, pend: '_Pending') -> None:
+    def _send_start(self, pend: _Pending) -> None:
         self._send(Datagram(MessageType.START, sample_index=pend.fb.block.sample_index, trajectory=pend.tid))
         pend.last_action = time.monotonic()
 
     def _route(self, d: Datagram) -> None:
         """One datagram of the asynchronous exchange."""
         if d.type is MessageType.FEEDBACK:
-            for pend in self._pending:  # in stream order: stop past the datagram's last sample
-                if pend.fb.first > d.sample_index + d.count - 1:
+            for queued in self._pending:  # in stream order: stop past the datagram's last sample
+                if queued.fb.first > d.sample_index + d.count - 1:
                     break
-                if pend.fb.overlaps(d):
-                    pend.fb.take(d, self.stats)
+                if queued.fb.overlaps(d):
+                    queued.fb.take(d, self.stats)
             return
         pend = next((p for p in self._pending if p.tid == d.trajectory), None)
         if d.type is MessageType.START and pend is not None:
@@ -546,7 +547,7 @@ class UdpHardware(HardwareInterface):
             else:
                 raise SafetyError(f'controller {self._where} refused a trajectory: {_reason(d.reason)}')
 
-    def _is_next(self, pend: '_Pending') -> bool:
+    def _is_next(self, pend: _Pending) -> bool:
         """Every trajectory before ``pend`` has started (the controller queues them in order)."""
         for p in self._pending:
             if p is pend:
@@ -603,7 +604,8 @@ class _Awaited:
         """The block's measurements, with the controller's holds before it reported as underruns (the restart
         core repeats a load disturbed this way)."""
         v = self.vals
-        return Measurements(self.block, v[:, 0].copy(), v[:, 1].copy(), v[:, 2].copy(), self.held)
+        return Measurements(setpoints=self.block, displacement=v[:, 0].copy(), velocity=v[:, 1].copy(),
+                            force=v[:, 2].copy(), underruns=self.held)
 
 
 @dataclass

@@ -9,8 +9,9 @@ it: damaged parts are skipped and listed, a file cut short is read to its last i
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import yaml
 
@@ -149,8 +150,10 @@ class BagSource:
         if info is not None:
             self.storage = str(info.get('storage_identifier', ''))
             self.custom = dict(info.get('custom_data') or {})
-            self.topics = {t['topic_metadata']['name']: (t['topic_metadata']['type'], int(t['message_count']))
-                           for t in info.get('topics_with_message_count', [])}
+            # {topic: (type, message count)}; the count is None for a bag without metadata (read from the file)
+            self.topics: dict[str, tuple[str, int | None]] = {
+                t['topic_metadata']['name']: (t['topic_metadata']['type'], int(t['message_count']))
+                for t in info.get('topics_with_message_count', [])}
             meta_counts = {k: v[1] for k, v in self.topics.items() if v[1] is not None}
         else:
             self.storage = 'mcap' if sorted(path.glob('*.mcap')) else ''
@@ -182,7 +185,7 @@ class BagSource:
             raise BagError(str(files[0]), f'cannot read ({exc.strerror or exc})') from None
         if info is None:
             self.truncated = 'metadata.yaml missing: the recorder did not close the bag'
-            for cid, (topic, sid, _enc) in sorted(scan.channels.items()):
+            for _cid, (topic, sid, _enc) in sorted(scan.channels.items()):
                 self.topics.setdefault(topic, (scan.schemas.get(sid, ('',))[0], None))
         if scan.truncated:
             self.truncated = f'{self.truncated}; {scan.truncated}' if self.truncated else scan.truncated

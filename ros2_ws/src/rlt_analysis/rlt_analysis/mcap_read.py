@@ -22,9 +22,9 @@ from __future__ import annotations
 import mmap
 import struct
 import zlib
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator
 
 MAGIC = b'\x89MCAP0\r\n'
 OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
@@ -69,7 +69,7 @@ class _Chunk:
     verified: bool = True
 
 
-def _string(buf: bytes | memoryview, pos: int, end: int) -> tuple[str, int]:
+def _string(buf: bytes | memoryview | mmap.mmap, pos: int, end: int) -> tuple[str, int]:
     if pos + 4 > end:
         raise McapFormatError('string length past the record')
     n = _U32.unpack_from(buf, pos)[0]
@@ -82,7 +82,7 @@ def _string(buf: bytes | memoryview, pos: int, end: int) -> tuple[str, int]:
         raise McapFormatError('string is not UTF-8') from exc
 
 
-def _bytes(buf: bytes | memoryview, pos: int, end: int, prefix: struct.Struct = _U32) -> tuple[bytes, int]:
+def _bytes(buf: bytes | memoryview | mmap.mmap, pos: int, end: int, prefix: struct.Struct = _U32) -> tuple[bytes, int]:
     if pos + prefix.size > end:
         raise McapFormatError('length past the record')
     n = prefix.unpack_from(buf, pos)[0]
@@ -197,14 +197,14 @@ class McapScan:
         self.summary_ok = True
 
     # -- records --------------------------------------------------------------------------------------------
-    def _schema(self, buf: bytes | memoryview, pos: int, end: int) -> None:
+    def _schema(self, buf: bytes | memoryview | mmap.mmap, pos: int, end: int) -> None:
         sid = _U16.unpack_from(buf, pos)[0]
         name, pos = _string(buf, pos + 2, end)
         encoding, pos = _string(buf, pos, end)
         data, _ = _bytes(buf, pos, end)
         self.schemas.setdefault(sid, (name, encoding, data))
 
-    def _channel(self, buf: bytes | memoryview, pos: int, end: int) -> int:
+    def _channel(self, buf: bytes | memoryview | mmap.mmap, pos: int, end: int) -> int:
         cid, sid = _U16.unpack_from(buf, pos)[0], _U16.unpack_from(buf, pos + 2)[0]
         topic, pos = _string(buf, pos + 4, end)
         encoding, pos = _string(buf, pos, end)
@@ -284,7 +284,7 @@ class McapScan:
             pass
         return out or None
 
-    def _records(self, buf: bytes | memoryview) -> Iterator[tuple[int, int, int, int, int]]:
+    def _records(self, buf: bytes | memoryview | mmap.mmap) -> Iterator[tuple[int, int, int, int, int]]:
         """``(opcode, channel, log time, data start, data end)`` of the records of a chunk; schemas and
         channels are taken in on the way."""
         pos, end = 0, len(buf)
@@ -330,17 +330,19 @@ class McapScan:
                     self.truncated = (f'the mcap file ends in the middle of a record at byte {pos} '
                                       f'({size - pos} of its {9 + length} bytes are there)')
                     break
-                pos = self._skip(pos, 'record header', nxt)
-                if pos is None:
+                skipped = self._skip(pos, 'record header', nxt)
+                if skipped is None:
                     break
+                pos = skipped
                 continue
             if op == OP_CHUNK:
                 try:
                     end, got = self._chunk_at(pos)
                 except (McapFormatError, struct.error):
-                    pos = self._skip(pos, 'chunk header', self._resync(pos))
-                    if pos is None:
+                    skipped = self._skip(pos, 'chunk header', self._resync(pos))
+                    if skipped is None:
                         break
+                    pos = skipped
                     continue
                 if isinstance(got, _Chunk):
                     self._chunks.append(got)
@@ -354,9 +356,10 @@ class McapScan:
                     self.damage.append(Damage(pos, end - pos, 'a schema or channel record does not parse'))
             elif not self._plausible(op, pos, length):
                 # a flipped opcode or length would otherwise swallow a chunk silently: resynchronise
-                pos = self._skip(pos, 'record', self._resync(pos))
-                if pos is None:
+                skipped = self._skip(pos, 'record', self._resync(pos))
+                if skipped is None:
                     break
+                pos = skipped
                 continue
             elif op == OP_MESSAGE:
                 self.damage.append(Damage(pos, end - pos, 'a message outside any chunk (not verifiable; skipped)',

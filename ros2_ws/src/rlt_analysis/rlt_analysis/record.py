@@ -10,9 +10,10 @@ kept: each block pair (a setpoint block and the measurement block that answers i
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 

@@ -3,14 +3,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from rlt_actuator_sim.specimen import ViscousDamper
 from rlt_common.params import defaults
-from rlt_numerical.params import PARAMETERS as NUMERICAL_PARAMETERS, NumericalParams
+from rlt_numerical.params import PARAMETERS as NUMERICAL_PARAMETERS
+from rlt_numerical.params import NumericalParams
 from rlt_numerical.structure import VelocityMethod
 from rlt_numerical.substructure import reference_response
 

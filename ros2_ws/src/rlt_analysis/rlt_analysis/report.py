@@ -109,7 +109,10 @@ def _delay_span(rec: RunRecord) -> tuple[np.ndarray, np.ndarray, str] | None:
         keys = sorted(rec.kept)
         what = f'the load samples of cycles {keys[0][0]}-{keys[-1][0]}'
     else:
-        keys = [_longest_kept(rec)]
+        longest = _longest_kept(rec)
+        if longest is None:
+            return None
+        keys = [longest]
         what = f'the load phase of cycle {keys[0][0]} (attempt {keys[0][1]})'
     cmd, meas = [], []
     for k in keys:
@@ -275,7 +278,7 @@ def compute_metrics(records: list[RunRecord]) -> tuple[dict[str, Any], dict[str,
             c = _compare(a.steps, a.completed_steps, b.steps, b.completed_steps)
             if c:
                 comps[f'{labels[ia]}_vs_{labels[ib]}'] = c
-    metrics = {'report': {'created_utc': _dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds'),
+    metrics = {'report': {'created_utc': _dt.datetime.now(_dt.UTC).isoformat(timespec='seconds'),
                           'bags': [str(r.bag.path) for r in records], 'runs': labels},
                'runs': runs, 'comparisons': comps, 'definitions': DEFINITIONS}
     return metrics, refs
@@ -528,7 +531,8 @@ def write_cycles_csv(path: Path, rec: RunRecord) -> None:
                         f'{c.samples[RESET] * Ts:.6f}', f'{c.samples[WAIT] * Ts:.6f}',
                         '' if math.isnan(c.tracking_nrmse_pct) else repr(c.tracking_nrmse_pct),
                         '' if math.isnan(c.tracking_peak_pct) else repr(c.tracking_peak_pct),
-                        repr(float(st['repeatability_error'][i])) if step and np.isfinite(st['repeatability_error'][i]) else '',
+                        (repr(float(st['repeatability_error'][i]))
+                         if step and np.isfinite(st['repeatability_error'][i]) else ''),
                         int(st['attempts'][i]) if step and np.isfinite(st['attempts'][i]) else '',
                         repr(float(st['force'][i])) if step and np.isfinite(st['force'][i]) else ''])
 

@@ -50,7 +50,7 @@ def _nodes(context):
         act.update(hardware='udp', controller_host=host, controller_port=int(port))
     emulate = act.get('hardware') == 'udp' and LaunchConfiguration('emulator').perform(context) == 'true'
     from rlt_bringup.provenance import write_run_config
-    stamp = datetime.datetime.now(datetime.timezone.utc).strftime('%Y%m%dT%H%M%SZ')
+    stamp = datetime.datetime.now(datetime.UTC).strftime('%Y%m%dT%H%M%SZ')
     bag = LaunchConfiguration('bag').perform(context) or f'rlt-{case.name}-{rc.label}-{stamp}'
     cfg = Path(tempfile.mkdtemp(prefix='rlt-run-')) / 'run_config.json'
     write_run_config(rc, cfg)

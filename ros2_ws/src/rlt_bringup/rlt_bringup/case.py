@@ -27,18 +27,22 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import yaml
 
-from rlt_actuator_sim.params import PARAMETERS as ACTUATOR_PARAMETERS, ActuatorParams, check_abort_bounds
+from rlt_actuator_sim.params import PARAMETERS as ACTUATOR_PARAMETERS
+from rlt_actuator_sim.params import ActuatorParams, check_abort_bounds
 from rlt_common.errors import ConfigError
 from rlt_common.params import ParamSpec, validate
 from rlt_common.timebase import samples_per_step
 from rlt_numerical.ground_motion import GroundMotion, load_ground_motion
-from rlt_numerical.params import PARAMETERS as NUMERICAL_PARAMETERS, NumericalParams
+from rlt_numerical.params import PARAMETERS as NUMERICAL_PARAMETERS
+from rlt_numerical.params import NumericalParams
+from rlt_numerical.structure import VelocityMethod
 from rlt_restart_module.cycle_builder import check_period
-from rlt_restart_module.params import PARAMETERS as RESTART_PARAMETERS, RestartParams
+from rlt_restart_module.params import PARAMETERS as RESTART_PARAMETERS
+from rlt_restart_module.params import RestartParams
 
 NODE_SPECS: dict[str, tuple[ParamSpec, ...]] = {
     'numerical_node': NUMERICAL_PARAMETERS,
@@ -86,7 +90,7 @@ class RunConfig:
     case_path: str
     method: str
     clock: str
-    reference_velocity: str
+    reference_velocity: VelocityMethod
     params: dict[str, dict[str, Any]]
     label: str = ''
     #: What the model's pre-flight changed (build's analysis wiped, its time set to 0...), one line each.
@@ -148,7 +152,7 @@ class Case:
     description: str
     clock: str
     methods: tuple[str, ...]
-    reference_velocity: str
+    reference_velocity: VelocityMethod
     nodes: dict[str, dict[str, Any]]
     overrides: dict[str, dict[str, dict[str, Any]]]
     runs: dict[str, tuple[str, dict[str, dict[str, Any]]]] = field(default_factory=dict)
@@ -191,17 +195,19 @@ class Case:
                 raise ConfigError('--duration', '', f'must be > 0 s, got {duration!r}')
             raw['numerical_node']['duration'] = float(duration)
         params = {node: validate(specs, raw.get(node), f'{src}: nodes.{node}') for node, specs in NODE_SPECS.items()}
-        mf = params['numerical_node']['model_file']
+        mf = str(params['numerical_node']['model_file'])
         if mf and not mf.startswith('package://') and not Path(mf).expanduser().is_absolute():
             # The nodes run elsewhere: a path relative to the case file is made absolute here.
             params['numerical_node']['model_file'] = str((self.path.parent / Path(mf).expanduser()).resolve())
         rc = RunConfig(self.name, src, method, clock, self.reference_velocity, params, run)
         num, rst, act = rc.numerical, rc.restart, rc.actuator
         if abs(num['dt'] - rst['dt']) > 1e-12:
-            raise ConfigError(src, 'nodes.restart_node.dt', f'{rst["dt"]!r} s differs from numerical_node.dt {num["dt"]!r} s')
+            raise ConfigError(src, 'nodes.restart_node.dt',
+                              f'{rst["dt"]!r} s differs from numerical_node.dt {num["dt"]!r} s')
         if abs(rst['sample_period'] - act['sample_period']) > 1e-15:
             raise ConfigError(src, 'nodes.actuator_node.sample_period',
-                              f'{act["sample_period"]!r} s differs from restart_node.sample_period {rst["sample_period"]!r} s')
+                              f'{act["sample_period"]!r} s differs from restart_node.sample_period '
+                              f'{rst["sample_period"]!r} s')
         samples_per_step(num['dt'], rst['sample_period'], f'{src}: nodes.numerical_node')
         gm = rc.ground_motion()
         integ = rc.substructure()  # builds the model: a bad file or an unstable integrator is refused here
@@ -220,7 +226,8 @@ class Case:
                                   f'{limit} {act[limit]!r}: the streamed return to rest must stay within its limits')
         if rst['stroke_limit'] > act['stroke_limit']:
             raise ConfigError(src, 'nodes.restart_node.stroke_limit',
-                              f'{rst["stroke_limit"]!r} m exceeds the actuator\'s stroke_limit {act["stroke_limit"]!r} m')
+                              f'{rst["stroke_limit"]!r} m exceeds the actuator\'s stroke_limit '
+                              f'{act["stroke_limit"]!r} m')
         return rc
 
 
@@ -332,6 +339,7 @@ def load_case(name_or_path: str) -> Case:
     ref_v = data.get('reference_velocity', 'implicit')
     if not isinstance(ref_v, str) or ref_v not in ('implicit', 'backward'):
         raise ConfigError(src, 'reference_velocity', f'must be implicit or backward, got {ref_v!r}')
+    ref_v = cast(VelocityMethod, ref_v)
     clock = data.get('clock', 'accelerated')
     if not isinstance(clock, str) or clock not in CLOCKS:
         raise ConfigError(src, 'clock', f'must be accelerated or realtime, got {clock!r}')

@@ -10,8 +10,8 @@
     rlt stop                 operator stop of the running test (rlt/stop): a controlled abort
 
 ``run`` starts the three node processes over DDS for each method (``--backend udp``: the actuator node
-bridges to a controller over UDP, by default the controller emulator started on a free loopback port); ``offline`` runs the same cores in this
-process without ROS. Both compute the pure-numerical reference and write to DIR:
+bridges to a controller over UDP, by default the controller emulator started on a free loopback port);
+``offline`` runs the same cores in this process without ROS. Both compute the pure-numerical reference and write to DIR:
 
 A RUN is a method (rlt, rtht) or a run the case names (paper-experiment: rlt-1, rlt-2, rtht).
 
@@ -96,7 +96,7 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _reference(rc: 'RunConfig') -> 'MethodHistory':
+def _reference(rc: RunConfig) -> MethodHistory:
     from rlt_actuator_sim.specimen import ViscousDamper
     from rlt_analysis.reference import reference_histories
     from rlt_bringup.results import MethodHistory
@@ -193,7 +193,7 @@ def _replaced_bytes(path: Path) -> int:
     return sum(f.stat().st_size for f in path.rglob('*') if f.is_file())
 
 
-def _check_space(out: Path, configs: dict[str, 'RunConfig'], storage: str) -> dict[str, int]:
+def _check_space(out: Path, configs: dict[str, RunConfig], storage: str) -> dict[str, int]:
     """Refuse a command whose bags would not fit in ``out``'s file system (one line, exit 2).
 
     Returns:
@@ -248,10 +248,10 @@ def main(argv: list[str] | None = None) -> int:
     ran = False
     done: list[str] = []  # runs that ended (their histories are written)
     try:
-        from rlt_bringup.case import load_case, parse_settings
-        from rlt_common.errors import ConfigError
         from rlt_analysis.jsonfile import write_json
+        from rlt_bringup.case import load_case, parse_settings
         from rlt_bringup.results import comparisons, summary_table
+        from rlt_common.errors import ConfigError
         case = load_case(args.case)
         settings = parse_settings(args.set)
         if args.duration is not None and 'duration' in settings.get('numerical_node', {}):
@@ -322,6 +322,7 @@ def main(argv: list[str] | None = None) -> int:
                     print(f'rlt: replacing the previous bag {old}', file=sys.stderr, flush=True)
                     shutil.rmtree(old)
                 ran = True
+                assert signals is not None  # installed above for the run command
                 signals.interrupt_after = 0  # from here the stop is controlled: the specimen returns to rest
                 try:
                     h = run_graph(rc, out, show_progress=not args.quiet, storage=args.storage,

@@ -25,9 +25,10 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Callable
+from typing import IO
 
 import yaml
 
@@ -35,8 +36,14 @@ from rlt_bringup.case import RunConfig
 from rlt_bringup.isolation import new_session
 from rlt_bringup.results import MethodHistory
 from rlt_common.errors import ConfigError, RltError
-from rlt_common.stopping import (EXIT_NOW_SIGNAL, GRAPH_ENDED_SIGNAL, NICE_ENV, SUPERVISOR_ENV, StopSignals,
-                                 stop_signals_blocked)
+from rlt_common.stopping import (
+    EXIT_NOW_SIGNAL,
+    GRAPH_ENDED_SIGNAL,
+    NICE_ENV,
+    SUPERVISOR_ENV,
+    StopSignals,
+    stop_signals_blocked,
+)
 
 NODES = (('rlt_actuator_sim', 'actuator_node'), ('rlt_restart_module', 'restart_node'),
          ('rlt_numerical', 'numerical_node'))
@@ -345,12 +352,12 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.experimental import EventsExecutor
-    from rlt_msgs.msg import LoadingTarget, RestoringForce, TestStatus
     from std_srvs.srv import Trigger
 
     from rlt_common import qos, topics
     from rlt_common.convert import from_time
     from rlt_common.ros import SessionFence, StatusReporter
+    from rlt_msgs.msg import LoadingTarget, RestoringForce, TestStatus
 
     t_wall0 = time.perf_counter()
     gm = rc.ground_motion()
@@ -681,7 +688,8 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
                       'aborts': [f'{s}: {m}' for s, m in mon.aborts],
                       'final_status': {n: m for n, (_state, m) in mon.states.items()}})
     if emulator is not None:
-        hist.info['controller_emulator'] = {'exit_code': emulator.proc.returncode, 'port': act_params['controller_port']}
+        hist.info['controller_emulator'] = {'exit_code': emulator.proc.returncode,
+                                            'port': act_params['controller_port']}
     refused = [p.name for p in procs if p.proc.returncode == 2]
     if failure is None and not released and refused and mon.aborts:
         # A node refused to start (the controller does not answer, a bad file...): a one-line error. A stop

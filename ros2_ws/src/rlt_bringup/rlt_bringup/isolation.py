@@ -237,7 +237,7 @@ def lock_results(out: Path, owner: dict[str, Any]) -> HeldLock:
 
 def live_runs() -> list[dict[str, Any]]:
     """The runs holding a domain on this host now (their lock files' contents, with ``domain``)."""
-    out = []
+    out: list[dict[str, Any]] = []
     try:
         paths = sorted(lock_dir().glob('domain-*.lock'))
     except RltError:

@@ -47,24 +47,23 @@ def model_check(model: Path | str, case: str | None = None, units: str | None = 
 
     c = load_case(case or DEFAULT_CASE)
     raw = c.nodes.get('numerical_node', {})
-    from rlt_common.params import validate
-    from rlt_numerical.params import PARAMETERS
-    num = validate(PARAMETERS, raw, f'{c.path}: nodes.numerical_node')
-    from rlt_actuator_sim.params import PARAMETERS as ACTUATOR_PARAMETERS
-    act = validate(ACTUATOR_PARAMETERS, c.nodes.get('actuator_node', {}), f'{c.path}: nodes.actuator_node')
-    u = Units.parse(units if units is not None else num['model_units'], '--units' if units else str(c.path))
+    from rlt_actuator_sim.params import ActuatorParams
+    from rlt_numerical.params import ModelKind, NumericalParams
+    num = NumericalParams.validated(raw, f'{c.path}: nodes.numerical_node')
+    act = ActuatorParams.validated(c.nodes.get('actuator_node', {}), f'{c.path}: nodes.actuator_node')
+    u = Units.parse(units, '--units') if units is not None else num.model_units
     from rlt_numerical.ground_motion import load_ground_motion
-    gm = load_ground_motion(num['ground_motion_file'], units=num['ground_motion_units'], dt=num['dt'],
-                            target_pga=num['target_pga'], duration=num['duration'], base_dir=c.path.parent)
-    integrator = num['integrator'] if num['model'] == 'opensees' else 'alpha_os'
+    gm = load_ground_motion(num.ground_motion_file, units=num.ground_motion_units.value, dt=num.dt,
+                            target_pga=num.target_pga, duration=num.duration, base_dir=c.path.parent)
+    integrator = num.integrator.value if num.model is ModelKind.OPENSEES else 'alpha_os'
     lines: list[str] = []
     from rlt_numerical.ground_motion import resolve_path
-    integ = OpenSeesIntegrator(resolve_path(str(model), Path.cwd()), integrator, num['dt'], gm.acceleration, alpha=num['alpha'], units=u,
-                               on_output=lines.append, strict=False)
+    integ = OpenSeesIntegrator(resolve_path(str(model), Path.cwd()), integrator, num.dt, gm.acceleration,
+                               alpha=num.alpha, units=u, on_output=lines.append, strict=False)
     f = integ.facts
     w = out.write
     fu, lu, mu = u.names
-    w(f'model: {f.source} (units {u.value}; case {c.name}: dt {num["dt"]:g} s, integrator {integrator}, record '
+    w(f'model: {f.source} (units {u.value}; case {c.name}: dt {num.dt:g} s, integrator {integrator}, record '
       f'{gm.source} at PGA {gm.pga:.4g} m/s^2)\n')
     w(f'  nodes {f.nodes}, free DOFs {f.dofs} ({f.massive_dofs} with mass); total mass in DOF {integ.ground_dof}: '
       f'{_mass(f.total_mass)} ({f.total_mass / u.mass:.6g} {mu})'
@@ -84,14 +83,14 @@ def model_check(model: Path | str, case: str | None = None, units: str | None = 
     if f.build_commands:
         w(f'  build ran: {"; ".join(f.build_commands)}\n')
     if f.dt_limit is not None:
-        verdict = 'stable' if num['dt'] < f.dt_limit else 'UNSTABLE: use alpha_os'
-        w(f'  central difference: dt limit {f.dt_limit:.6g} s (dt {num["dt"]:g} s: {verdict})\n')
-    v, how = expected_peak_velocity(f, gm.acceleration, num['dt'])
-    rule = check_damper(f, num['dt'], act['damper_coefficient'], act['damper_exponent'], v, how)
-    ratio = damper_ratio(f, num['dt'], act['damper_coefficient'], act['damper_exponent'], v)
+        verdict = 'stable' if num.dt < f.dt_limit else 'UNSTABLE: use alpha_os'
+        w(f'  central difference: dt limit {f.dt_limit:.6g} s (dt {num.dt:g} s: {verdict})\n')
+    v, how = expected_peak_velocity(f, gm.acceleration, num.dt)
+    rule = check_damper(f, num.dt, act.damper_coefficient, act.damper_exponent, v, how)
+    ratio = damper_ratio(f, num.dt, act.damper_coefficient, act.damper_exponent, v)
     if ratio is not None:
         w(f'  damper rule: dt c_eff / m = {ratio[0]:.3g} (limit 2; damper c = '
-          f'{act["damper_coefficient"]:g}, exponent {act["damper_exponent"]:g}, at {v:.3g} m/s from the {how})\n')
+          f'{act.damper_coefficient:g}, exponent {act.damper_exponent:g}, at {v:.3g} m/s from the {how})\n')
     findings = list(integ.findings) + ([rule] if rule is not None else [])
     for note in f.notes:
         w(f'  note: {note}\n')

@@ -8,8 +8,9 @@ this runner therefore give the same histories (to rounding).
 
 from __future__ import annotations
 
+import functools
 import time
-from typing import Callable
+from collections.abc import Callable
 
 from rlt_actuator_sim.backends import create_hardware
 from rlt_bringup.case import RunConfig
@@ -31,7 +32,6 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> MethodHistor
         The per-step history; ``info['aborted']`` and ``info['reason']`` tell how the test ended.
     """
     t0 = time.perf_counter()
-    gm = rc.ground_motion()
     num, rst = rc.numerical, rc.restart
     cd = rc.substructure()
     n_steps = cd.total_steps
@@ -80,7 +80,7 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> MethodHistor
                     progress(ev.step, n_steps)
                 try:
                     if ev.step < n_steps:
-                        d_next, took = timed(lambda: cd.step(ev.force))
+                        d_next, took = timed(functools.partial(cd.step, ev.force))
                         give_target(ev.step + 1, d_next, ev.test_time + took)
                     else:
                         cd.finish(ev.force)

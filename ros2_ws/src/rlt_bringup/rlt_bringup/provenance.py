@@ -72,7 +72,7 @@ def run_config_document(rc: RunConfig, parameters: dict[str, dict[str, Any]] | N
     n = rc.numerical
     return {
         'format': FORMAT, 'format_version': FORMAT_VERSION,
-        'created_utc': _dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds'),
+        'created_utc': _dt.datetime.now(_dt.UTC).isoformat(timespec='seconds'),
         'host': socket.gethostname(), 'command': ' '.join(sys.argv),
         'software': software(),
         'case': {'name': rc.case_name, 'path': str(case_path), 'sha256': case_sha},

@@ -46,7 +46,7 @@ class MethodHistory:
     info: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def empty(cls, method: str, total_steps: int, dt: float) -> 'MethodHistory':
+    def empty(cls, method: str, total_steps: int, dt: float) -> MethodHistory:
         n = total_steps + 1
         nan = np.full(n, np.nan)
         h = cls(method, dt, nan.copy(), nan.copy(), nan.copy(), nan.copy(), np.zeros(n, dtype=int), nan.copy(),
@@ -92,7 +92,7 @@ class MethodHistory:
 
 
 def comparisons(histories: dict[str, MethodHistory],
-                methods: dict[str, str] | None = None) -> dict[str, dict[str, dict[str, float]]]:
+                methods: dict[str, str] | None = None) -> dict[str, dict[str, Any]]:
     """Metrics of every restart-loading run against the reference and against each conventional run, and
     of each conventional run against the reference, for displacement and damper force.
 
@@ -108,7 +108,7 @@ def comparisons(histories: dict[str, MethodHistory],
     rtht = [n for n in histories if kind[n] == 'rtht']
     pairs = ([(a, 'reference') for a in rlt] + [(a, b) for a in rlt for b in rtht]
              + [(b, 'reference') for b in rtht])
-    out: dict[str, dict[str, dict[str, float]]] = {}
+    out: dict[str, dict[str, Any]] = {}
     for a, b in pairs:
         if a not in histories or b not in histories:
             continue
@@ -119,12 +119,12 @@ def comparisons(histories: dict[str, MethodHistory],
         out[f'{a}_vs_{b}'] = {
             'displacement': compare(ha.target[1:n + 1], hb.target[1:n + 1]),
             'force': compare(ha.force[1:n + 1], hb.force[1:n + 1]),
-            'steps_compared': n,  # type: ignore[dict-item]
+            'steps_compared': n,
         }
     return out
 
 
-def summary_table(metrics: dict[str, dict[str, dict[str, float]]]) -> str:
+def summary_table(metrics: dict[str, dict[str, Any]]) -> str:
     """A fixed-width table of the comparisons, for the terminal."""
     lines = [f'{"comparison":<20} {"signal":<13} {"ampl. dev. %":>13} {"NRMSE %":>10} {"corr. %":>10}']
     for name, sig in metrics.items():

@@ -11,9 +11,9 @@ import math
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from rlt_msgs.msg import MeasurementBlock, SetpointBlock
 
 from rlt_common.stream import Measurements, Phase, Setpoints
+from rlt_msgs.msg import MeasurementBlock, SetpointBlock
 
 
 def to_time(seconds: float) -> Time:
@@ -24,16 +24,16 @@ def to_time(seconds: float) -> Time:
 
 def from_time(t: Time) -> float:
     """Seconds of a ``builtin_interfaces/Time``."""
-    return t.sec + t.nanosec * 1e-9
+    return float(t.sec + t.nanosec * 1e-9)
 
 
-def _arr(values: np.ndarray) -> array.array:
+def _arr(values: np.ndarray) -> array.array[float]:
     a = array.array('d')
     a.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
     return a
 
 
-def _np(seq: array.array) -> np.ndarray:
+def _np(seq: array.array[float]) -> np.ndarray:
     return np.frombuffer(seq, dtype=np.float64) if len(seq) else np.empty(0)
 
 
@@ -65,8 +65,10 @@ def setpoints_to_msg(sp: Setpoints, sample_period: float, msg: SetpointBlock | N
 
 def setpoints_from_msg(msg: SetpointBlock) -> Setpoints:
     """Plain setpoints from a message (the command array is a read-only view of the message)."""
-    return Setpoints(msg.cycle, msg.attempt, Phase(msg.phase), msg.sample_index, msg.cycle_sample,
-                     msg.sample_count, msg.held, msg.end_of_cycle, msg.end_of_test, _np(msg.command), msg.aborted)
+    return Setpoints(cycle=msg.cycle, attempt=msg.attempt, phase=Phase(msg.phase), sample_index=msg.sample_index,
+                     cycle_sample=msg.cycle_sample, count=msg.sample_count, held=msg.held,
+                     end_of_cycle=msg.end_of_cycle, end_of_test=msg.end_of_test, command=_np(msg.command),
+                     aborted=msg.aborted)
 
 
 def measurements_to_msg(m: Measurements, stamp: Time | float, msg: MeasurementBlock | None = None,
@@ -100,6 +102,8 @@ def measurements_to_msg(m: Measurements, stamp: Time | float, msg: MeasurementBl
 def measurements_from_msg(msg: MeasurementBlock, command: np.ndarray | None = None) -> Measurements:
     """Plain measurements from a message; ``command`` (if known) is attached to the rebuilt setpoints."""
     cmd = command if command is not None else np.full(len(msg.force), math.nan)
-    sp = Setpoints(msg.cycle, msg.attempt, Phase(msg.phase), msg.sample_index, msg.cycle_sample, msg.sample_count,
-                   msg.held, msg.end_of_cycle, msg.end_of_test, cmd, msg.aborted)
-    return Measurements(sp, _np(msg.displacement), _np(msg.velocity), _np(msg.force), int(msg.underruns))
+    sp = Setpoints(cycle=msg.cycle, attempt=msg.attempt, phase=Phase(msg.phase), sample_index=msg.sample_index,
+                   cycle_sample=msg.cycle_sample, count=msg.sample_count, held=msg.held, end_of_cycle=msg.end_of_cycle,
+                   end_of_test=msg.end_of_test, command=cmd, aborted=msg.aborted)
+    return Measurements(setpoints=sp, displacement=_np(msg.displacement), velocity=_np(msg.velocity),
+                        force=_np(msg.force), underruns=int(msg.underruns))

@@ -8,7 +8,7 @@ histogram in the sparse form of :func:`rlt_common.looptiming.encode_histogram`.
 
 from __future__ import annotations
 
-from typing import Mapping
+from collections.abc import Mapping
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node

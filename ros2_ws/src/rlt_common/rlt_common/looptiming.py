@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -34,7 +34,7 @@ N_BINS = 1 + BINS_PER_DECADE * HIST_DECADES
 
 def bin_upper_edge(i: int) -> float:
     """Upper edge (s) of histogram bin ``i`` (bin 0: HIST_MIN)."""
-    return HIST_MIN * 10.0 ** (i / BINS_PER_DECADE)
+    return float(HIST_MIN * 10.0 ** (i / BINS_PER_DECADE))
 
 
 def hist_percentile(counts: np.ndarray | list[int], q: float, maximum: float | None = None) -> float:

@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import functools
 import math
 import typing
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Mapping, Sequence, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 from rlt_common.errors import ConfigError
 
@@ -101,7 +101,7 @@ class ParamSpec:
         if self.maximum is not None and isinstance(value, (int, float)) and not isinstance(value, bool):
             if value > self.maximum:
                 raise ConfigError(source, self.name, f'must be <= {self.maximum}{unit}, got {value!r}')
-        return value
+        return typing.cast(ParamValue, value)
 
 
 def _shown(value: Any) -> str:
@@ -164,7 +164,7 @@ class Params:
         for name, kind in kinds.items():
             if name not in values:
                 raise ConfigError(cls.__name__, name, 'missing')
-            v = values[name]
+            v: Any = values[name]
             if isinstance(kind, type) and issubclass(kind, enum.Enum) and not isinstance(v, kind):
                 try:
                     v = kind(v)
@@ -199,11 +199,15 @@ class Params:
         return type(self).validated(values, type(self).__name__)
 
 
-@functools.cache
+_KINDS: dict[type, dict[str, Any]] = {}
+
+
 def _field_kinds(cls: type) -> dict[str, Any]:
     """``{field name: its resolved type}``, in field order (a dataclass's annotations are strings here)."""
-    hints = typing.get_type_hints(cls)
-    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+    if cls not in _KINDS:
+        hints = typing.get_type_hints(cls)
+        _KINDS[cls] = {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+    return _KINDS[cls]
 
 
 def spec_mismatches(cls: type[Params]) -> list[str]:

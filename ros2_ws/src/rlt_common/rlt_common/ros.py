@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol, cast
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
@@ -135,9 +136,8 @@ class PublicationLedger:
     """
 
     def __init__(self, node: Node, session: int = 0, recorded: bool = False) -> None:
-        from rlt_msgs.msg import PublicationCount
-
         from rlt_common import qos, topics
+        from rlt_msgs.msg import PublicationCount
         self._node = node
         self.fence = SessionFence(node, session)
         self.session = self.fence.session
@@ -222,9 +222,8 @@ class StatusReporter:
 
     def __init__(self, node: Node, method: str, clock: str, ledger: PublicationLedger | None = None,
                  session: int | None = None) -> None:
-        from rlt_msgs.msg import TestStatus
-
         from rlt_common import qos, topics
+        from rlt_msgs.msg import TestStatus
         self._msg_type = TestStatus
         self._node = node
         self._pub = (ledger.publisher(TestStatus, topics.STATUS, qos.STATUS) if ledger is not None
@@ -268,7 +267,23 @@ EXIT_SIGNALLED = 130
 SIGNAL_POLL = 0.05
 
 
-def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = None) -> int:
+class GraphNode(Protocol):
+    """What :func:`run_node` needs of a node of the graph, beyond ``rclpy.node.Node`` (see there)."""
+
+    done: Any  # rclpy.task.Future
+    exit_code: int
+    ledger: PublicationLedger
+
+    @property
+    def context(self) -> Any: ...
+    def request_stop(self, reason: str) -> None: ...
+    def exit_now(self, reason: str) -> None: ...
+    def stop_timeout(self) -> float: ...
+    def destroy_node(self) -> Any: ...
+    def get_logger(self) -> Any: ...
+
+
+def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None = None) -> int:
     """The Jazzy ``main()`` of every node: init, spin until the node is done, always clean up.
 
     The node must expose ``done`` (a Future), ``exit_code``, ``ledger`` (:class:`PublicationLedger`) and
@@ -297,7 +312,7 @@ def run_node(factory: Callable[[], Node], name: str, args: list[str] | None = No
     try:
         node = factory()
         executor = EventsExecutor()
-        executor.add_node(node)
+        executor.add_node(cast(Node, node))  # a GraphNode is an rclpy Node too
         stop_by: float | None = None
         while not node.done.done() and node.context.ok():
             if signals.exit_now:
@@ -346,10 +361,9 @@ class Heartbeats:
                  session: int | None = None) -> None:
         import threading
 
-        from rlt_msgs.msg import Heartbeat, TestStatus
-
         from rlt_common import qos, topics
         from rlt_common.liveness import PeerWatch
+        from rlt_msgs.msg import Heartbeat, TestStatus
         self._node = node
         self._state = state
         self._period = period
@@ -388,7 +402,7 @@ class Heartbeats:
             except Exception:  # noqa: BLE001 - the context went away under the thread at shutdown
                 return
 
-    def _on_heartbeat(self, msg) -> None:
+    def _on_heartbeat(self, msg: Any) -> None:
         if msg.session != self.session:
             return  # another run's node of the same name must not keep a lost peer alive
         self.watch.observe(msg.source, time.monotonic(), finished=msg.state >= self._finished)  # or aborted

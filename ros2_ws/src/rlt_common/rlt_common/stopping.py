@@ -25,9 +25,9 @@ import ctypes
 import os
 import signal
 import sys
+from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Iterator
 
 #: Signals that ask for a controlled stop (counted).
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -86,7 +86,7 @@ class StopSignals:
         """A stop was asked for (a signal, SIGUSR1, or the supervisor's death)."""
         return bool(self.count) or self.exit_now or self.orphaned
 
-    def install(self, graph_ended: bool = False) -> 'StopSignals':
+    def install(self, graph_ended: bool = False) -> StopSignals:
         """Install the handlers (main thread only); returns ``self``. Unblocks the signals afterwards, so
         one held since the process started is delivered now, to these handlers.
 

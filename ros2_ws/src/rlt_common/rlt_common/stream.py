@@ -13,6 +13,8 @@ from enum import IntEnum
 
 import numpy as np
 
+from rlt_common.errors import ProtocolError
+
 #: Blocks that may be in flight on a stream topic; the QoS history depth of the stream topics
 #: (:data:`rlt_common.qos.STREAM`). The sender's credit window must stay below it.
 STREAM_DEPTH = 256
@@ -26,9 +28,9 @@ class Phase(IntEnum):
     WAIT = 2
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Setpoints:
-    """A block of actuator commands.
+    """A block of actuator commands, built by keyword; its shape is checked at construction.
 
     Attributes:
         cycle: RLT: step i whose history this cycle loads; RTHT: the step being ramped to.
@@ -51,16 +53,31 @@ class Setpoints:
     sample_index: int
     cycle_sample: int
     count: int
-    held: bool
-    end_of_cycle: bool
-    end_of_test: bool
     command: np.ndarray
+    held: bool = False
+    end_of_cycle: bool = False
+    end_of_test: bool = False
     aborted: bool = False
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.phase, Phase):
+            try:
+                object.__setattr__(self, 'phase', Phase(self.phase))
+            except ValueError:
+                raise ProtocolError(f'Setpoints: no phase {self.phase!r} (sample {self.sample_index})') from None
+        shape = np.shape(self.command)
+        if self.count < 1:
+            raise ProtocolError(f'Setpoints: count must be >= 1, got {self.count} (sample {self.sample_index})')
+        want = (1,) if self.held else (self.count,)
+        if shape != want:
+            raise ProtocolError(f'Setpoints: command has shape {shape}, expected {want} for a '
+                             f'{"held" if self.held else "streamed"} block of {self.count} samples '
+                             f'(sample {self.sample_index})')
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, kw_only=True)
 class Measurements:
-    """Measurements for one :class:`Setpoints` block, same indexing.
+    """Measurements for one :class:`Setpoints` block, same indexing; built by keyword, shapes checked.
 
     Attributes:
         setpoints: The block they answer.
@@ -76,3 +93,11 @@ class Measurements:
     velocity: np.ndarray
     force: np.ndarray
     underruns: int = 0
+
+    def __post_init__(self) -> None:
+        want = np.shape(self.setpoints.command)
+        for name in ('displacement', 'velocity', 'force'):
+            shape = np.shape(getattr(self, name))
+            if shape != want:
+                raise ProtocolError(f'Measurements: {name} has shape {shape}, expected {want} (the commands of '
+                                 f'the block at sample {self.setpoints.sample_index})')

@@ -14,5 +14,5 @@ RECORD_PROGRESS = 'rlt/record_progress'  # rlt_msgs/RecordProgress, recorder -> 
 DIAGNOSTICS = '/diagnostics'           # diagnostic_msgs/DiagnosticArray, real-time stream timing (restart, actuator)
 HEARTBEAT = 'rlt/heartbeat'            # rlt_msgs/Heartbeat, every node, every heartbeat_period
 STOP = 'rlt/stop'                      # std_srvs/Trigger, restart node: operator stop (controlled abort)
-ABORT_SETPOINTS = 'rlt/abort_setpoints'        # rlt_msgs/SetpointBlock, actuator: the commands of the return to rest after an abort
+ABORT_SETPOINTS = 'rlt/abort_setpoints'        # rlt_msgs/SetpointBlock, actuator: the return to rest after an abort
 ABORT_MEASUREMENTS = 'rlt/abort_measurements'  # rlt_msgs/MeasurementBlock, actuator: what was measured during it

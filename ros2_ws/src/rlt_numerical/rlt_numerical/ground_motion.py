@@ -164,7 +164,8 @@ def read_two_column(path: Path, units: str) -> GroundMotion:
             continue
         parts = line.replace(',', ' ').split()
         if len(parts) != 2:
-            raise GroundMotionError(str(path), f'line {lineno}: expected 2 columns (time, acceleration), got {len(parts)}')
+            raise GroundMotionError(str(path),
+                                    f'line {lineno}: expected 2 columns (time, acceleration), got {len(parts)}')
         try:
             t.append(float(parts[0]))
             a.append(float(parts[1]))

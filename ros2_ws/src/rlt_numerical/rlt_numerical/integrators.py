@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -160,7 +160,7 @@ class _LinearIntegrator(Integrator):
 
     def _force_vector(self, ag: float, force: float) -> np.ndarray:
         """``-M iota ag - b R`` (N), shape ``(n,)``."""
-        return -ag * self._m_iota - force * self.model.b
+        return np.asarray(-ag * self._m_iota - force * self.model.b)
 
     def _interface(self, x: np.ndarray) -> float:
         return float(self.model.b @ x)
@@ -177,7 +177,8 @@ def _factorise(matrix: sp.spmatrix, source: str, what: str) -> Callable[[np.ndar
         lu = spla.splu(sp.csc_matrix(matrix))
     except RuntimeError as exc:  # "Factor is exactly singular"
         raise ModelError(f'{source}: {what} is singular ({exc})') from exc
-    return lu.solve
+    solve: Callable[[np.ndarray], np.ndarray] = lu.solve
+    return solve
 
 
 def central_difference_limit(model: LinearModel) -> tuple[float, float, float]:
@@ -218,8 +219,9 @@ class CentralDifferenceMdof(_LinearIntegrator):
         self.omega_max = w
         if dt >= limit:
             raise ConfigError('parameter', 'dt', f'{dt!r} s is above the central-difference stability limit '
-                              f'{limit:.6g} s of {model.source} (highest mode {w:.6g} rad/s = {w / (2 * math.pi):.6g} Hz, '
-                              f'damping {xi:.3g}; Omega = {w * dt:.4g} > {w * limit:.4g}): use integrator cr or alpha_os')
+                              f'{limit:.6g} s of {model.source} (highest mode {w:.6g} rad/s = '
+                              f'{w / (2 * math.pi):.6g} Hz, damping {xi:.3g}; Omega = {w * dt:.4g} > '
+                              f'{w * limit:.4g}): use integrator cr or alpha_os')
         m, c, k = model.mass, model.damping, model.stiffness
         self._k1 = _factorise(m / dt**2 + c / (2 * dt), model.source, 'M/dt^2 + C/(2 dt)')
         self._k2 = sp.csc_matrix(k - 2 * m / dt**2)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.io
@@ -71,12 +72,12 @@ class LinearModel:
     @property
     def n_dof(self) -> int:
         """Number of DOFs n."""
-        return self.mass.shape[0]
+        return int(self.mass.shape[0])
 
     @property
     def lumped(self) -> bool:
         """True when M is diagonal (solves with it are element-wise divisions)."""
-        return self.mass.nnz == int(np.count_nonzero(self.mass.diagonal()))
+        return bool(self.mass.nnz == int(np.count_nonzero(self.mass.diagonal())))
 
     def eigen(self, which: str = 'highest', k: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Undamped modes of ``K phi = omega^2 M phi``.
@@ -115,7 +116,7 @@ class LinearModel:
     def modal_damping_ratio(self, omega: np.ndarray, phi: np.ndarray) -> np.ndarray:
         """Damping ratio ``phi' C phi / (2 omega)`` of mass-normalised modes (-), shape ``(k,)``."""
         c = np.einsum('ik,ik->k', phi, self.damping @ phi)
-        return c / (2.0 * np.maximum(omega, 1e-300))
+        return np.asarray(c / (2.0 * np.maximum(omega, 1e-300)))
 
 
 def _scale(model: LinearModel) -> float:
@@ -184,11 +185,13 @@ def shear_building(story_mass: np.ndarray, story_stiffness: np.ndarray, *, dampi
     m = np.asarray(story_mass, dtype=float)
     k = np.asarray(story_stiffness, dtype=float)
     if m.ndim != 1 or m.shape != k.shape or len(m) < 1:
-        raise ConfigError(source, 'story_mass', f'story masses {m.shape} and stiffnesses {k.shape} must be equal-length lists')
+        raise ConfigError(source, 'story_mass',
+                          f'story masses {m.shape} and stiffnesses {k.shape} must be equal-length lists')
     if np.any(~np.isfinite(m)) or np.any(m <= 0):
         raise ConfigError(source, 'story_mass', f'must be > 0 kg, got {float(m[~(np.isfinite(m) & (m > 0))][0])!r}')
     if np.any(~np.isfinite(k)) or np.any(k <= 0):
-        raise ConfigError(source, 'story_stiffness', f'must be > 0 N/m, got {float(k[~(np.isfinite(k) & (k > 0))][0])!r}')
+        raise ConfigError(source, 'story_stiffness',
+                          f'must be > 0 N/m, got {float(k[~(np.isfinite(k) & (k > 0))][0])!r}')
     n = len(m)
     k_up = np.append(k[1:], 0.0)  # stiffness of the story above each floor
     stiffness = sp.diags([k + k_up, -k[1:], -k[1:]], [0, 1, -1], shape=(n, n), format='csc')
@@ -232,7 +235,7 @@ def _read_npz(path: Path, source: str) -> dict[str, np.ndarray | sp.spmatrix]:
 def save_model_npz(path: Path, mass: sp.spmatrix, stiffness: sp.spmatrix, damping: sp.spmatrix | None = None,
                    iota: np.ndarray | None = None, b: np.ndarray | None = None) -> None:
     """Write matrices in the ``.npz`` layout :func:`load_matrices` reads (sparse CSC parts per matrix)."""
-    out: dict[str, np.ndarray] = {}
+    out: dict[str, Any] = {}
     for key, mat in (('M', mass), ('K', stiffness), ('C', damping)):
         if mat is None:
             continue
@@ -284,7 +287,7 @@ def load_matrices(path: Path, *, damping_ratio: float = 0.05, rayleigh_modes: tu
         for key in ('M', 'K'):
             if key not in data:
                 raise ConfigError(source, key, f'missing (keys present: {", ".join(sorted(data)) or "none"})')
-        mats = {key: sp.csc_matrix(data[key]) if key in data else None for key in ('M', 'K', 'C')}
+        mats: dict[str, Any] = {key: sp.csc_matrix(data[key]) if key in data else None for key in ('M', 'K', 'C')}
         iota = np.asarray(data['iota'], dtype=float).ravel() if 'iota' in data else None
         b_given = np.asarray(data['b'], dtype=float).ravel() if 'b' in data else None
     elif path.name.endswith('_K.mtx'):

@@ -14,7 +14,6 @@ import time
 
 from rclpy.node import Node
 from rclpy.task import Future
-from rlt_msgs.msg import LoadingTarget, NumericalState, RestoringForce, TestStatus
 from std_srvs.srv import Trigger
 
 from rlt_common import qos, topics
@@ -22,6 +21,7 @@ from rlt_common.convert import from_time, to_time
 from rlt_common.errors import RltError
 from rlt_common.modes import ClockMode
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
+from rlt_msgs.msg import LoadingTarget, NumericalState, RestoringForce, TestStatus
 from rlt_numerical.ground_motion import load_ground_motion
 from rlt_numerical.params import PARAMETERS, NumericalParams
 from rlt_numerical.substructure import describe, make_integrator

@@ -51,9 +51,10 @@ import os
 import re
 import runpy
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -426,7 +427,8 @@ class OpenSeesIntegrator(Integrator):
         ref_mass = mass.get(eq[(self.ref_node, self.ref_dof)]) if self.ref_node else None
         f = ModelFacts(source=self.source, units=u.value, nodes=len(ops.getNodeTags()), dofs=len(set(eq.values())),
                        total_mass=total * u.mass, massive_dofs=massive, element_mass=element_mass,
-                       interface=(self.node, self.dof), interface_mass=mass.get(eq[(self.node, self.dof)], 0.0) * u.mass,
+                       interface=(self.node, self.dof),
+                       interface_mass=mass.get(eq[(self.node, self.dof)], 0.0) * u.mass,
                        reference=(self.ref_node, self.ref_dof) if self.ref_node else None,
                        reference_mass=None if ref_mass is None else ref_mass * u.mass, periods=periods,
                        participation=part, interface_modal=modal, build_time=self.build_time,
@@ -527,7 +529,8 @@ class OpenSeesIntegrator(Integrator):
         try:
             ops.system(self.system)
         except Exception as exc:
-            raise ConfigError(self.source, 'system', f'OpenSees system {self.system!r} failed ({_reason(exc)})') from exc
+            raise ConfigError(self.source, 'system',
+                              f'OpenSees system {self.system!r} failed ({_reason(exc)})') from exc
         ops.algorithm('Linear', '-initial', '-factorOnce')
         if self.name == 'central_difference':
             ops.integrator('CentralDifference')
@@ -572,8 +575,8 @@ class OpenSeesIntegrator(Integrator):
         self.facts.dt_limit = limit
         if required and self.dt >= limit:
             raise ConfigError('parameter', 'dt', f'{self.dt!r} s is above the central-difference stability limit '
-                              f'{limit:.6g} s of {self.source} (highest mode {w:.6g} rad/s = {w / (2 * math.pi):.6g} Hz, '
-                              f'Omega = {w * self.dt:.4g} > 2): use integrator alpha_os')
+                              f'{limit:.6g} s of {self.source} (highest mode {w:.6g} rad/s = '
+                              f'{w / (2 * math.pi):.6g} Hz, Omega = {w * self.dt:.4g} > 2): use integrator alpha_os')
 
     # -- interface (SI outside, model units inside) -------------------------------------------------
     def _iface(self, fn: Any) -> float:
@@ -658,10 +661,12 @@ class OpenSeesIntegrator(Integrator):
 
     def describe(self) -> dict[str, object]:
         f = self.facts
-        out: dict[str, object] = {**super().describe(), 'model': self.source, 'opensees_version': str(self.ops.version()),
-                                  'interface': f'node {self.node} dof {self.dof}'
-                                               + (f' - node {self.ref_node} dof {self.ref_dof}' if self.ref_node else ''),
-                                  'dofs': f.dofs, 'model_units': self.units.value, 'initial_interface_m': f.initial_interface,
+        ref = f' - node {self.ref_node} dof {self.ref_dof}' if self.ref_node else ''
+        out: dict[str, object] = {**super().describe(), 'model': self.source,
+                                  'opensees_version': str(self.ops.version()),
+                                  'interface': f'node {self.node} dof {self.dof}{ref}',
+                                  'dofs': f.dofs, 'model_units': self.units.value,
+                                  'initial_interface_m': f.initial_interface,
                                   'first_periods_s': [float(x) for x in f.periods],
                                   'interface_mass_kg': f.interface_mass, 'total_mass_kg': f.total_mass,
                                   'build_notes': list(f.notes),

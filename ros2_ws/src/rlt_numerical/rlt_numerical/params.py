@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from enum import StrEnum
 from dataclasses import dataclass
+from enum import StrEnum
 
 from rlt_common.modes import ClockMode
+from rlt_common.params import RUN_PARAMETERS, Params, ParamSpec, choices
 from rlt_numerical.units import Units
-from rlt_common.params import Params, choices, RUN_PARAMETERS, ParamSpec
 
 DEFAULT_GROUND_MOTION = 'package://rlt_numerical/ground_motions/RSN6_IMPVALL.I_I-ELC180.AT2'
 

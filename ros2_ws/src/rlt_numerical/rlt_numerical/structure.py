@@ -18,8 +18,9 @@ of N samples ag_0 .. ag_{N-1} yields the N targets d_1 .. d_N.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Literal
+from typing import Literal
 
 import numpy as np
 from scipy.optimize import brentq
@@ -135,7 +136,7 @@ class CentralDifference:
         self.last_state = (self.i, self._d, v, a, ag, force)
         self._d_prev, self._d = self._d, d_next
         self.i += 1
-        return d_next
+        return float(d_next)
 
     def start(self) -> float:
         """Compute d_1 from the initial state (force R_0). Returns d_1 (m)."""

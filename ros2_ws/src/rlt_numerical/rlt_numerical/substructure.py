@@ -20,8 +20,9 @@ scalar recurrence, unchanged.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -32,6 +33,7 @@ from rlt_numerical.integrators import INTEGRATORS, Integrator, linear_integrator
 from rlt_numerical.models import LinearModel, load_matrices, shear_building
 from rlt_numerical.params import IntegratorKind, ModelKind, NumericalParams
 from rlt_numerical.structure import CentralDifference, SdofFrame, VelocityMethod, pure_numerical_reference
+
 
 def sdof_model(frame: SdofFrame) -> LinearModel:
     """The frame as a one-DOF :class:`LinearModel` (damper between the mass and the ground)."""
@@ -49,16 +51,16 @@ def model_path(p: NumericalParams, base_dir: Path | None, source: str = 'paramet
 def linear_model(p: NumericalParams, base_dir: Path | None = None, source: str = 'parameter') -> LinearModel:
     """The linear model the parameters describe (``model`` sdof, shear_building or matrices)."""
     modes = (p.rayleigh_mode_1, p.rayleigh_mode_2)
-    common = dict(damping_ratio=p.damping_ratio, rayleigh_modes=modes, damper_dof=p.damper_dof,
-                  damper_reference_dof=p.damper_reference_dof)
+    common: dict[str, Any] = dict(damping_ratio=p.damping_ratio, rayleigh_modes=modes, damper_dof=p.damper_dof,
+                                  damper_reference_dof=p.damper_reference_dof)
     if p.model is ModelKind.SDOF:
         return sdof_model(SdofFrame(p.mass, p.damping, p.stiffness))
     if p.model is ModelKind.SHEAR_BUILDING:
         if p.model_file:
             return load_matrices(model_path(p, base_dir, source), **common)
         n = p.stories
-        return shear_building(np.full(n, p.story_mass), np.full(n, p.story_stiffness), source=f'{n}-story shear building',
-                              **common)
+        return shear_building(np.full(n, p.story_mass), np.full(n, p.story_stiffness),
+                              source=f'{n}-story shear building', **common)
     if p.model is ModelKind.MATRICES:
         return load_matrices(model_path(p, base_dir, source), **common)
     raise ConfigError(source, 'model', f'{p.model!r} is not a linear model')
@@ -103,7 +105,7 @@ def _make(p: NumericalParams, ground_acceleration: np.ndarray, base_dir: Path | 
     return linear_integrator(name, linear_model(p, base_dir, source), dt, ground_acceleration, alpha=p.alpha)
 
 
-def describe(integ: Integrator | CentralDifference) -> dict[str, object]:
+def describe(integ: Integrator | CentralDifference) -> dict[str, Any]:
     """Facts of the substructure for the run record (DOFs, integrator, stability figures)."""
     if isinstance(integ, CentralDifference):
         return {'integrator': 'central_difference', 'dt_s': integ.dt, 'dofs': 1, 'model': 'sdof',
@@ -112,7 +114,8 @@ def describe(integ: Integrator | CentralDifference) -> dict[str, object]:
 
 
 def reference_response(p: NumericalParams, ground_acceleration: np.ndarray, damper_force: Callable[[float], float],
-                       velocity: VelocityMethod = 'implicit', base_dir: Path | None = None) -> tuple[np.ndarray, np.ndarray]:
+                       velocity: VelocityMethod = 'implicit',
+                       base_dir: Path | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The pure-numerical reference: the model with the damper model in it, no actuator.
 
     The paper's SDOF with central difference keeps its own reference
@@ -128,6 +131,8 @@ def reference_response(p: NumericalParams, ground_acceleration: np.ndarray, damp
         return pure_numerical_reference(SdofFrame(p.mass, p.damping, p.stiffness), p.dt,
                                         ground_acceleration, damper_force, velocity)
     integ = make_integrator(p, ground_acceleration, base_dir)
+    if isinstance(integ, CentralDifference):  # only the sdof model makes one, and it returned above
+        raise ConfigError('reference', 'model', f'{p.model.value} made the scalar central difference')
     n = integ.total_steps
     d = np.zeros(n + 1)
     r = np.zeros(n + 1)

@@ -87,7 +87,12 @@ class McapStorage:
             stops writing; what was written before stays readable chunk by chunk.
     """
 
-    def __init__(self, path: Path, compression: 'CompressionMode | None' = None, chunk_size: int = CHUNK_SIZE,
+    # The open chunk: log times of its first and last message (ns), and when it was opened (monotonic s).
+    _chunk_start: int
+    _chunk_end: int
+    _chunk_opened: float
+
+    def __init__(self, path: Path, compression: CompressionMode | None = None, chunk_size: int = CHUNK_SIZE,
                  chunk_age: float = CHUNK_AGE) -> None:
         del compression
         self.path = Path(path) / f'{Path(path).name}.mcap'
@@ -106,20 +111,20 @@ class McapStorage:
         self._emit(MAGIC + record(OP_HEADER, _string('ros2') + _string(LIBRARY)))
 
     # -- the StorageWriter protocol of rosbags -------------------------------------------------------------
-    def add_msgtype(self, connection: 'Connection') -> None:
+    def add_msgtype(self, connection: Connection) -> None:
         fmt = 'ros2msg' if connection.msgdef.format == MessageDefinitionFormat.MSG else 'ros2idl'
         sid = len(self._schemas) + 1
         self._schemas[connection.msgtype] = (sid, schema_record(sid, connection.msgtype, fmt,
                                                                 connection.msgdef.data.encode()))
 
-    def add_connection(self, connection: 'Connection', offered_qos_profiles: str) -> None:
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
         sid = self._schemas[connection.msgtype][0]
         fmt = getattr(connection.ext, 'serialization_format', 'cdr')
         self._channels[connection.id] = (sid, channel_record(connection.id, sid, connection.topic, fmt,
                                                              {'offered_qos_profiles': offered_qos_profiles}))
         self._counts[connection.id] = 0
 
-    def write(self, connection: 'Connection', timestamp: int, data: bytes | memoryview) -> None:
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         cid = connection.id
         if cid not in self._in_chunk:
             self._define(cid)
@@ -192,7 +197,7 @@ class McapStorage:
         self._index: dict[int, list[tuple[int, int]]] = {}
         self._in_chunk: set[int] = set()
         self._schemas_in_chunk: set[int] = set()
-        self._chunk_start = 2**64 - 1
+        self._chunk_start = 2**64 - 1  # ns, log times of the open chunk's first and last message
         self._chunk_end = 0
         self._chunk_opened = time.monotonic()
 

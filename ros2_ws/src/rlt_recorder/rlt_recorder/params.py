@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from enum import StrEnum
 from dataclasses import dataclass
+from enum import StrEnum
 
-from rlt_common.params import Params, choices, SESSION, ParamSpec
+from rlt_common.params import SESSION, Params, ParamSpec, choices
+
 
 class Storage(StrEnum):
     """The rosbag2 storage a bag is written in."""

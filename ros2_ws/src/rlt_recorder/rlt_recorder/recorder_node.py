@@ -23,6 +23,7 @@ with the specimen at rest. It sends heartbeats, so a dead or hung recorder stops
 
 from __future__ import annotations
 
+import functools
 import importlib
 import json
 import os
@@ -34,12 +35,12 @@ from typing import Any
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rlt_msgs.msg import RecordProgress, TestStatus
 from std_msgs.msg import String
 
 from rlt_common import qos, topics
 from rlt_common.errors import BagError, ConfigError
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, log_one_line_error
+from rlt_msgs.msg import RecordProgress, TestStatus
 from rlt_recorder.params import PARAMETERS, RecorderParams
 from rlt_recorder.recording import Recording, summary_line
 
@@ -168,7 +169,7 @@ class RecorderNode(Node):
                 reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                 durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
             self._subs[topic] = self.create_subscription(
-                cls, topic, lambda data, t=topic: self._on_message(t, data), profile, raw=True)
+                cls, topic, functools.partial(self._on_message, topic), profile, raw=True)
 
     def _report_progress(self, repeat: bool = False) -> None:
         """Tell the restart node how many messages of each paced stream are in the bag.
@@ -206,8 +207,8 @@ class RecorderNode(Node):
             self._fail()
             return
         if topic == self._force_topic:
-            self.last_step = max(self.last_step, int(self.rec.typestore.deserialize_cdr(
-                data, 'rlt_msgs/msg/RestoringForce').step))
+            force: Any = self.rec.typestore.deserialize_cdr(data, 'rlt_msgs/msg/RestoringForce')
+            self.last_step = max(self.last_step, int(force.step))
         if topic not in self._quiet_exempt:  # its own repeated reports, and heartbeats, never end: not traffic
             self._last_msg = time.monotonic()
         if topic in self._pace:

@@ -17,19 +17,20 @@ from __future__ import annotations
 
 import json
 import sqlite3
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Final
 
 from rosbags.interfaces import Nodetype, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin
-from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from rlt_common.errors import BagError
 from rlt_recorder.mcap_storage import CheckedWriter
 
 #: rosbag2 metadata version written: the one ROS 2 Jazzy's rosbag2 (0.26) writes and reads.
-BAG_VERSION = 9
+BAG_VERSION: Final = 9
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 #: Topic whose messages announce what each node published.
 PUBLICATION_COUNT_TYPE = 'rlt_msgs/msg/PublicationCount'
@@ -148,7 +149,7 @@ class Recording:
     def has_topic(self, topic: str) -> bool:
         return topic in self._conn or topic in self.skipped
 
-    def add_topic(self, topic: str, msgtype: str, offered_qos: list[Mapping[str, Any]] = ()) -> bool:
+    def add_topic(self, topic: str, msgtype: str, offered_qos: Sequence[Mapping[str, Any]] = ()) -> bool:
         """Start recording ``topic``.
 
         Args:
@@ -191,7 +192,7 @@ class Recording:
             self._note_announcement(data)
 
     def _note_announcement(self, data: bytes) -> None:
-        msg = self.typestore.deserialize_cdr(data, PUBLICATION_COUNT_TYPE)
+        msg: Any = self.typestore.deserialize_cdr(data, PUBLICATION_COUNT_TYPE)
         self.announcements[msg.node] = {t: int(c) for t, c in zip(msg.topics, msg.counts)}
         dropped = {t: int(c) for t, c in zip(getattr(msg, 'dropped_topics', ()), getattr(msg, 'dropped_counts', ()))}
         if dropped:
@@ -213,14 +214,14 @@ class Recording:
             acc.published, acc.publishers = None, []
         for node, counts in self.announcements.items():
             for topic, n in counts.items():
-                acc = self.accounts.get(topic)
-                if acc is None:
-                    acc = self.accounts[topic] = TopicAccount('?')
+                known = self.accounts.get(topic)
+                acc = known if known is not None else self.accounts.setdefault(topic, TopicAccount('?'))
                 acc.published = (acc.published or 0) + n
                 acc.publishers.append(node)
-        topics = {t: {'type': a.msgtype, 'recorded': a.recorded, 'published': a.published, 'lost': a.lost,
-                      'publishers': sorted(a.publishers), 'best_effort': t in self._best_effort()}
-                  for t, a in sorted(self.accounts.items())}
+        topics: dict[str, dict[str, Any]] = {
+            t: {'type': a.msgtype, 'recorded': a.recorded, 'published': a.published, 'lost': a.lost,
+                'publishers': sorted(a.publishers), 'best_effort': t in self._best_effort()}
+            for t, a in sorted(self.accounts.items())}
         # Announced but never subscribed: the recorder never saw a publisher of it in the graph (its QoS is
         # unknown, so it counts as reliable: all of it is lost).
         never = sorted(t for t, a in self.accounts.items() if a.msgtype == '?' and a.published)

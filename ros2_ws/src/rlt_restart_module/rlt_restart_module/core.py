@@ -246,9 +246,10 @@ class StreamCore:
             k = min(remaining, max(1, max_samples))
             command = seg.values[seg.emitted:seg.emitted + k]
         last = seg.emitted + k == seg.count
-        block = Setpoints(seg.cycle, seg.attempt, seg.phase, self._clock, seg.cycle_sample + seg.emitted, k,
-                          seg.values is None, seg.end_of_cycle and last, seg.end_of_test and last, command,
-                          bool(self.abort_reason))
+        block = Setpoints(cycle=seg.cycle, attempt=seg.attempt, phase=seg.phase, sample_index=self._clock,
+                          cycle_sample=seg.cycle_sample + seg.emitted, count=k, held=seg.values is None,
+                          end_of_cycle=seg.end_of_cycle and last, end_of_test=seg.end_of_test and last,
+                          command=command, aborted=bool(self.abort_reason))
         seg.emitted += k
         if last:
             self._queue.popleft()

@@ -16,7 +16,8 @@ restart window can transform it here without touching the stream or the judgment
 
 from __future__ import annotations
 
-from typing import Callable, Protocol
+from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from enum import StrEnum
 from dataclasses import dataclass
+from enum import StrEnum
 
 from rlt_common.modes import ClockMode, Method
-from rlt_common.params import Params, choices, RUN_PARAMETERS, ParamSpec
+from rlt_common.params import RUN_PARAMETERS, Params, ParamSpec, choices
 from rlt_common.stream import STREAM_DEPTH
 from rlt_restart_module.judgment import ExhaustedPolicy
+
 
 class ResetProfile(StrEnum):
     """Shape of the static reset in time."""

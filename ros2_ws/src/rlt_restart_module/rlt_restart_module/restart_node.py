@@ -23,24 +23,23 @@ import threading
 import time
 
 import numpy as np
-import rclpy
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
-from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RecordProgress, RestoringForce, SetpointBlock, TestStatus
 
 from rlt_common import qos, topics
 from rlt_common.convert import from_time, measurements_from_msg, setpoints_to_msg, to_time
 from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
 from rlt_common.errors import ConfigError, RltError
 from rlt_common.looptiming import LoopStats, loop_values
-from rlt_common.qos import STREAM_REALTIME
 from rlt_common.modes import ClockMode
+from rlt_common.qos import STREAM_REALTIME
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.stream import Setpoints
 from rlt_common.timebase import seconds_to_samples
-from rlt_restart_module.core import CycleJudged, ForceReady, TestEnded, config_from_params, make_core
+from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RecordProgress, RestoringForce, SetpointBlock, TestStatus
+from rlt_restart_module.core import CycleJudged, Event, ForceReady, TestEnded, config_from_params, make_core
 from rlt_restart_module.judgment import Decision
 from rlt_restart_module.params import PARAMETERS, RestartParams
 
@@ -301,7 +300,7 @@ class RestartNode(Node):
             self.pub_clock.publish(c)
 
     def _on_measurements(self, msg: MeasurementBlock) -> None:
-        events: list[object] = []
+        events: list[Event] = []
         with self._lock:
             if self.done.done():
                 return
