@@ -14,6 +14,7 @@ import pytest
 
 from rlt_analysis.bag import BagSource
 from rlt_cli import RLT, node_pid, rlt, run_env
+from rlt_common.stopping import FOLLOWED
 
 FAULTS = '--drop 0.03 --duplicate 0.03 --reorder 0.03 --fault-seed 7'
 
@@ -90,7 +91,9 @@ def test_a_hung_numerical_node_is_lost_by_heartbeat_and_the_test_stops_at_rest(t
     restart = [s for s in st if s.source == 'restart_node' and s.state == 4]
     assert restart and 'numerical_node lost: no heartbeat for' in restart[-1].message
     act = [s for s in st if s.source == 'actuator_node']
-    assert act[-1].state == 3  # the actuator played the return and the end block: at rest at d_0
+    # the actuator played the return and the end block: at rest at d_0, ABORTED as it followed that stop
+    assert act[-1].state == 4 and act[-1].message.startswith(FOLLOWED), act[-1].message
+    assert act[-1].message.endswith('returned to the initial state and at rest'), act[-1].message
     beats = [m for _t, _ts, m in BagSource(bag).messages({'/rlt/heartbeat'})]
     assert {m.source for m in beats} == {'numerical_node', 'restart_node', 'actuator_node', 'recorder_node'}
     run = json.loads((out / 'report' / 'metrics.json').read_text())['runs']['rlt']

@@ -16,6 +16,7 @@ from rlt_bringup.case import load_case
 from rlt_bringup.offline import run_offline
 from rlt_common import qos, topics
 from rlt_common.safety import SETTLE_TIME, stop_profile
+from rlt_common.stopping import FOLLOWED
 from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RestoringForce, TestStatus
 from rlt_numerical.numerical_node import NumericalNode
 from rlt_restart_module.restart_node import RestartNode
@@ -143,7 +144,9 @@ def test_bad_target_aborts_and_leaves_the_specimen_at_rest():
     assert 'target d_4 is not finite' in st.message and '\n' not in st.message
     assert [m.step for m in seen['force']] == [1, 2, 3]
     act = seen['status']['actuator_node']
-    assert act.state == TestStatus.STATE_FINISHED  # it played the end-of-test block, at rest
+    # it played the restart node's return and the end-of-test block, at rest: ABORTED, following that stop
+    assert act.state == TestStatus.STATE_ABORTED and act.message.startswith(FOLLOWED), act.message
+    assert 'target d_4 is not finite' in act.message and act.message.endswith('at rest'), act.message
 
 
 def test_recorder_in_process_records_the_graph_without_loss(tmp_path):

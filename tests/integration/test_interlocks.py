@@ -16,6 +16,7 @@ from std_srvs.srv import Trigger
 from rlt_actuator_sim.actuator_node import ActuatorNode, arm
 from rlt_bringup.case import load_case
 from rlt_common import qos, topics
+from rlt_common.stopping import FOLLOWED
 from rlt_msgs.msg import Heartbeat, MeasurementBlock, SetpointBlock, TestStatus
 from rlt_numerical.numerical_node import NumericalNode
 from rlt_restart_module.restart_node import RestartNode
@@ -89,7 +90,7 @@ def test_nothing_moves_before_the_actuator_is_configured_and_activated():
         rig.spin_for(0.3)
         # Unconfigured, then configured: no setpoint subscription exists, so a restart node (which streams only
         # to a subscribed actuator) sends nothing, and the hardware is not active.
-        assert act.sub_sp is None and pub.get_subscription_count() == 0 and act.hw is None
+        assert act.sub_sp is None and pub.get_subscription_count() == 0 and act.hardware is None
         assert act.trigger_configure() == TransitionCallbackReturn.SUCCESS
         rig.spin_for(0.3)
         assert act.sub_sp is None and pub.get_subscription_count() == 0 and not act.armed
@@ -199,16 +200,20 @@ def test_operator_stop_is_a_controlled_abort_of_the_whole_graph():
         rig.spin_until(lambda: restart.done.done() and act.done.done() and num.done.done(), 20.0,
                        'the graph did not stop')
         rig.spin_until(lambda: rig.status('numerical_node', TestStatus.STATE_ABORTED)
-                       and rig.status('actuator_node', TestStatus.STATE_FINISHED), 5.0, 'statuses missing')
+                       and rig.status('actuator_node', TestStatus.STATE_ABORTED), 5.0, 'statuses missing')
     finally:
         rig.close()
     st = rig.status('restart_node', TestStatus.STATE_ABORTED)[-1]
     assert 'operator stop (rlt/stop)' in st.message and restart.exit_code == 1
     assert 20 <= restart._step < 100
-    # the actuator played the return and the end block: it ended at rest at d_0
-    assert rig.status('actuator_node', TestStatus.STATE_FINISHED) and abs(act.hw.actuator.state[0]) < 1e-3
+    # the actuator played the return and the end block: it ended at rest at d_0, ABORTED by the operator's
+    # stop, which it names (the restart node announced it as its stop began), with exit code 1
+    act_st = rig.status('actuator_node', TestStatus.STATE_ABORTED)[-1].message
+    assert act_st.startswith(f"{FOLLOWED} (operator stop (rlt/stop))"), act_st
+    assert not rig.status('actuator_node', TestStatus.STATE_FINISHED) and act.exit_code == 1
+    assert abs(act.hw.actuator.state[0]) < 1e-3
     assert act.limits.last_command == 0.0
-    assert rig.status('numerical_node', TestStatus.STATE_ABORTED)
+    assert rig.status('numerical_node', TestStatus.STATE_ABORTED) and num.exit_code == 1
 
 
 def test_the_udp_actuator_does_not_arm_a_controller_that_is_not_at_rest():

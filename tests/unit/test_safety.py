@@ -10,6 +10,7 @@ from rlt_actuator_sim.playback import end_outcome
 from rlt_common.errors import ConfigError, SafetyError
 from rlt_common.liveness import PeerWatch
 from rlt_common.safety import SETTLE_TIME, LimitChecker, ReturnToRest, SafetyLimits, stop_profile
+from rlt_common.stopping import FOLLOWED
 from rlt_restart_module.core import RestartLoadingCore, StreamConfig
 
 TS = 0.001
@@ -167,7 +168,11 @@ def test_the_return_to_rest_after_an_abort_says_so():
         after.append(sp)
     assert not any(b.aborted for b in before)
     assert after and all(b.aborted for b in after) and after[-1].end_of_test
+    ok, why = end_outcome(after[-1], '123 samples', 'operator stop (rlt/stop)')
+    # an aborted test, whose cause the restart node gave: the actuator followed it (issue 9)
+    assert not ok and why.startswith(f'{FOLLOWED} (operator stop (rlt/stop))')
+    assert why.endswith('returned to the initial state and at rest')
     ok, why = end_outcome(after[-1], '123 samples')
-    assert ok and 'aborted the test' in why and why.endswith('returned to the initial state and at rest')
+    assert not ok and 'its status gives the cause' in why
     ok, why = end_outcome(dataclasses.replace(after[-1], aborted=False), '123 samples')
     assert ok and why == 'end of test after 123 samples; specimen at rest'

@@ -104,3 +104,19 @@ def test_the_supervisors_death_stops_its_child():
         raise AssertionError('the child outlived its supervisor')
     # the child's own, controlled stop, counted once however often the kernel repeats the signal
     assert s.stdout.read().splitlines() == ['up', f'stopped by {ORPHANED} 0']
+
+
+def test_the_run_reports_the_cause_not_the_nodes_that_followed_it():
+    from rlt_bringup.graph import _cause_first, root_cause
+    from rlt_common.stopping import FOLLOWED
+    aborts = [('actuator_node', f'{FOLLOWED} (operator stop (rlt/stop)): ... at rest'),
+              ('numerical_node', 'restart_node aborted: operator stop (rlt/stop)'),
+              ('restart_node', 'operator stop (rlt/stop) (6722 samples, 2 loadings, 0 repeats)')]
+    assert root_cause(aborts) == aborts[2]
+    assert [s for s, _ in _cause_first(aborts)] == ['restart_node', 'actuator_node', 'numerical_node']
+    # a node's own abort is the cause, whoever reports after it
+    own = [('actuator_node', 'command velocity 0.6 m/s exceeds the velocity limit 0.5 m/s (cycle 3, sample 40, +2)'),
+           ('restart_node', 'actuator aborted: command velocity 0.6 m/s exceeds ...')]
+    assert root_cause(own) == own[0]
+    # only consequences (the cause's own status was lost): the first is reported, not nothing
+    assert root_cause(aborts[:2]) == aborts[0] and _cause_first([]) == []

@@ -57,6 +57,7 @@ from rlt_common.looptiming import LoopStats, loop_values, sleep_until
 from rlt_common.modes import ClockMode
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.safety import LimitChecker, ReturnToRest, SafetyLimits
+from rlt_common.stopping import ABORTING
 from rlt_common.stream import Measurements, Phase, Setpoints
 from rlt_common.timebase import seconds_to_samples
 from rlt_msgs.msg import MeasurementBlock, SetpointBlock, TestStatus
@@ -82,6 +83,7 @@ class ActuatorNode(LifecycleNode):
         self.session = p.session
         self._stopping = ''
         self._exiting_now = False
+        self._stream_abort = ''  # the restart node's cause, once its controlled stop has begun
         self.ledger = PublicationLedger(self, p.session, p.recorded)
         self.status = StatusReporter(self, '', p.clock, self.ledger)
         self.pub_meas = self.ledger.publisher(MeasurementBlock, topics.MEASUREMENTS, qos.stream(p.clock))
@@ -96,6 +98,11 @@ class ActuatorNode(LifecycleNode):
         self.status.publish(TestStatus.STATE_STARTING, message='unconfigured: configure, then activate to arm')
 
     # -- lifecycle ----------------------------------------------------------------------------------
+
+    @property
+    def hardware(self) -> HardwareInterface | None:
+        """The hardware, or None before configure and after cleanup."""
+        return self._hw
 
     @property
     def hw(self) -> HardwareInterface:
@@ -222,9 +229,11 @@ class ActuatorNode(LifecycleNode):
             self._safe_stop(str(exc))
             return
         if msg.end_of_test:
-            self._finish(*end_outcome(sp, f'{self.hw.samples_played} samples'))
+            self._finish(*end_outcome(sp, f'{self.hw.samples_played} samples', self._stream_abort))
 
     def _on_status(self, msg: TestStatus) -> None:
+        if msg.source == 'restart_node' and msg.message.startswith(ABORTING):
+            self._stream_abort = msg.message[len(ABORTING):]
         if msg.state != TestStatus.STATE_ABORTED or msg.source == self.get_name() or self.done.done():
             return
         if not self.armed:
@@ -409,7 +418,8 @@ class ActuatorNode(LifecycleNode):
             self._outcome = (False, f'{player.abort_reason}; specimen returned to the initial state and at rest '
                                     f'({st.samples} samples played, {st.underruns} underruns)')
         elif player.finished:
-            self._outcome = end_outcome(player.end_block, f'{st.samples} samples ({st.underruns} underruns)')
+            self._outcome = end_outcome(player.end_block, f'{st.samples} samples ({st.underruns} underruns)',
+                                        self._stream_abort)
 
     # -- real time on the controller's clock: forward the stream, collect the feedback ------------------
     def _start_forwarding(self) -> None:
@@ -488,7 +498,7 @@ class ActuatorNode(LifecycleNode):
             reason = str(exc)
         if ok:
             self._outcome = end_outcome(end_block, f'{link["samples_played"]} samples played by the controller '
-                                                    f'({link["underruns"]} blocks it held before)')
+                                                    f'({link["underruns"]} blocks it held before)', self._stream_abort)
         else:
             hw.abort()  # the controller drops its queue and returns to the initial state on its own clock
             self._hw_failed = reason or 'actuator_node stopped'

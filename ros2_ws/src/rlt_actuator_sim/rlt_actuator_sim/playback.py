@@ -34,6 +34,7 @@ import numpy as np
 
 from rlt_actuator_sim.hardware import HardwareInterface
 from rlt_common.errors import SafetyError
+from rlt_common.stopping import FOLLOWED
 from rlt_common.stream import Measurements, Setpoints
 
 #: ``(last command, the command before it) -> commands to rest at the initial state`` (m), shape ``(n,)``.
@@ -229,14 +230,16 @@ class Player:
         return self._last
 
 
-def end_outcome(end: Setpoints | None, played: str) -> tuple[bool, str]:
+def end_outcome(end: Setpoints | None, played: str, cause: str = '') -> tuple[bool, str]:
     """How the actuator's part ended when the stream reached its end block (``played``: how much was played).
 
-    Its part ended as it should either way (FINISHED): the stream's end leaves the specimen at d_0, at rest.
-    The message says whether that was the test's end or (the block says so) the end of the restart node's
-    bounded return to rest after it aborted the test, whose reason the restart node's own status gives.
+    The stream's end leaves the specimen at d_0, at rest, either way. At the test's end that is FINISHED; at
+    the end of the restart node's bounded return to rest after it aborted the test (the block says so) it is
+    ABORTED, the message beginning with :data:`~rlt_common.stopping.FOLLOWED` and naming ``cause`` (the
+    restart node's reason, when its status has told it).
     """
     if end is not None and end.aborted:
-        return True, (f'the restart node aborted the test and streamed the return to rest; played to the end '
-                      f'({played}): specimen returned to the initial state and at rest')
+        why = cause or 'its status gives the cause'
+        return False, (f'{FOLLOWED} ({why}): its streamed return to rest was played to the end ({played}): '
+                       'specimen returned to the initial state and at rest')
     return True, f'end of test after {played}; specimen at rest'

@@ -38,6 +38,7 @@ from rlt_bringup.results import MethodHistory
 from rlt_common.errors import ConfigError, RltError
 from rlt_common.stopping import (
     EXIT_NOW_SIGNAL,
+    FOLLOWED,
     GRAPH_ENDED_SIGNAL,
     NICE_ENV,
     SUPERVISOR_ENV,
@@ -292,6 +293,27 @@ class _Proc:
             return True
         except subprocess.TimeoutExpired:
             return False
+
+
+def root_cause(aborts: list[tuple[str, str]]) -> tuple[str, str]:
+    """The abort that stopped the test, of ``(source, message)`` in the order they came: the first that is
+    not another's consequence (a node that followed the restart node's stop, or says ``<node> aborted:``)."""
+    names = {s for s, _ in aborts} | {n for _, n in NODES} | {RECORDER[1], 'rlt_monitor'}
+    for a in aborts:
+        src, msg = a
+        if msg.startswith(FOLLOWED) or any(msg.startswith(f'{n} aborted') for n in names - {src}):
+            continue
+        return a
+    return aborts[0]
+
+
+def _cause_first(aborts: list[tuple[str, str]]) -> list[tuple[str, str]]:
+    """``aborts`` with :func:`root_cause` first, the others in the order they came."""
+    if not aborts:
+        return []
+    root = root_cause(aborts)
+    i = aborts.index(root)
+    return [root] + aborts[:i] + aborts[i + 1:]
 
 
 def stop_bound(rc: RunConfig) -> float:
@@ -659,7 +681,7 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
     if failure is not None:
         reason = str(failure)
     elif mon.aborts:
-        src, msg = mon.aborts[0]
+        src, msg = root_cause(mon.aborts)
         reason = f'{src}: {msg}'
     elif failed:
         name, code = failed[0]
@@ -685,7 +707,7 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
                       'session': f'{session:#018x}', 'interrupted': signals.first,
                       'wall_time_s': time.perf_counter() - t_wall0, 'run_wall_time_s': run_wall,
                       'exit_codes': {p.name: p.proc.returncode for p in procs},
-                      'aborts': [f'{s}: {m}' for s, m in mon.aborts],
+                      'aborts': [f'{s}: {m}' for s, m in _cause_first(mon.aborts)],
                       'final_status': {n: m for n, (_state, m) in mon.states.items()}})
     if emulator is not None:
         hist.info['controller_emulator'] = {'exit_code': emulator.proc.returncode,

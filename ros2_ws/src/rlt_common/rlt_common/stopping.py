@@ -39,6 +39,12 @@ GRAPH_ENDED_SIGNAL = signal.SIGUSR2
 ORPHAN_SIGNAL: int = signal.SIGRTMIN + 1
 #: How a stop caused by the supervisor's death is named.
 ORPHANED = 'the death of rlt (its supervisor)'
+#: The restart node's RUNNING status when its controlled stop begins starts so, followed by the cause: the
+#: actuator then names that cause when it has played the streamed return to rest to its end.
+ABORTING = 'aborting: '
+#: An ABORTED status that only followed the restart node's controlled stop (the node played or took the
+#: streamed return to its end) starts so: a consequence, never the cause the run reports.
+FOLLOWED = "followed the restart node's stop"
 #: Environment variable holding the supervisor's pid (set by ``rlt run`` for its children).
 SUPERVISOR_ENV = 'RLT_SUPERVISOR_PID'
 #: Environment variable holding a niceness the process applies to itself (the recorder's, set by ``rlt``).

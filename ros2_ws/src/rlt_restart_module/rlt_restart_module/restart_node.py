@@ -36,6 +36,7 @@ from rlt_common.looptiming import LoopStats, loop_values
 from rlt_common.modes import ClockMode
 from rlt_common.qos import STREAM_REALTIME
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
+from rlt_common.stopping import ABORTING, FOLLOWED
 from rlt_common.stream import Setpoints
 from rlt_common.timebase import seconds_to_samples
 from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RecordProgress, RestoringForce, SetpointBlock, TestStatus
@@ -149,7 +150,7 @@ class RestartNode(Node):
                 response.success, response.message = False, 'the test has already ended'
                 return response
             self.get_logger().warning('operator stop requested (rlt/stop)')
-            self.core.abort('operator stop (rlt/stop)')
+            self._abort('operator stop (rlt/stop)')
             self._pump()
         if self.realtime:
             self._wake.set()
@@ -172,7 +173,7 @@ class RestartNode(Node):
                 self._end(False, reason if self._connected else f'{reason} before the actuator connected')
                 return
             self.get_logger().warning(f'{reason}: returning the specimen to the initial state')
-            self.core.abort(reason)
+            self._abort(reason)
             self._stop_pacing()  # the return to rest waits for nothing
             self._pump()
         if self.realtime:
@@ -198,10 +199,10 @@ class RestartNode(Node):
                 self._stop_pacing()
             if peer == 'actuator_node':
                 # Nothing can be played any more; the actuator side returns to rest on its own watch.
-                self.core.abort(why)
+                self._abort(why)
                 self._end(False, why)
                 return
-            self.core.abort(why)
+            self._abort(why)
             self._pump()
         if self.realtime:
             self._wake.set()
@@ -211,7 +212,7 @@ class RestartNode(Node):
         returns the specimen to rest at once."""
         if not self.done.done() and self._connected and not self.core.finished and self.context.ok():
             with self._lock:
-                self.core.abort('restart_node stopped (interrupted)')
+                self._abort('restart_node stopped (interrupted)')
                 self._end(False, 'restart_node stopped (interrupted)')
             self.status.wait_acked(1.0)
         self._closing = True
@@ -229,13 +230,15 @@ class RestartNode(Node):
             if not self._connected:
                 self._end(False, f'{msg.source} aborted before the test started: {msg.message}')
                 return
+            if msg.source == 'actuator_node' and msg.message.startswith(FOLLOWED):
+                return  # it played this node's own return to its end: the end block's measurement ends the test
             if msg.source == 'actuator_node':
                 # The actuator refused a command and holds; it will answer nothing more.
                 self._end(False, f'actuator aborted: {msg.message}')
             else:
                 if msg.source == 'recorder_node':
                     self._stop_pacing()  # the record is gone: the return to rest must not wait for it
-                self.core.abort(f'{msg.source} aborted: {msg.message}')
+                self._abort(f'{msg.source} aborted: {msg.message}')
                 self._pump()
 
     # -- targets ----------------------------------------------------------------------------------
@@ -247,7 +250,7 @@ class RestartNode(Node):
                 self.core.add_target(msg.step, msg.displacement, from_time(msg.header.stamp), msg.total_steps)
             except RltError as exc:
                 self.get_logger().error(str(exc))
-                self.core.abort(str(exc))
+                self._abort(str(exc))
             if self.status.state != TestStatus.STATE_RUNNING and not self.core.abort_reason:
                 self.status.publish(TestStatus.STATE_RUNNING, total_steps=msg.total_steps, message='loading')
             self._pump()
@@ -342,6 +345,17 @@ class RestartNode(Node):
                 self.get_logger().warning(f'cycle {ev.cycle} attempt {ev.attempt}: {why} -> {ev.decision.value}')
         elif isinstance(ev, TestEnded):
             self._end(not ev.aborted, ev.reason or f'{self._step} steps loaded; specimen at rest')
+
+    def _abort(self, reason: str) -> None:
+        """The core's controlled stop (:meth:`StreamCore.abort`), announced once as it begins: a RUNNING status
+        :data:`~rlt_common.stopping.ABORTING` the cause, which the actuator names when it has played the
+        streamed return to its end. The caller holds the lock."""
+        first = not self.core.abort_reason and self.core.ended is None
+        self.core.abort(reason)
+        if first and self.status.state < TestStatus.STATE_FINISHED:
+            self.status.publish(TestStatus.STATE_RUNNING, step=self._step, total_steps=self.core.total_steps or 0,
+                                samples=self.core.stats.samples, test_time=self.core.test_time,
+                                message=f'{ABORTING}{self.core.abort_reason}')
 
     def _end(self, ok: bool, message: str) -> None:
         if self.done.done():
