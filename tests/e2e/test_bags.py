@@ -56,6 +56,10 @@ def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path
             assert acc['topics'][topic]['recorded'] == acc['topics'][topic]['published'] > 0, topic
         assert counts['/rlt/target'] == counts['/rlt/restoring_force'] == 50
         assert counts['/rlt/setpoints'] == counts['/rlt/measurements']
+        # The arming is in the bag too (the actuator is armed once the recorder has subscribed to its topics).
+        from rlt_analysis.bag import BagSource
+        arming = [m.goal_state.label for _t, _ts, m in BagSource(bag).messages({'/actuator_node/transition_event'})]
+        assert arming == ['configuring', 'inactive', 'activating', 'active'], arming
 
         # Every message decodes in the independent mcap reader and in rosbags' AnyReader.
         from mcap.reader import make_reader

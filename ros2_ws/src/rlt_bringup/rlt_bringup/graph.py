@@ -51,6 +51,8 @@ NODES = (('rlt_actuator_sim', 'actuator_node'), ('rlt_restart_module', 'restart_
 RECORDER = ('rlt_recorder', 'recorder_node')
 #: Blocks the accelerated stream may run ahead of the recorder (restart_node.record_window).
 RECORD_WINDOW = 128
+#: Wait after the recorder's subscriptions to the actuator are seen, before arming it (s).
+ARM_GRACE = 0.3
 #: Niceness of the recorder process (``RLT_RECORDER_NICE``): it takes the CPU the test leaves, and the
 #: stream waits for it only when it is more than RECORD_WINDOW blocks behind.
 RECORDER_NICE = int(os.environ.get('RLT_RECORDER_NICE', '10'))
@@ -555,6 +557,15 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
                 missing.append(topic)
         return missing
 
+    def actuator_recorded() -> bool:
+        """The actuator node is up and the recorder has subscribed to every topic it publishes."""
+        try:
+            mine = node.get_publisher_names_and_types_by_node('actuator_node', '/')
+        except Exception:  # noqa: BLE001 - rclpy raises while the node is not yet in the graph
+            return False
+        topics = {t for t, _ in mine}
+        return bool(topics) and not (topics & set(recorder_missing()))
+
     bound = stop_bound(rc)
     released = False
     t_run0 = time.perf_counter()
@@ -571,6 +582,18 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
             recorder = start(*RECORDER)
         for pkg, name in NODES:
             procs.append(start(pkg, name))
+        # The actuator's lifecycle transitions are volatile: arm it only once the recorder has subscribed to
+        # its topics (its transition_event among them), so the bag holds the arming too. This node sees the
+        # subscription before the actuator has matched it (each participant learns of it on its own): a grace
+        # of ARM_GRACE covers that (without it a run here missed the first transition).
+        deadline = time.monotonic() + 60.0
+        while record and not watch() and not actuator_recorded():
+            spin_for(0.02)
+            if time.monotonic() > deadline:
+                raise RltError(f'the recorder did not subscribe to the actuator node within 60 s (see {ldir})')
+        t_grace = time.monotonic() + (ARM_GRACE if record else 0.0)
+        while time.monotonic() < t_grace and not watch():
+            spin_for(0.02)
         # Arm the actuator: configure, then activate (lifecycle); it refuses if the hardware is not at rest.
         from lifecycle_msgs.msg import Transition
         for tr in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
