@@ -24,6 +24,7 @@ setup(
     entry_points={
         'console_scripts': [
             'rlt = rlt_bringup.cli:main',
+            'start_gate = rlt_bringup.gate:main',
         ],
     },
 )

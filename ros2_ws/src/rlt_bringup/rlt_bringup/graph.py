@@ -25,7 +25,6 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO
@@ -33,6 +32,7 @@ from typing import IO
 import yaml
 
 from rlt_bringup.case import RunConfig
+from rlt_bringup.gate import ARM_GRACE, actuator_recorded, recorder_missing, transition
 from rlt_bringup.isolation import new_session
 from rlt_bringup.results import MethodHistory
 from rlt_common.errors import ConfigError, RltError
@@ -51,8 +51,6 @@ NODES = (('rlt_actuator_sim', 'actuator_node'), ('rlt_restart_module', 'restart_
 RECORDER = ('rlt_recorder', 'recorder_node')
 #: Blocks the accelerated stream may run ahead of the recorder (restart_node.record_window).
 RECORD_WINDOW = 128
-#: Wait after the recorder's subscriptions to the actuator are seen, before arming it (s).
-ARM_GRACE = 0.3
 #: Niceness of the recorder process (``RLT_RECORDER_NICE``): it takes the CPU the test leaves, and the
 #: stream waits for it only when it is more than RECORD_WINDOW blocks behind.
 RECORDER_NICE = int(os.environ.get('RLT_RECORDER_NICE', '10'))
@@ -106,42 +104,6 @@ def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(('127.0.0.1', 0))
         return int(s.getsockname()[1])
-
-
-def _transition(node, executor, target: str, transition: int, timeout: float,
-                stop: Callable[[], bool] = lambda: False) -> None:
-    """Ask a lifecycle node for one transition over its ``change_state`` service.
-
-    Args:
-        stop: Polled while waiting: true gives up at once (the run is being stopped).
-
-    Raises:
-        RltError: If the service does not answer or the transition fails.
-    """
-    from lifecycle_msgs.srv import ChangeState
-    client = node.create_client(ChangeState, f'/{target}/change_state')
-    try:
-        deadline = time.monotonic() + timeout
-        while not client.service_is_ready():
-            executor.spin_once(timeout_sec=0.02)
-            if stop():
-                return
-            if time.monotonic() > deadline:
-                raise RltError(f'{target}: no lifecycle service /{target}/change_state within {timeout:.0f} s')
-        req = ChangeState.Request()
-        req.transition.id = transition
-        fut = client.call_async(req)
-        while not fut.done():
-            executor.spin_once(timeout_sec=0.02)
-            if stop() and not fut.done():
-                return
-            if time.monotonic() > deadline:
-                raise RltError(f'{target}: lifecycle transition {transition} not answered within {timeout:.0f} s')
-        if not fut.result().success:
-            names = {1: 'configure', 2: 'cleanup', 3: 'activate', 4: 'deactivate'}
-            raise RltError(f'{target}: {names.get(transition, f"lifecycle transition {transition}")} failed')
-    finally:
-        node.destroy_client(client)
 
 
 def explicit_domain() -> int | None:
@@ -547,25 +509,6 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
             elif p.signalled is not None and now - p.signalled > bound:
                 p.proc.kill()
 
-    def recorder_missing() -> list[str]:
-        """Topics the graph's nodes publish that the recorder has not subscribed to yet."""
-        names = {n for _, n in NODES}
-        missing = []
-        for topic, _types in node.get_topic_names_and_types():
-            pubs = {i.node_name for i in node.get_publishers_info_by_topic(topic)}
-            if pubs & names and RECORDER[1] not in {i.node_name for i in node.get_subscriptions_info_by_topic(topic)}:
-                missing.append(topic)
-        return missing
-
-    def actuator_recorded() -> bool:
-        """The actuator node is up and the recorder has subscribed to every topic it publishes."""
-        try:
-            mine = node.get_publisher_names_and_types_by_node('actuator_node', '/')
-        except Exception:  # noqa: BLE001 - rclpy raises while the node is not yet in the graph
-            return False
-        topics = {t for t, _ in mine}
-        return bool(topics) and not (topics & set(recorder_missing()))
-
     bound = stop_bound(rc)
     released = False
     t_run0 = time.perf_counter()
@@ -582,12 +525,10 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
             recorder = start(*RECORDER)
         for pkg, name in NODES:
             procs.append(start(pkg, name))
-        # The actuator's lifecycle transitions are volatile: arm it only once the recorder has subscribed to
-        # its topics (its transition_event among them), so the bag holds the arming too. This node sees the
-        # subscription before the actuator has matched it (each participant learns of it on its own): a grace
-        # of ARM_GRACE covers that (without it a run here missed the first transition).
+        # The start gate (rlt_bringup.gate), stage 1: arm the actuator only once the recorder has subscribed to
+        # its topics and ARM_GRACE has passed, so the bag holds the arming too.
         deadline = time.monotonic() + 60.0
-        while record and not watch() and not actuator_recorded():
+        while record and not watch() and not actuator_recorded(node):
             spin_for(0.02)
             if time.monotonic() > deadline:
                 raise RltError(f'the recorder did not subscribe to the actuator node within 60 s (see {ldir})')
@@ -600,7 +541,7 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
             if watch():
                 break
             try:
-                _transition(node, executor, 'actuator_node', tr, 60.0, lambda: watch())
+                transition(node, executor, 'actuator_node', tr, 60.0, lambda: watch())
             except RltError as exc:
                 spin_for(0.5)
                 if not watch():
@@ -614,7 +555,7 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
             ready = all(mon.states.get(n, (0, ''))[0] >= TestStatus.STATE_READY for _, n in NODES) and (
                 not record or mon.states.get(RECORDER[1], (0, ''))[0] >= TestStatus.STATE_READY)
             matched = all(s.get_publisher_count() > 0 for s in subs[:2]) and start_client.service_is_ready()
-            if ready and matched and not (record and recorder_missing()):
+            if ready and matched and not (record and recorder_missing(node)):
                 break
             if time.monotonic() > deadline:
                 raise RltError('the nodes did not come up within 60 s (see ' + str(ldir) + ')')

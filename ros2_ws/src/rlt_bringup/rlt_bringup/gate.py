@@ -1,0 +1,153 @@
+"""The start gate of the graph: what must hold before the actuator is armed and before the test is released,
+shared by ``rlt run`` (:mod:`rlt_bringup.graph`) and ``ros2 launch`` (the ``start_gate`` executable).
+
+1. The recorder has subscribed to every topic the actuator node publishes (its lifecycle ``transition_event``
+   is volatile), then :data:`ARM_GRACE` passes: only then is the actuator configured and activated, so the
+   bag holds the arming.
+2. Every node says READY (and the recorder, when the run is recorded), and the recorder has subscribed to every
+   topic the nodes publish: only then is the numerical node asked to start (``rlt/start``).
+
+``ros2 run rlt_bringup start_gate [--no-record] [--no-arm] [--timeout S]`` does this once and exits: 0 once
+the test is released, 2 with a one-line error otherwise (nothing was armed or released then).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+#: The graph's nodes, by name.
+NODE_NAMES = ('actuator_node', 'restart_node', 'numerical_node')
+RECORDER_NAME = 'recorder_node'
+#: Wait after the recorder's subscriptions to the actuator are seen, before arming it (s): this node sees the
+#: subscription before the actuator has matched it (each participant learns of it on its own); without a grace
+#: a run here missed the first transition.
+ARM_GRACE = 0.3
+
+
+def recorder_missing(node: Any, nodes: Iterable[str] = NODE_NAMES, recorder: str = RECORDER_NAME) -> list[str]:
+    """Topics some of ``nodes`` publish that ``recorder`` has not subscribed to yet (seen from ``node``)."""
+    names = set(nodes)
+    missing = []
+    for topic, _types in node.get_topic_names_and_types():
+        pubs = {i.node_name for i in node.get_publishers_info_by_topic(topic)}
+        if pubs & names and recorder not in {i.node_name for i in node.get_subscriptions_info_by_topic(topic)}:
+            missing.append(topic)
+    return missing
+
+
+def actuator_recorded(node: Any, recorder: str = RECORDER_NAME) -> bool:
+    """The actuator node is up and ``recorder`` has subscribed to every topic it publishes."""
+    try:
+        mine = node.get_publisher_names_and_types_by_node('actuator_node', '/')
+    except Exception:  # noqa: BLE001 - rclpy raises while the node is not yet in the graph
+        return False
+    topics = {t for t, _ in mine}
+    return bool(topics) and not (topics & set(recorder_missing(node, ('actuator_node',), recorder)))
+
+
+def transition(node: Any, executor: Any, target: str, transition_id: int, timeout: float,
+               stop: Callable[[], bool] = lambda: False) -> None:
+    """Ask a lifecycle node for one transition over its ``change_state`` service.
+
+    Args:
+        stop: Polled while waiting: true gives up at once (the run is being stopped).
+
+    Raises:
+        RltError: If the service does not answer or the transition fails.
+    """
+    from lifecycle_msgs.srv import ChangeState
+
+    from rlt_common.errors import RltError
+    client = node.create_client(ChangeState, f'/{target}/change_state')
+    try:
+        deadline = time.monotonic() + timeout
+        while not client.service_is_ready():
+            executor.spin_once(timeout_sec=0.02)
+            if stop():
+                return
+            if time.monotonic() > deadline:
+                raise RltError(f'{target}: no lifecycle service /{target}/change_state within {timeout:.0f} s')
+        req = ChangeState.Request()
+        req.transition.id = transition_id
+        fut = client.call_async(req)
+        while not fut.done():
+            executor.spin_once(timeout_sec=0.02)
+            if stop() and not fut.done():
+                return
+            if time.monotonic() > deadline:
+                raise RltError(f'{target}: lifecycle transition {transition_id} not answered within {timeout:.0f} s')
+        if not fut.result().success:
+            names = {1: 'configure', 2: 'cleanup', 3: 'activate', 4: 'deactivate'}
+            raise RltError(f'{target}: {names.get(transition_id, f"lifecycle transition {transition_id}")} failed')
+    finally:
+        node.destroy_client(client)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``ros2 run rlt_bringup start_gate``: the gate of a graph started by ``ros2 launch``."""
+    ap = argparse.ArgumentParser(prog='start_gate', description=__doc__.splitlines()[0])
+    ap.add_argument('--no-record', action='store_true', help='no recorder in the graph: do not wait for it')
+    ap.add_argument('--no-arm', action='store_true', help='do not arm the actuator (arm it by hand)')
+    ap.add_argument('--timeout', type=float, default=120.0, help='for each stage (s)')
+    args, ros_args = ap.parse_known_args(sys.argv[1:] if argv is None else argv)
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from std_srvs.srv import Trigger
+
+    from rlt_common import qos, topics
+    from rlt_common.errors import RltError
+    from rlt_msgs.msg import TestStatus
+    rclpy.init(args=ros_args)
+    node = rclpy.create_node('start_gate')
+    executor = EventsExecutor()
+    executor.add_node(node)
+    states: dict[str, int] = {}
+
+    def on_status(msg: Any) -> None:
+        states[msg.source] = int(msg.state)
+    node.create_subscription(TestStatus, topics.STATUS, on_status, qos.STATUS)
+    record = not args.no_record
+
+    def wait(what: str, done: Callable[[], bool]) -> None:
+        deadline = time.monotonic() + args.timeout
+        while not done():
+            executor.spin_once(timeout_sec=0.02)
+            if any(s == TestStatus.STATE_ABORTED for s in states.values()):
+                raise RltError(f'a node aborted while waiting for {what}')
+            if time.monotonic() > deadline:
+                raise RltError(f'{what}: not within {args.timeout:.0f} s')
+
+    try:
+        from lifecycle_msgs.msg import Transition
+        if not args.no_arm:
+            if record:
+                wait('the recorder to subscribe to the actuator node', lambda: actuator_recorded(node))
+                t_grace = time.monotonic() + ARM_GRACE
+                wait('the arming grace', lambda: time.monotonic() >= t_grace)
+            for tr in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+                transition(node, executor, 'actuator_node', tr, args.timeout)
+        ready = (*NODE_NAMES, *((RECORDER_NAME,) if record else ()))
+        start = node.create_client(Trigger, topics.START)
+        wait('every node READY and recorded',
+             lambda: all(states.get(n, -1) >= TestStatus.STATE_READY for n in ready) and start.service_is_ready()
+             and not (record and recorder_missing(node)))
+        fut = start.call_async(Trigger.Request())
+        wait('the numerical node to accept the start', fut.done)
+        if not fut.result().success:
+            raise RltError(f'numerical_node refused the start: {fut.result().message}')
+        print('start_gate: the test is released', file=sys.stderr, flush=True)
+        return 0
+    except RltError as exc:
+        print(f'start_gate: error: {exc}', file=sys.stderr, flush=True)
+        return 2
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
