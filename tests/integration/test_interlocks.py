@@ -244,3 +244,22 @@ def test_the_udp_actuator_does_not_arm_a_controller_that_is_not_at_rest():
     msg = rig.status('actuator_node', TestStatus.STATE_ABORTED)[-1].message
     assert msg.startswith('cannot arm: controller 127.0.0.1:') and 'refused the session (not at rest' in msg
     assert act.exit_code == 2 and not act.armed and core.stats.samples_played == 0
+
+
+def test_the_gate_arms_through_the_lifecycle_services():
+    """rlt_bringup.gate.transition: configure and activate over the node's services, each answered; the node
+    is armed and says READY. (Its resend after a lost response is not exercised: rclpy's lifecycle node raises
+    in its executor on a transition that is not valid from its state, so a test cannot repeat one.)"""
+    from lifecycle_msgs.msg import Transition
+
+    from rlt_bringup.gate import transition
+    rc = load_case(str(CASE)).run_config('rlt', duration=0.1)
+    rig = Rig()
+    try:
+        act = rig.add(ActuatorNode(context=rig.ctx, parameter_overrides=_params(rc, 'actuator_node')))
+        for tr in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
+            transition(rig.probe, rig.ex, 'actuator_node', tr, 20.0)
+        rig.spin_until(lambda: rig.status('actuator_node', TestStatus.STATE_READY), 5.0, 'no READY')
+        assert act.armed and 'armed' in rig.status('actuator_node', TestStatus.STATE_READY)[-1].message
+    finally:
+        rig.close()

@@ -49,9 +49,23 @@ def actuator_recorded(node: Any, recorder: str = RECORDER_NAME) -> bool:
     return bool(topics) and not (topics & set(recorder_missing(node, ('actuator_node',), recorder)))
 
 
+#: The primary state each lifecycle transition ends in (lifecycle_msgs: configure 1 -> inactive 2, cleanup 2 ->
+#: unconfigured 1, activate 3 -> active 3, deactivate 4 -> inactive 2).
+GOAL_STATE = {1: 2, 2: 1, 3: 3, 4: 2}
+#: A transition request not answered within this long is checked (get_state) and, if not done, sent again (s).
+#: In one kill-matrix run under load an activation went unanswered for a minute (the node had configured and
+#: then did nothing): a request or response lost while the service's endpoints were still matching fits that;
+#: the cause was not established.
+RESEND_AFTER = 3.0
+
+
 def transition(node: Any, executor: Any, target: str, transition_id: int, timeout: float,
                stop: Callable[[], bool] = lambda: False) -> None:
     """Ask a lifecycle node for one transition over its ``change_state`` service.
+
+    A request not answered within :data:`RESEND_AFTER` is checked with ``get_state``: if the node is in the
+    transition's goal state already (the request was served, its response lost) that is success; if it is
+    still in the state before, the request is sent again.
 
     Args:
         stop: Polled while waiting: true gives up at once (the run is being stopped).
@@ -59,10 +73,26 @@ def transition(node: Any, executor: Any, target: str, transition_id: int, timeou
     Raises:
         RltError: If the service does not answer or the transition fails.
     """
-    from lifecycle_msgs.srv import ChangeState
+    from lifecycle_msgs.srv import ChangeState, GetState
 
     from rlt_common.errors import RltError
     client = node.create_client(ChangeState, f'/{target}/change_state')
+    state_client = node.create_client(GetState, f'/{target}/get_state')
+    names = {1: 'configure', 2: 'cleanup', 3: 'activate', 4: 'deactivate'}
+    what = names.get(transition_id, f'lifecycle transition {transition_id}')
+
+    def send() -> Any:
+        req = ChangeState.Request()
+        req.transition.id = transition_id
+        return client.call_async(req)
+
+    def in_goal_state(wait: float) -> bool:
+        st = state_client.call_async(GetState.Request())
+        until = time.monotonic() + wait
+        while not st.done() and time.monotonic() < until and not stop():
+            executor.spin_once(timeout_sec=0.02)
+        return bool(st.done() and st.result().current_state.id == GOAL_STATE.get(transition_id, -1))
+
     try:
         deadline = time.monotonic() + timeout
         while not client.service_is_ready():
@@ -71,21 +101,34 @@ def transition(node: Any, executor: Any, target: str, transition_id: int, timeou
                 return
             if time.monotonic() > deadline:
                 raise RltError(f'{target}: no lifecycle service /{target}/change_state within {timeout:.0f} s')
-        req = ChangeState.Request()
-        req.transition.id = transition_id
-        fut = client.call_async(req)
-        while not fut.done():
+        sent = [send()]
+        check_at = time.monotonic() + RESEND_AFTER
+        probe: Any = None
+        while True:
             executor.spin_once(timeout_sec=0.02)
-            if stop() and not fut.done():
+            done = [f for f in sent if f.done()]
+            if any(f.result().success for f in done):
+                return
+            if done:  # refused; a repeated request is refused once the first was served: ask the node
+                if in_goal_state(RESEND_AFTER):
+                    return
+                raise RltError(f'{target}: {what} failed')
+            if stop():
                 return
             if time.monotonic() > deadline:
                 raise RltError(f'{target}: lifecycle transition {transition_id} not answered within {timeout:.0f} s')
-        if not fut.result().success:
-            names = {1: 'configure', 2: 'cleanup', 3: 'activate', 4: 'deactivate'}
-            raise RltError(f'{target}: {names.get(transition_id, f"lifecycle transition {transition_id}")} failed')
+            if probe is None and time.monotonic() > check_at:
+                probe = state_client.call_async(GetState.Request())
+            elif probe is not None and probe.done():
+                if probe.result().current_state.id == GOAL_STATE.get(transition_id, -1):
+                    return  # served; its response was lost
+                # the node answers but has not made the transition: the request was lost; send it again
+                # (a node still busy with it answers no get_state until it is done)
+                sent.append(send())
+                probe, check_at = None, time.monotonic() + RESEND_AFTER
     finally:
         node.destroy_client(client)
-
+        node.destroy_client(state_client)
 
 def main(argv: list[str] | None = None) -> int:
     """``ros2 run rlt_bringup start_gate``: the gate of a graph started by ``ros2 launch``."""
