@@ -8,7 +8,7 @@ own target is faster), measures:
 * throughput of accelerated blocks (4096 samples, as restart_node sends them) for the simulated backend
   and the bridge in stream and upload mode, clean and with ``--faults`` of the datagrams lost, duplicated
   and reordered in both directions: samples per second, and the ratio to the simulated backend;
-* the real-time streaming round trip (``UdpHardware.play``: one setpoint out, its feedback back) over
+* the real-time streaming round trip (``UdpStreamHardware.step``: one setpoint out, its feedback back) over
   ``--ticks`` setpoints: p50, p99 and maximum, against the 1-ms tick.
 
 Every run checks that the bridge's forces equal the simulated backend's (to 1e-9 of the peak).
@@ -25,9 +25,10 @@ import numpy as np
 from rlt_actuator_sim.actuator import SecondOrderActuator
 from rlt_actuator_sim.channel import Channel, Faults
 from rlt_actuator_sim.emulator import ControllerCore, serve
-from rlt_actuator_sim.hardware import SimulatedHardware
+from rlt_actuator_sim.hardware import play_block
+from rlt_actuator_sim.simulated import SimulatedHardware
 from rlt_actuator_sim.specimen import ViscousDamper
-from rlt_actuator_sim.udp_bridge import UdpHardware
+from rlt_actuator_sim.udp_bridge import open_bridge
 from rlt_common.stream import Phase, Setpoints
 
 TS = 0.001
@@ -56,7 +57,7 @@ def _serve(faults: Faults | None):
 def _run(hw, blocks) -> tuple[float, np.ndarray]:
     hw.activate()
     t0 = time.perf_counter()
-    f = np.concatenate([hw.apply(sp).force for sp in blocks])
+    f = np.concatenate([play_block(hw, sp).force for sp in blocks])
     return time.perf_counter() - t0, f
 
 
@@ -76,7 +77,7 @@ def main() -> None:
         for p in (0.0, a.faults):
             fb = Faults(p, p, p, seed=11) if p else None
             core, ch, stop, th = _serve(Faults(p, p, p, seed=12) if p else None)
-            br = UdpHardware('127.0.0.1', ch.address[1], mode, TS, 0.25, faults=fb)
+            br = open_bridge('127.0.0.1', ch.address[1], mode, TS, 0.25, faults=fb)
             try:
                 t, f = _run(br, blocks)
             finally:
@@ -89,7 +90,7 @@ def main() -> None:
             print(f'{mode:8} {p:7.2f} {a.samples / t:12,.0f} {t_sim / t:13.3f} {s.resent:7d} {s.timeouts:9d} '
                   f'{s.duplicates:8d} {s.round_trip_max_s:12.4f}')
     core, ch, stop, th = _serve(None)
-    br = UdpHardware('127.0.0.1', ch.address[1], 'stream', TS, 0.25)
+    br = open_bridge('127.0.0.1', ch.address[1], 'stream', TS, 0.25)
     ref = _sim()
     ref.activate()
     rtt = np.empty(a.ticks)
@@ -97,9 +98,9 @@ def main() -> None:
         br.activate()
         for k, u in enumerate(0.01 * np.sin(np.arange(a.ticks) * 0.01)):
             t0 = time.perf_counter()
-            got = br.play(float(u))
+            got = br.step(float(u))
             rtt[k] = time.perf_counter() - t0
-            assert abs(got[2] - ref.play(float(u))[2]) <= 1e-9 * 1000
+            assert abs(got[2] - ref.step(float(u))[2]) <= 1e-9 * 1000
     finally:
         br.deactivate()
         stop.set()

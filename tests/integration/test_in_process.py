@@ -301,11 +301,11 @@ def test_starved_actuator_holds_counts_and_returns_to_rest_by_itself():
         act.destroy_node()
         probe.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    st = act.player.stats
-    assert act.exit_code == 1 and act.player.stopped
+    st = act.driver.player.stats
+    assert act.exit_code == 1 and act.driver.player.stopped
     assert st.samples == 200 and st.underruns == 200 and st.longest_starvation == 200  # 0.2 s at 1 kHz
     # back at d_0 and held there 0.2 s (SETTLE_TIME): the actuator (zeta wn = 80 1/s) at rest to a micrometre
-    assert act.player.last_command == 0.0 and abs(act.hw.actuator.state[0]) < 1e-6
+    assert act.driver.player.last_command == 0.0 and abs(act.hw.actuator.state[0]) < 1e-6
     assert len(seen['meas']) == 20 and all(m.underruns == 0 for m in seen['meas'])
     aborted = [s for s in seen['status'] if s.state == TestStatus.STATE_ABORTED]
     assert aborted and 'starved for 200 ticks' in aborted[-1].message
@@ -372,7 +372,7 @@ def test_abort_skips_the_buffered_stream_and_ramps_to_rest_at_once(how):
             assert time.monotonic() < deadline, 'the actuator did not subscribe'
         _stream_blocks(pub, 150, 0.01)  # 1.5 s of stream at 10 mm
         deadline = time.monotonic() + 10.0
-        while act.player.stats.samples < 100:  # playing, with about 1.4 s still buffered
+        while act.driver.player.stats.samples < 100:  # playing, with about 1.4 s still buffered
             ex.spin_once(timeout_sec=0.01)
             assert time.monotonic() < deadline, 'the playback did not start'
         if how == 'peer_aborted':
@@ -391,12 +391,12 @@ def test_abort_skips_the_buffered_stream_and_ramps_to_rest_at_once(how):
             act.destroy_node()
         probe.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    st = act.player.stats
-    assert act.player.stopped and act.player.last_command == 0.0
+    st = act.driver.player.stats
+    assert act.driver.player.stopped and act.driver.player.last_command == 0.0
     ramp = len(stop_profile(0.01, 0.0, 0.0, 0.05, 10.0, 0.001))  # from rest at 10 mm, within the bounds
     # the ramp right after, then the hold at d_0 (SETTLE_TIME) in which the actuator comes to rest
     assert st.samples < 1000 and st.ticks == st.samples + st.underruns + ramp + SETTLE
     if how == 'peer_aborted':
-        assert act.exit_code == 1 and act.player.abort_reason == 'numerical_node aborted: diverged'
+        assert act.exit_code == 1 and act.driver.player.abort_reason == 'numerical_node aborted: diverged'
     else:
-        assert act.player.abort_reason == 'actuator_node stopped (interrupted)'
+        assert act.driver.player.abort_reason == 'actuator_node stopped (interrupted)'

@@ -212,7 +212,7 @@ def test_operator_stop_is_a_controlled_abort_of_the_whole_graph():
     assert act_st.startswith(f"{FOLLOWED} (operator stop (rlt/stop))"), act_st
     assert not rig.status('actuator_node', TestStatus.STATE_FINISHED) and act.exit_code == 1
     assert abs(act.hw.actuator.state[0]) < 1e-3
-    assert act.limits.last_command == 0.0
+    assert act.driver.limits.last_command == 0.0
     assert rig.status('numerical_node', TestStatus.STATE_ABORTED) and num.exit_code == 1
 
 
@@ -220,7 +220,7 @@ def test_the_udp_actuator_does_not_arm_a_controller_that_is_not_at_rest():
     from rlt_actuator_sim.actuator import SecondOrderActuator
     from rlt_actuator_sim.channel import Channel
     from rlt_actuator_sim.emulator import ControllerCore, serve
-    from rlt_actuator_sim.hardware import SimulatedHardware
+    from rlt_actuator_sim.simulated import SimulatedHardware
     from rlt_actuator_sim.specimen import ViscousDamper
     core = ControllerCore(SimulatedHardware(SecondOrderActuator(100.0, 0.8, TS), ViscousDamper(4000.0, 0.5), 0.25))
     core.hw.actuator.state[:] = [0.004, 0.0]  # left 4 mm off its initial state

@@ -12,10 +12,11 @@ from rlt_actuator_sim import protocol as pr
 from rlt_actuator_sim.actuator import SecondOrderActuator
 from rlt_actuator_sim.channel import Channel, Faults
 from rlt_actuator_sim.emulator import ControllerCore, serve
-from rlt_actuator_sim.hardware import SimulatedHardware
+from rlt_actuator_sim.hardware import play_block
 from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
+from rlt_actuator_sim.simulated import SimulatedHardware
 from rlt_actuator_sim.specimen import ViscousDamper
-from rlt_actuator_sim.udp_bridge import UdpHardware
+from rlt_actuator_sim.udp_bridge import open_bridge
 from rlt_common.errors import ConfigError, ProtocolError, SafetyError
 from rlt_common.stream import Phase, Setpoints
 
@@ -125,7 +126,7 @@ class Link:
         self.stop = threading.Event()
         self.thread = threading.Thread(target=serve, args=(self.core, self.ch, self.stop.is_set), daemon=True)
         self.thread.start()
-        self.bridge = UdpHardware('127.0.0.1', self.ch.address[1], mode, TS, 0.25, faults=faults_bridge,
+        self.bridge = open_bridge('127.0.0.1', self.ch.address[1], mode, TS, 0.25, faults=faults_bridge,
                                   **bridge_kw)
 
     def close(self):
@@ -161,7 +162,7 @@ def test_bridge_and_emulator_equal_the_simulated_backend(mode, faulty):
     try:
         link.bridge.activate()
         for sp in _blocks():
-            a, b = link.bridge.apply(sp), ref.apply(sp)
+            a, b = play_block(link.bridge, sp), ref.apply(sp)
             assert len(a.force) == len(b.force)
             np.testing.assert_allclose(a.force, b.force, rtol=0, atol=1e-9 * 1600)  # |R| <= 1.6 kN
             np.testing.assert_allclose(a.displacement, b.displacement, rtol=0, atol=1e-12 * 0.05)
@@ -186,7 +187,7 @@ def test_delayed_datagrams_only_slow_the_exchange():
         link.bridge.activate()
         for sp in list(_blocks())[:3]:
             t0 = time.monotonic()
-            a, b = link.bridge.apply(sp), ref.apply(sp)
+            a, b = play_block(link.bridge, sp), ref.apply(sp)
             assert time.monotonic() - t0 >= 0.010  # one round trip at least
             np.testing.assert_allclose(a.force, b.force, rtol=0, atol=1e-9 * 1600)
     finally:
@@ -201,7 +202,7 @@ def test_realtime_streaming_plays_one_setpoint_per_call():
     try:
         link.bridge.activate()
         for u in 0.01 * np.sin(np.arange(300) * 0.02):
-            assert link.bridge.play(float(u)) == pytest.approx(ref.play(float(u)), rel=1e-12, abs=1e-15)
+            assert link.bridge.step(float(u)) == pytest.approx(ref.step(float(u)), rel=1e-12, abs=1e-15)
     finally:
         link.close()
     assert link.core.stats.commands == 300
@@ -231,12 +232,12 @@ def test_realtime_upload_feeds_the_controller_clock_ahead(faulty):
         while len(got) < n:
             assert time.monotonic() < deadline, f'{len(got)} of {n} samples back'
             while k < n and k < (time.monotonic() - t0) * 1000 + 500:
-                br.submit(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=k, cycle_sample=k, count=10,
+                br.write(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=k, cycle_sample=k, count=10,
                                     held=False, end_of_cycle=False, end_of_test=k + 10 == n, command=cmd[k:k + 10]))
                 k += 10
             if k >= 300 and not br._go:
                 br.start()
-            for m in br.poll():
+            for m in br.read():
                 held += m.underruns
                 for j, idx in enumerate(range(m.setpoints.sample_index, m.setpoints.sample_index + 10)):
                     got[idx] = m.force[j]
@@ -255,15 +256,15 @@ def test_bridge_refuses_what_must_not_leave_and_a_controller_that_is_not_there()
     try:
         link.bridge.activate()
         with pytest.raises(SafetyError, match='exceeds the stroke limit 0.25 m'):
-            link.bridge.apply(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=0, cycle_sample=0, count=2,
+            link.bridge.write(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=0, cycle_sample=0, count=2,
                                         held=False, end_of_cycle=False, end_of_test=False, command=np.array([0.0, 0.3])))
         with pytest.raises(SafetyError, match='non-finite command'):
-            link.bridge.apply(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=0, cycle_sample=0, count=1,
+            link.bridge.write(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=0, cycle_sample=0, count=1,
                                         held=False, end_of_cycle=False, end_of_test=False, command=np.array([np.nan])))
         assert link.core.stats.commands == 0  # nothing reached the controller
     finally:
         link.close()
-    nobody = UdpHardware('127.0.0.1', port, 'stream', TS, 0.25, timeout=0.01, max_retries=3)
+    nobody = open_bridge('127.0.0.1', port, 'stream', TS, 0.25, timeout=0.01, max_retries=3)
     with pytest.raises(SafetyError, match=r'no controller answers at 127.0.0.1:\d+ \(HELLO sent 4 times\)'):
         nobody.activate()
 

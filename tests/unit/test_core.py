@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rlt_actuator_sim.actuator import SecondOrderActuator
-from rlt_actuator_sim.hardware import SimulatedHardware
+from rlt_actuator_sim.simulated import SimulatedHardware
 from rlt_actuator_sim.specimen import ViscousDamper
 from rlt_common.stream import Phase
 from rlt_restart_module.core import (  # noqa: E501

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from rlt_actuator_sim.actuator import SecondOrderActuator
-from rlt_actuator_sim.hardware import SimulatedHardware
 from rlt_actuator_sim.playback import Player
+from rlt_actuator_sim.simulated import SimulatedHardware
 from rlt_actuator_sim.specimen import ViscousDamper
 from rlt_common.errors import SafetyError
 from rlt_common.looptiming import (

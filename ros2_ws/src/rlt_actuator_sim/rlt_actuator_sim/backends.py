@@ -1,5 +1,5 @@
 """The hardware backends of the actuator node, by the ``hardware`` parameter: the simulated actuator and
-damper (:mod:`rlt_actuator_sim.hardware`) and the UDP bridge to a real-time controller
+damper (:mod:`rlt_actuator_sim.simulated`) and the UDP bridge to a real-time controller
 (:mod:`rlt_actuator_sim.udp_bridge`).
 
 This module sits above both, so neither imports the other; a bridge to another controller adds its factory
@@ -11,10 +11,11 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from rlt_actuator_sim.actuator import SecondOrderActuator
-from rlt_actuator_sim.hardware import HardwareInterface, SimulatedHardware
+from rlt_actuator_sim.hardware import HardwareInterface
 from rlt_actuator_sim.params import ActuatorParams, HardwareKind
+from rlt_actuator_sim.simulated import SimulatedHardware
 from rlt_actuator_sim.specimen import ViscousDamper
-from rlt_actuator_sim.udp_bridge import UdpHardware
+from rlt_actuator_sim.udp_bridge import UdpStreamHardware, UdpUploadHardware, open_bridge
 
 HardwareFactory = Callable[[ActuatorParams], HardwareInterface]
 
@@ -26,9 +27,9 @@ def simulated_from_params(p: ActuatorParams) -> SimulatedHardware:
     return SimulatedHardware(actuator, damper, p.stroke_limit, p.displacement_noise, p.force_noise, p.noise_seed)
 
 
-def udp_from_params(p: ActuatorParams) -> UdpHardware:
+def udp_from_params(p: ActuatorParams) -> UdpStreamHardware | UdpUploadHardware:
     """The UDP bridge from the actuator node's parameters."""
-    return UdpHardware(p.controller_host, p.controller_port, p.bridge_mode.value, p.sample_period, p.stroke_limit,
+    return open_bridge(p.controller_host, p.controller_port, p.bridge_mode.value, p.sample_period, p.stroke_limit,
                        p.bridge_timeout, p.bridge_retries, p.controller_heartbeat_period,
                        p.controller_heartbeat_timeout, p.max_datagram)
 

@@ -7,6 +7,7 @@ from enum import StrEnum
 
 from rlt_common.modes import ClockMode
 from rlt_common.params import RUN_PARAMETERS, Params, ParamSpec, choices
+from rlt_common.safety import SafetyLimits
 
 
 class HardwareKind(StrEnum):
@@ -159,3 +160,15 @@ class ActuatorParams(Params):
     exit_on_finish: bool
     session: int
     recorded: bool
+
+    @property
+    def stop_time(self) -> float:
+        """Upper bound of an abort return's duration from anywhere in the stroke (s): the braking from the
+        velocity limit, the stroke there and back at ``abort_velocity``, and the speeding up and slowing down."""
+        v, a = self.abort_velocity, self.abort_acceleration
+        return (self.velocity_limit / a) + 2.0 * self.stroke_limit / v + 2.0 * v / a
+
+    def safety_limits(self) -> SafetyLimits:
+        """The interlocks' limits (refused with a one-line error where they are inconsistent)."""
+        return SafetyLimits(self.stroke_limit, self.velocity_limit, self.acceleration_limit, self.jump_limit,
+                            self.force_limit, self.sample_period)

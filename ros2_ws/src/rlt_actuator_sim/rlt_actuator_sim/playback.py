@@ -7,7 +7,7 @@ the host pausing every process for 65-560 ms) never reaches the specimen as long
 
 Per tick:
 
-* a sample is in the buffer: it is played (``HardwareInterface.play``) and its measurement is stored;
+* a sample is in the buffer: it is played (``TickedHardware.step``) and its measurement is stored;
   when a block's last sample has been played, the block's :class:`~rlt_common.stream.Measurements` are
   returned for publication (one per setpoint block, same indexing);
 * the buffer is empty (an **underrun**): the previous command is held for this tick. The stream then
@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rlt_actuator_sim.hardware import HardwareInterface
+from rlt_actuator_sim.hardware import TickedHardware, check_stroke
 from rlt_common.errors import SafetyError
 from rlt_common.stopping import FOLLOWED
 from rlt_common.stream import Measurements, Setpoints
@@ -76,7 +76,7 @@ class Player:
     """Look-ahead buffer plus per-tick playback over one hardware interface.
 
     Args:
-        hardware: An active :class:`~rlt_actuator_sim.hardware.HardwareInterface`.
+        hardware: An active :class:`~rlt_actuator_sim.hardware.TickedHardware`.
         capacity: Buffer depth (samples), >= 1; a block that would overflow it is refused.
         starvation_ticks: Consecutive underrun ticks after which the player aborts, >= 1.
         stop: The abort profile from the last two commands (a :class:`rlt_common.safety.ReturnToRest`).
@@ -85,7 +85,7 @@ class Player:
         held_command: Command held before the first block (m); default: the initial position.
     """
 
-    def __init__(self, hardware: HardwareInterface, capacity: int, starvation_ticks: int, stop: StopProfile,
+    def __init__(self, hardware: TickedHardware, capacity: int, starvation_ticks: int, stop: StopProfile,
                  first_sample: int = 0, held_command: float | None = None) -> None:
         if capacity < 1 or starvation_ticks < 1:
             raise ValueError(f'capacity {capacity} and starvation_ticks {starvation_ticks} must be >= 1')
@@ -131,7 +131,7 @@ class Player:
             raise SafetyError(f'setpoint block at sample {block.sample_index} would overflow the look-ahead buffer '
                               f'({self.stats.level} + {block.count} > buffer_depth {self.capacity} samples): '
                               'the stream runs further ahead (restart_node.stream_lead) than the buffer holds')
-        self.hw.check(block)
+        check_stroke(block, self.hw.stroke_limit)
         level = self.stats.level
         if not (level >= self.stats.arrival_level_min):  # also replaces the initial NaN
             self.stats.arrival_level_min = float(level)
@@ -152,14 +152,14 @@ class Player:
         st.ticks += 1
         if self._ramp is not None:
             u = float(self._ramp[self._ramp_pos])
-            self.last_measurement = self.hw.play(u)
+            self.last_measurement = self.hw.step(u)
             self._before_last, self._last = self._last, u
             self._ramp_pos += 1
             if self._ramp_pos == len(self._ramp):
                 self.stopped = True
             return None
         if not self._queue:
-            self.last_measurement = self.hw.play(self._last)
+            self.last_measurement = self.hw.step(self._last)
             self._before_last = self._last
             st.underruns += 1
             if self._run == 0:
@@ -180,7 +180,7 @@ class Player:
             n = 1 if block.held else block.count
             self._d, self._v, self._f = np.empty(n), np.empty(n), np.empty(n)
         u = float(block.command[0] if block.held else block.command[j])
-        d, v, f = self.last_measurement = self.hw.play(u)
+        d, v, f = self.last_measurement = self.hw.step(u)
         self._before_last, self._last = self._last, u
         self._pos = j + 1
         last = self._pos == block.count

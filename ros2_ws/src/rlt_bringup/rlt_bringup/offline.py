@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 
 from rlt_actuator_sim.backends import create_hardware
+from rlt_actuator_sim.hardware import play_block
 from rlt_bringup.case import RunConfig
 from rlt_bringup.results import MethodHistory
 from rlt_common.errors import ProtocolError, RltError
@@ -68,7 +69,7 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> MethodHistor
         if sp is None:
             raise ProtocolError('offline stream stalled: no block to send and no target pending')
         try:
-            meas = hw.apply(sp)
+            meas = play_block(hw, sp)
         except RltError as exc:
             core.abort(str(exc))
             continue
