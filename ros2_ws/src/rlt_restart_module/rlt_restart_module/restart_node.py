@@ -7,18 +7,14 @@ Buffers targets from ``rlt/target``, streams setpoint blocks on ``rlt/setpoints`
 Accelerated: blocks of ``block_size`` samples, at most ``stream_window`` unanswered (credit flow control:
 a slow actuator slows the stream, nothing is dropped).
 
-Real time: a dedicated thread wakes on deadlines every ``stream_period`` (and at once when a target or a
-judgment makes new commands known) and keeps ``stream_lead`` of known commands in flight beyond the
-measurements received, ``hold_lead`` when it can only hold. The actuator plays them from its look-ahead
-buffer on its own 1 kHz clock, so the stream is clocked by the actuator (no drift between hosts) and a
-stall of this process shorter than the lead never reaches the specimen. The thread's lateness, the lead
-left and the setpoint-to-measurement latency go to ``/diagnostics``.
+Real time: a dedicated thread (:mod:`rlt_restart_module.realtime_stream`) wakes on deadlines every
+``stream_period`` (and at once when a target or a judgment makes new commands known) and keeps
+``stream_lead`` of known commands in flight beyond the measurements received, ``hold_lead`` when it can only
+hold; its lateness, the lead left and the setpoint-to-measurement latency go to ``/diagnostics``.
 """
 
 from __future__ import annotations
 
-import gc
-import math
 import threading
 import time
 
@@ -30,19 +26,17 @@ from std_srvs.srv import Trigger
 
 from rlt_common import qos, topics
 from rlt_common.convert import from_time, measurements_from_msg, setpoints_to_msg, to_time
-from rlt_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
-from rlt_common.errors import ConfigError, RltError
-from rlt_common.looptiming import LoopStats, loop_values
+from rlt_common.errors import RltError
+from rlt_common.looptiming import LoopStats
 from rlt_common.modes import ClockMode
-from rlt_common.qos import STREAM_REALTIME
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_common.stopping import ABORTING, FOLLOWED
 from rlt_common.stream import Setpoints
-from rlt_common.timebase import seconds_to_samples
 from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RecordProgress, RestoringForce, SetpointBlock, TestStatus
 from rlt_restart_module.core import CycleJudged, Event, ForceReady, TestEnded, config_from_params, make_core
 from rlt_restart_module.judgment import Decision
 from rlt_restart_module.params import PARAMETERS, RestartParams
+from rlt_restart_module.realtime_stream import RealtimeStream
 
 NODE_NAME = 'restart_node'
 
@@ -63,12 +57,8 @@ class RestartNode(Node):
         self._step = 0
         self._last_answer = time.monotonic()
         self._connected = False
-        self._thread: threading.Thread | None = None
-        self._closing = False
         self.session = p.session
         self._stopping = ''
-        # Real time fills one message in place (publishing serialises it before returning).
-        self._sp_msg = SetpointBlock(session=self.session)
 
         self.ledger = PublicationLedger(self, p.session, p.recorded)
         self.status = StatusReporter(self, p.method, p.clock, self.ledger)
@@ -94,25 +84,30 @@ class RestartNode(Node):
         peers = ('numerical_node', 'actuator_node') + (('recorder_node',) if p.recorded else ())
         self.heartbeats = Heartbeats(self, lambda: self.status.state, peers, p.heartbeat_period,
                                      p.heartbeat_timeout, self._on_peer_lost, session=self.session)
+        self.stream: RealtimeStream | None = None
         if self.realtime:
-            Ts = self.Ts
-            self._lead = seconds_to_samples(p.stream_lead, Ts)
-            self._hold_lead = min(self._lead, max(1, seconds_to_samples(p.hold_lead, Ts)))
-            self._block = max(1, seconds_to_samples(p.stream_period, Ts))
-            if self._lead // self._block + 2 > STREAM_REALTIME.depth:
-                raise ConfigError(NODE_NAME, 'stream_lead', f'{p.stream_lead} s is {self._lead // self._block} '
-                                  f'blocks in flight; the stream QoS history holds {STREAM_REALTIME.depth}')
-            self._wake = threading.Event()
-            # Recent-window figures over one diagnostics period of ticks.
-            self.loop_stats = LoopStats(p.stream_period, window=max(10, round(p.diagnostics_period /
-                                                                                 p.stream_period)))
-            self.latency = LoopStats(float('inf'))  # send -> measurement received, per block
-            self._lead_window = math.inf  # fewest samples in flight since the last report (inf: none sent)
-            self._t_start = 0.0
-            self._thread_cpu = 0.0
-            self.diag = DiagnosticsPublisher(self, self.ledger)
-            self._diag_timer = self.create_timer(p.diagnostics_period, self._publish_diagnostics)
+            self.stream = RealtimeStream(self, self.core, p, self._lock, self.done, self.ledger, self.pub_sp,
+                                         self._enter, lambda: self._sent_blocks, NODE_NAME)
         self.status.publish(TestStatus.STATE_STARTING, message=f'{p.method}, {p.clock} clock')
+
+    @property
+    def loop_stats(self) -> LoopStats:
+        """The real-time stream thread's timing (real time only)."""
+        if self.stream is None:
+            raise AttributeError('loop_stats: the stream runs in real time only')
+        return self.stream.loop_stats
+
+    @property
+    def latency(self) -> LoopStats:
+        """Send to measurement received, per block (real time only)."""
+        if self.stream is None:
+            raise AttributeError('latency: the stream runs in real time only')
+        return self.stream.latency
+
+    def _wake_stream(self) -> None:
+        """In real time, send new commands now rather than at the next tick."""
+        if self.stream is not None:
+            self.stream.wake()
 
     # -- connections and watchdog ----------------------------------------------------------------
     def _peer_connected(self) -> bool:
@@ -127,9 +122,8 @@ class RestartNode(Node):
                     self._connected = True
                     self._last_answer = time.monotonic()
                     self.status.publish(TestStatus.STATE_READY, message='actuator connected')
-                    if self.realtime:
-                        self._thread = threading.Thread(target=self._stream_realtime, name='rlt-stream', daemon=True)
-                        self._thread.start()
+                    if self.stream is not None:
+                        self.stream.start()
                     else:
                         self._pump()
                 elif time.monotonic() - self._last_answer > self.p.peer_timeout:
@@ -152,8 +146,7 @@ class RestartNode(Node):
             self.get_logger().warning('operator stop requested (rlt/stop)')
             self._abort('operator stop (rlt/stop)')
             self._pump()
-        if self.realtime:
-            self._wake.set()
+        self._wake_stream()
         response.success = True
         response.message = 'stopping: returning the specimen to the initial state'
         return response
@@ -176,8 +169,7 @@ class RestartNode(Node):
             self._abort(reason)
             self._stop_pacing()  # the return to rest waits for nothing
             self._pump()
-        if self.realtime:
-            self._wake.set()
+        self._wake_stream()
 
     def stop_timeout(self) -> float:
         """Upper bound of :meth:`request_stop` (s): the streamed return, or the actuator's own abort, or the
@@ -204,8 +196,7 @@ class RestartNode(Node):
                 return
             self._abort(why)
             self._pump()
-        if self.realtime:
-            self._wake.set()
+        self._wake_stream()
 
     def destroy_node(self) -> None:
         """A test still under way when the node is stopped (Ctrl-C) is declared ABORTED first, so the actuator
@@ -215,9 +206,8 @@ class RestartNode(Node):
                 self._abort('restart_node stopped (interrupted)')
                 self._end(False, 'restart_node stopped (interrupted)')
             self.status.wait_acked(1.0)
-        self._closing = True
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)  # it publishes: never while the node is destroyed under it
+        if self.stream is not None:
+            self.stream.close()  # it publishes: never while the node is destroyed under it
         self.heartbeats.stop()
         super().destroy_node()
 
@@ -254,13 +244,16 @@ class RestartNode(Node):
             if self.status.state != TestStatus.STATE_RUNNING and not self.core.abort_reason:
                 self.status.publish(TestStatus.STATE_RUNNING, total_steps=msg.total_steps, message='loading')
             self._pump()
-        if self.realtime:
-            self._wake.set()  # new commands may be known: send them now rather than at the next tick
+        self._wake_stream()  # new commands may be known: send them now rather than at the next tick
 
     # -- accelerated stream -------------------------------------------------------------------------
-    def _send(self, sp: Setpoints) -> None:
+    def _enter(self, sp: Setpoints) -> None:
+        """Count a block sent and enter it in flight (the caller holds the lock)."""
         self._sent_blocks += 1
         self._in_flight[sp.sample_index] = (sp.command, time.monotonic())
+
+    def _send(self, sp: Setpoints) -> None:
+        self._enter(sp)
         self.pub_sp.publish(setpoints_to_msg(sp, self.Ts, session=self.session))
 
     def _record_allows(self) -> bool:
@@ -311,8 +304,8 @@ class RestartNode(Node):
             self._last_answer = now
             self._answered_blocks += 1
             command, t_sent = self._in_flight.pop(msg.sample_index, (None, now))
-            if self.realtime:
-                self.latency.add(now - t_sent)
+            if self.stream is not None:
+                self.stream.latency.add(now - t_sent)
             try:
                 events = self.core.on_measurements(measurements_from_msg(msg, command))
             except RltError as exc:
@@ -321,8 +314,8 @@ class RestartNode(Node):
             for ev in events:
                 self._handle(ev)
             self._pump()
-        if self.realtime and events:
-            self._wake.set()
+        if events:
+            self._wake_stream()
 
     def _handle(self, ev: object) -> None:
         if isinstance(ev, ForceReady):
@@ -362,8 +355,8 @@ class RestartNode(Node):
             return
         state = TestStatus.STATE_FINISHED if ok else TestStatus.STATE_ABORTED
         st = self.core.stats
-        if self.realtime:
-            self._publish_diagnostics(final=True, ok=ok)
+        if self.stream is not None:
+            self.stream.publish_diagnostics(final=True, ok=ok)
         extra = f', {st.underruns} underruns, {st.disturbed} disturbed loads' if self.realtime else ''
         self.status.publish(state, step=self._step, total_steps=self.core.total_steps or 0, samples=st.samples,
                             test_time=self.core.test_time,
@@ -374,90 +367,6 @@ class RestartNode(Node):
         self.heartbeats.stop()  # the last one says how it ended
         if self.p.exit_on_finish or self._stopping:
             self.done.set_result(ok)
-
-    # -- real-time stream ---------------------------------------------------------------------------
-    def _stream_realtime(self) -> None:
-        """Deadline loop (tick ``k`` at ``t0 + k stream_period``, no drift), woken early by new commands.
-
-        Each pass sends known commands while fewer than ``stream_lead`` samples are unanswered, and holds
-        while fewer than ``hold_lead`` are. Nothing is logged here; timing goes to :attr:`loop_stats`.
-        """
-        period, spin = self.p.stream_period, self.p.loop_spin
-        lead, hold_lead, block = self._lead, self._hold_lead, self._block
-        stats, core, lock, wake_ev = self.loop_stats, self.core, self._lock, self._wake
-        gc.freeze()  # what exists now is never collected again: gen-2 passes get short
-        t0 = time.monotonic()
-        self._t_start = t0
-        k = 0
-        while self.context.ok() and not self.done.done() and not self._closing:
-            if core.finished:
-                return
-            # Take the lock only when there is room to send (the counters are read without it: a stale
-            # value only defers the send to the next pass). A pass that takes the lock every time could
-            # starve the executor's measurement callbacks while it runs late, pass after pass.
-            if core.sample_clock - core.samples_measured < lead:
-                with lock:
-                    if core.finished or self.done.done() or self._closing:
-                        return
-                    blocks = self._fill(lead, hold_lead, block)
-                for sp in blocks:  # outside the lock: a slow transport must not hold up the executor
-                    self.pub_sp.publish(setpoints_to_msg(sp, self.Ts, self._sp_msg))
-            # Sleep to the next deadline unless woken by a target or a judgment (then send, same deadline).
-            deadline = t0 + (k + 1) * period
-            left = deadline - time.monotonic() - spin
-            if left > 0 and wake_ev.wait(left):
-                wake_ev.clear()
-                continue
-            now = time.monotonic()
-            while now < deadline:
-                now = time.monotonic()
-            k += 1
-            stats.add(now - deadline, now)  # late passes run back to back, as in the floor loop of bench/
-            if k % 100 == 0:
-                self._thread_cpu = time.thread_time()  # this thread's CPU, for /diagnostics
-
-    def _fill(self, lead: int, hold_lead: int, block: int) -> list[Setpoints]:
-        """Take known commands up to ``lead`` samples in flight, holds up to ``hold_lead`` (under the lock),
-        and enter them in flight; the caller publishes them, in order."""
-        core = self.core
-        out: list[Setpoints] = []
-        in_flight = core.sample_clock - core.samples_measured
-        while in_flight < lead:
-            sp = core.next_block(min(block, lead - in_flight), hold=False)
-            if sp is None and in_flight < hold_lead:
-                sp = core.next_block(min(block, hold_lead - in_flight), hold=True)
-            if sp is None:
-                break
-            self._sent_blocks += 1
-            self._in_flight[sp.sample_index] = (sp.command, time.monotonic())
-            out.append(sp)
-            in_flight += sp.count
-        if in_flight < self._lead_window and not core.stream_complete:  # the end drains it by design
-            self._lead_window = in_flight
-        return out
-
-    def _publish_diagnostics(self, final: bool = False, ok: bool = True) -> None:
-        with self._lock:
-            st = self.core.stats
-            in_flight = self.core.sample_clock - self.core.samples_measured
-            values: dict[str, float | int | str] = {
-                'samples_sent': self.core.sample_clock, 'samples_measured': self.core.samples_measured,
-                'blocks_sent': self._sent_blocks, 'in_flight_samples': in_flight,
-                'window_in_flight_min_samples': self._lead_window if self._lead_window < math.inf else math.nan,
-                'stream_lead_samples': self._lead,
-                'hold_lead_samples': self._hold_lead, 'underruns': st.underruns, 'disturbed_loads': st.disturbed,
-                'repeats': st.repeats,
-            }
-            self._lead_window = math.inf
-        values.update(loop_values(self.loop_stats, self._t_start, self._thread_cpu))
-        lat = self.latency
-        values.update({'latency_p50_s': lat.percentile(50.0), 'latency_p99_s': lat.percentile(99.0),
-                       'latency_max_s': lat.max if lat.ticks else float('nan')})
-        values['final'] = int(final)
-        aborted = bool(self.core.abort_reason) or not ok
-        level = ERROR if aborted else WARN if st.underruns else OK
-        self.diag.publish('setpoint stream', level, f'{st.underruns} underruns reported by the actuator, '
-                          f'{int(values["deadline_misses"])} late ticks, {in_flight} samples in flight', values)
 
 
 def main(args: list[str] | None = None) -> int:
