@@ -15,6 +15,9 @@ Whatever happened to the file, what is read from it is either intact or reported
 Every chunk the recorder writes (:mod:`rlt_recorder.mcap_storage`) starts with the schema and channel
 records of the channels it holds, so an intact chunk decodes on its own; definitions found anywhere (other
 chunks, the summary) serve chunks written otherwise.
+
+This module is the scan (chunks verified, damage found and skipped) and the reading of what is intact; the
+record layouts are :mod:`rlt_analysis.mcap_format`'s, the summary section :mod:`rlt_analysis.mcap_summary`'s.
 """
 
 from __future__ import annotations
@@ -23,73 +26,36 @@ import mmap
 import struct
 import zlib
 from collections.abc import Iterator
-from dataclasses import dataclass, field
 from pathlib import Path
 
-MAGIC = b'\x89MCAP0\r\n'
-OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
-OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_DATA_END = 0x07, 0x08, 0x0B, 0x0F
-_REC = struct.Struct('<BQ')
-_U16, _U32, _U64 = struct.Struct('<H'), struct.Struct('<I'), struct.Struct('<Q')
-_CHUNK_HEAD = struct.Struct('<QQQII')  # start, end, uncompressed size, crc, compression string length
-_MSG_HEAD = struct.Struct('<HIQQ')     # channel, sequence, log time, publish time
-#: Largest record the reader believes in (a length beyond it is a damaged header).
-MAX_RECORD = 1 << 34
+from rlt_analysis.mcap_format import (
+    CHUNK_HEAD,
+    MAGIC,
+    MAX_RECORD,
+    MSG_HEAD,
+    OP_CHANNEL,
+    OP_CHUNK,
+    OP_DATA_END,
+    OP_FOOTER,
+    OP_MESSAGE,
+    OP_MESSAGE_INDEX,
+    OP_SCHEMA,
+    REC,
+    U16,
+    U32,
+    U64,
+    Chunk,
+    Damage,
+    McapFormatError,
+    iter_records,
+    parse_channel,
+    parse_schema,
+    read_string,
+)
+from rlt_analysis.mcap_summary import read_summary
 
-
-class McapFormatError(Exception):
-    """A record that does not parse (the caller turns it into a damage entry)."""
-
-
-@dataclass
-class Damage:
-    """A part of the file that could not be read.
-
-    Attributes:
-        offset: Byte offset where it starts.
-        length: Bytes skipped.
-        problem: What is wrong, in a few words.
-        start_ns, end_ns: Log-time range of the messages it held (from its header; ``None`` if unknown).
-        lost: Messages it held per channel id (``None`` if unknown).
-    """
-
-    offset: int
-    length: int
-    problem: str
-    start_ns: int | None = None
-    end_ns: int | None = None
-    lost: dict[int, int] | None = None
-
-
-@dataclass
-class _Chunk:
-    offset: int          # of the chunk record
-    records: bytes | memoryview
-    channels: set[int] = field(default_factory=set)
-    verified: bool = True
-
-
-def _string(buf: bytes | memoryview | mmap.mmap, pos: int, end: int) -> tuple[str, int]:
-    if pos + 4 > end:
-        raise McapFormatError('string length past the record')
-    n = _U32.unpack_from(buf, pos)[0]
-    pos += 4
-    if pos + n > end:
-        raise McapFormatError('string past the record')
-    try:
-        return bytes(buf[pos:pos + n]).decode(), pos + n
-    except UnicodeDecodeError as exc:
-        raise McapFormatError('string is not UTF-8') from exc
-
-
-def _bytes(buf: bytes | memoryview | mmap.mmap, pos: int, end: int, prefix: struct.Struct = _U32) -> tuple[bytes, int]:
-    if pos + prefix.size > end:
-        raise McapFormatError('length past the record')
-    n = prefix.unpack_from(buf, pos)[0]
-    pos += prefix.size
-    if pos + n > end:
-        raise McapFormatError('data past the record')
-    return bytes(buf[pos:pos + n]), pos + n
+# The reader's errors and damage entries are imported from here (bag.py, the tests).
+__all__ = ['MAGIC', 'MAX_RECORD', 'Damage', 'McapFormatError', 'McapScan']
 
 
 class McapScan:
@@ -122,7 +88,7 @@ class McapScan:
         self.chunks_total = 0
         self.summary_ok = False
         self.counts: dict[int, int] | None = None
-        self._chunks: list[_Chunk] = []
+        self._chunks: list[Chunk] = []
         self._summary_chunks: list[int] = []
         self._summary_index: dict[int, dict[int, int]] = {}  # chunk offset -> {channel: message index offset}
         with self.path.open('rb') as f:
@@ -148,83 +114,33 @@ class McapScan:
         except BufferError:
             pass  # a message view is still held by the caller: the map goes with it
 
-    # -- summary --------------------------------------------------------------------------------------------
     def _read_summary(self) -> None:
-        mm, size = self._mm, self.size
-        foot = size - len(MAGIC) - 29  # footer record: opcode, length, 8 + 8 + 4
-        if foot < len(MAGIC) or mm[size - len(MAGIC):] != MAGIC or mm[foot] != OP_FOOTER:
-            return
-        if _U64.unpack_from(mm, foot + 1)[0] != 20:
-            return
-        start, offsets_start = _U64.unpack_from(mm, foot + 9)[0], _U64.unpack_from(mm, foot + 17)[0]
-        crc = _U32.unpack_from(mm, foot + 25)[0]
-        if not len(MAGIC) < start <= foot:
-            return
-        if crc and zlib.crc32(mm[start:foot + 25]) != crc:
-            self.damage.append(Damage(start, size - start, 'the summary fails its CRC (not used)'))
-            return
-        try:
-            pos = start
-            chunk_offsets: list[int] = []
-            while pos < min(offsets_start or foot, foot):
-                op, length = _REC.unpack_from(mm, pos)
-                body, end = pos + 9, pos + 9 + length
-                if end > foot:
-                    raise McapFormatError('summary record past the footer')
-                if op == OP_SCHEMA:
-                    self._schema(mm, body, end)
-                elif op == OP_CHANNEL:
-                    self._channel(mm, body, end)
-                elif op == OP_CHUNK_INDEX:
-                    at = _U64.unpack_from(mm, body + 16)[0]
-                    chunk_offsets.append(at)
-                    n = _U32.unpack_from(mm, body + 32)[0]
-                    idx = {}
-                    for k in range(n // 10):
-                        q = body + 36 + 10 * k
-                        idx[_U16.unpack_from(mm, q)[0]] = _U64.unpack_from(mm, q + 2)[0]
-                    self._summary_index[at] = idx
-                elif op == OP_STATISTICS:
-                    n = _U32.unpack_from(mm, body + 42)[0]
-                    self.counts = {_U16.unpack_from(mm, body + 46 + 10 * k)[0]:
-                                   _U64.unpack_from(mm, body + 48 + 10 * k)[0] for k in range(n // 10)}
-                pos = end
-        except (struct.error, McapFormatError):
-            self.counts = None
-            self.damage.append(Damage(start, size - start, 'the summary does not parse (not used)'))
-            return
-        self._summary_chunks = sorted(chunk_offsets)
-        self.summary_ok = True
+        """Take in the summary section (:func:`~rlt_analysis.mcap_summary.read_summary`), damaged or not."""
+        s = read_summary(self._mm, self.size, self.schemas, self.channels)
+        if s.damage is not None:
+            self.damage.append(s.damage)
+        self.counts, self._summary_index, self._summary_chunks, self.summary_ok = s.counts, s.index, s.chunks, s.ok
 
-    # -- records --------------------------------------------------------------------------------------------
-    def _schema(self, buf: bytes | memoryview | mmap.mmap, pos: int, end: int) -> None:
-        sid = _U16.unpack_from(buf, pos)[0]
-        name, pos = _string(buf, pos + 2, end)
-        encoding, pos = _string(buf, pos, end)
-        data, _ = _bytes(buf, pos, end)
-        self.schemas.setdefault(sid, (name, encoding, data))
+    def _records(self, buf: bytes | memoryview | mmap.mmap) -> Iterator[tuple[int, int, int, int, int]]:
+        """``(opcode, channel, log time, data start, data end)`` of the records of a chunk; schemas and
+        channels are taken in on the way (:func:`~rlt_analysis.mcap_format.iter_records`)."""
+        return iter_records(buf, self.schemas, self.channels)
 
-    def _channel(self, buf: bytes | memoryview | mmap.mmap, pos: int, end: int) -> int:
-        cid, sid = _U16.unpack_from(buf, pos)[0], _U16.unpack_from(buf, pos + 2)[0]
-        topic, pos = _string(buf, pos + 4, end)
-        encoding, pos = _string(buf, pos, end)
-        self.channels.setdefault(cid, (topic, sid, encoding))
-        return cid
-
-    def _chunk_at(self, pos: int) -> tuple[int, _Chunk | Damage]:
+    # -- chunks ---------------------------------------------------------------------------------------------
+    def _chunk_at(self, pos: int) -> tuple[int, Chunk | Damage]:
         """The chunk record at ``pos``: its end, and the verified chunk or what is wrong with it."""
         mm = self._mm
-        op, length = _REC.unpack_from(mm, pos)
+        op, length = REC.unpack_from(mm, pos)
         end = pos + 9 + length
-        if op != OP_CHUNK or length < _CHUNK_HEAD.size + 8 or end > self.size:
+        if op != OP_CHUNK or length < CHUNK_HEAD.size + 8 or end > self.size:
             raise McapFormatError('not a whole chunk record')
-        t0, t1, usize, crc, clen = _CHUNK_HEAD.unpack_from(mm, pos + 9)
-        q = pos + 9 + _CHUNK_HEAD.size
+        t0, t1, usize, crc, clen = CHUNK_HEAD.unpack_from(mm, pos + 9)
+        q = pos + 9 + CHUNK_HEAD.size
         if clen > 16 or q + clen + 8 > end:
             raise McapFormatError('chunk header does not parse')
         compression = bytes(mm[q:q + clen]).decode(errors='replace')
         q += clen
-        rlen = _U64.unpack_from(mm, q)[0]
+        rlen = U64.unpack_from(mm, q)[0]
         q += 8
         if q + rlen != end:
             raise McapFormatError('chunk lengths disagree')
@@ -249,7 +165,7 @@ class McapScan:
         if crc and zlib.crc32(records) != crc:
             damaged.problem = 'fails its CRC'
             return end, damaged
-        chunk = _Chunk(pos, records, verified=bool(crc))
+        chunk = Chunk(pos, records, verified=bool(crc))
         try:
             for kind, cid, _t, _a, _b in self._records(records):
                 if kind == OP_MESSAGE:
@@ -274,8 +190,8 @@ class McapScan:
                     pos = spots.pop(0)
                 if pos + 15 > self.size or mm[pos] != OP_MESSAGE_INDEX:
                     break
-                length = _U64.unpack_from(mm, pos + 1)[0]
-                cid, n = _U16.unpack_from(mm, pos + 9)[0], _U32.unpack_from(mm, pos + 11)[0]
+                length = U64.unpack_from(mm, pos + 1)[0]
+                cid, n = U16.unpack_from(mm, pos + 9)[0], U32.unpack_from(mm, pos + 11)[0]
                 if n % 16 or n + 6 != length:
                     break
                 out[cid] = n // 16
@@ -283,31 +199,6 @@ class McapScan:
         except struct.error:
             pass
         return out or None
-
-    def _records(self, buf: bytes | memoryview | mmap.mmap) -> Iterator[tuple[int, int, int, int, int]]:
-        """``(opcode, channel, log time, data start, data end)`` of the records of a chunk; schemas and
-        channels are taken in on the way."""
-        pos, end = 0, len(buf)
-        while pos < end:
-            if pos + 9 > end:
-                raise McapFormatError(f'a record header is cut at byte {pos} of the chunk')
-            op, length = _REC.unpack_from(buf, pos)
-            body, stop = pos + 9, pos + 9 + length
-            if stop > end:
-                raise McapFormatError(f'a record runs past the chunk at byte {pos}')
-            try:
-                if op == OP_MESSAGE:
-                    if length < _MSG_HEAD.size:
-                        raise McapFormatError('short message record')
-                    cid, _seq, t, _pt = _MSG_HEAD.unpack_from(buf, body)
-                    yield OP_MESSAGE, cid, t, body + _MSG_HEAD.size, stop
-                elif op == OP_SCHEMA:
-                    self._schema(buf, body, stop)
-                elif op == OP_CHANNEL:
-                    self._channel(buf, body, stop)
-            except struct.error as exc:
-                raise McapFormatError(f'a record does not parse at byte {pos} of the chunk') from exc
-            pos = stop
 
     # -- the scan -------------------------------------------------------------------------------------------
     def _scan(self) -> None:
@@ -318,7 +209,7 @@ class McapScan:
             if pos + 9 > size:
                 self.truncated = f'the mcap file ends inside a record header at byte {pos} of {size}'
                 break
-            op, length = _REC.unpack_from(mm, pos)
+            op, length = REC.unpack_from(mm, pos)
             end = pos + 9 + length
             if op == OP_DATA_END and end <= size:
                 ended = True
@@ -344,14 +235,17 @@ class McapScan:
                         break
                     pos = skipped
                     continue
-                if isinstance(got, _Chunk):
+                if isinstance(got, Chunk):
                     self._chunks.append(got)
                     self.unverified += not got.verified
                 else:
                     self.damage.append(got)
             elif op in (OP_SCHEMA, OP_CHANNEL):
                 try:
-                    (self._schema if op == OP_SCHEMA else self._channel)(mm, pos + 9, end)
+                    if op == OP_SCHEMA:
+                        parse_schema(mm, pos + 9, end, self.schemas)
+                    else:
+                        parse_channel(mm, pos + 9, end, self.channels)
                 except (McapFormatError, struct.error):
                     self.damage.append(Damage(pos, end - pos, 'a schema or channel record does not parse'))
             elif not self._plausible(op, pos, length):
@@ -363,7 +257,7 @@ class McapScan:
                 continue
             elif op == OP_MESSAGE:
                 self.damage.append(Damage(pos, end - pos, 'a message outside any chunk (not verifiable; skipped)',
-                                          lost={_U16.unpack_from(mm, pos + 9)[0]: 1} if length >= 2 else None))
+                                          lost={U16.unpack_from(mm, pos + 9)[0]: 1} if length >= 2 else None))
             pos = end
         if not ended and not self.truncated:
             self.truncated = f'the mcap file ends at byte {size} without its data-end record and summary'
@@ -392,18 +286,18 @@ class McapScan:
         mm = self._mm
         try:
             if op == OP_MESSAGE_INDEX:
-                return length >= 6 and _U32.unpack_from(mm, pos + 11)[0] + 6 == length
+                return length >= 6 and U32.unpack_from(mm, pos + 11)[0] + 6 == length
             if op == OP_MESSAGE:
-                return length >= _MSG_HEAD.size
+                return length >= MSG_HEAD.size
             if op == OP_DATA_END:
                 return length == 4
             if op == 0x01:  # header: two strings
-                _name, q = _string(mm, pos + 9, pos + 9 + length)
-                _lib, q = _string(mm, q, pos + 9 + length)
+                _name, q = read_string(mm, pos + 9, pos + 9 + length)
+                _lib, q = read_string(mm, q, pos + 9 + length)
                 return q == pos + 9 + length
             if op == 0x0C:  # metadata: a string and a map
-                _name, q = _string(mm, pos + 9, pos + 9 + length)
-                return q + 4 + _U32.unpack_from(mm, q)[0] == pos + 9 + length
+                _name, q = read_string(mm, pos + 9, pos + 9 + length)
+                return q + 4 + U32.unpack_from(mm, q)[0] == pos + 9 + length
         except (struct.error, McapFormatError):
             return False
         return True  # attachments, indexes, private records: skipped
@@ -428,13 +322,13 @@ class McapScan:
         q = pos + 1
         while True:
             q = mm.find(bytes([OP_CHUNK]), q)
-            if q < 0 or q + 9 + _CHUNK_HEAD.size > self.size:
+            if q < 0 or q + 9 + CHUNK_HEAD.size > self.size:
                 return None
             try:
                 total = self.chunks_total
                 _end, got = self._chunk_at(q)
                 self.chunks_total = total  # counted again when the scan reaches it
-                if isinstance(got, _Chunk) and got.verified:
+                if isinstance(got, Chunk) and got.verified:
                     return q
             except (McapFormatError, struct.error):
                 pass
