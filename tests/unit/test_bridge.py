@@ -1,6 +1,7 @@
 """The controller bridge without ROS: protocol v1, the emulator's logic, and bridge + emulator on loopback
 (with injected loss, duplication and reordering) against the simulated backend."""
 
+import re
 import struct
 import threading
 import time
@@ -267,6 +268,30 @@ def test_bridge_refuses_what_must_not_leave_and_a_controller_that_is_not_there()
     nobody = open_bridge('127.0.0.1', port, 'stream', TS, 0.25, timeout=0.01, max_retries=3)
     with pytest.raises(SafetyError, match=r'no controller answers at 127.0.0.1:\d+ \(HELLO sent 4 times\)'):
         nobody.activate()
+
+
+@pytest.mark.parametrize('mode', ['stream', 'upload'])
+def test_a_controller_that_stops_answering_mid_test_is_lost_after_max_retries(mode):
+    """One exchange in each mode: the controller answers a first block, then hangs. The next block's wait ends
+    after ``max_retries`` resends of ``timeout`` each (well before the 5-s heartbeat timeout), naming what went
+    unanswered; nothing is measured of it."""
+    link = Link(mode, timeout=0.01, max_retries=5, heartbeat_timeout=5.0, controller_timeout=5.0)
+    blocks = list(_blocks())
+    try:
+        link.bridge.activate()
+        assert len(play_block(link.bridge, blocks[0]).force) == 4096
+        link.stop.set()
+        link.thread.join(timeout=5)
+        t0 = time.monotonic()
+        what = 'commands of samples 4096..8191' if mode == 'stream' else 'upload of trajectory 2 (samples 4096..)'
+        with pytest.raises(SafetyError, match=rf'did not answer the {re.escape(what)} after 5 resends \(10 ms each\)'):
+            play_block(link.bridge, blocks[1])
+        assert time.monotonic() - t0 < 2.0
+        assert link.core.stats.samples_played == 4096  # nothing of the second block was played
+    finally:
+        link.bridge._active = False
+        link.bridge.deactivate()
+        link.ch.close()
 
 
 def test_a_silent_controller_is_detected_by_the_bridge():
