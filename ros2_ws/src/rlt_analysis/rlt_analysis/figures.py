@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from rlt_analysis.history import StepHistory
 from rlt_analysis.record import LOAD, RESET, WAIT, RunRecord
 from rlt_analysis.run_metrics import PLAYBACK_DIAG, STREAM_DIAG, diag_number, longest_kept
 
@@ -32,7 +33,7 @@ def _shade_phases(ax: Any, t: np.ndarray, phase: np.ndarray) -> None:
         seen.add(ph)
 
 
-def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, dict[str, np.ndarray]],
+def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, StepHistory],
                  out: Path, step: int) -> list[tuple[str, str]]:
     """Write the PNG figures; returns ``[(file name, caption)]``."""
     import matplotlib
@@ -90,17 +91,17 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, di
     ref = refs.get(labels[main])
     dt = rec.dt
     if ref is not None:
-        tr = np.arange(len(ref['target'])) * dt
-        ax.plot(tr, ref['target'] * 1e3, 'k-', lw=1.4, label='reference (pure numerical)')
+        tr = np.arange(len(ref.target)) * dt
+        ax.plot(tr, ref.target * 1e3, 'k-', lw=1.4, label='reference (pure numerical)')
     styles = {'rtht': ('b-', 0.9), 'rlt': ('r--', 0.9)}
     for lb, r in zip(labels, records):
         n = r.completed_steps
         t = np.arange(n + 1) * r.dt
         sty, lw = styles.get(r.method, ('g-.', 0.9))
-        ax.plot(t, r.steps['target'][:n + 1] * 1e3, sty, lw=lw, label=lb.upper() if lb in styles else lb)
+        ax.plot(t, r.steps.target[:n + 1] * 1e3, sty, lw=lw, label=lb.upper() if lb in styles else lb)
         if ref is not None:
-            m = min(n, len(ref['target']) - 1)
-            axe.plot(t[:m + 1], (r.steps['target'][:m + 1] - ref['target'][:m + 1]) * 1e3, sty, lw=0.8, label=lb)
+            m = min(n, len(ref.target) - 1)
+            axe.plot(t[:m + 1], (r.steps.target[:m + 1] - ref.target[:m + 1]) * 1e3, sty, lw=0.8, label=lb)
     ax.set_ylabel('displacement (mm)')
     ax.legend(fontsize=8)
     ax.set_title('Displacement response of the frame')
@@ -113,8 +114,8 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, di
     for lb, r in zip(labels, records):
         n = r.completed_steps
         sty, lw = styles.get(r.method, ('g-.', 0.9))
-        a1.plot(r.steps['displacement'][1:n + 1] * 1e3, r.steps['force'][1:n + 1], sty, lw=0.6, label=lb)
-        a2.plot(r.steps['velocity'][1:n + 1] * 1e3, r.steps['force'][1:n + 1], sty, lw=0.6, label=lb)
+        a1.plot(r.steps.measured_displacement[1:n + 1] * 1e3, r.steps.force[1:n + 1], sty, lw=0.6, label=lb)
+        a2.plot(r.steps.measured_velocity[1:n + 1] * 1e3, r.steps.force[1:n + 1], sty, lw=0.6, label=lb)
     a1.set_xlabel('displacement (mm)')
     a1.set_ylabel('damper force (N)')
     a2.set_xlabel('velocity (mm/s)')
@@ -128,7 +129,7 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, di
     fig, ax = plt.subplots(figsize=(9, 3.2))
     for lb, r in zip(labels, records):
         n = r.completed_steps
-        e = r.steps['repeatability_error'][1:n + 1]
+        e = r.steps.repeatability_error[1:n + 1]
         if np.any(np.isfinite(e)):
             ax.semilogy(np.arange(1, n + 1), np.where(e > 0, e, np.nan), '.', ms=2, label=lb)
     tol = (rec.config or {}).get('parameters', {}).get('restart_node', {}).get('repeat_tolerance')
@@ -169,7 +170,7 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, di
     dt_num = None
     for lb, r in zip(labels, records):
         n = r.completed_steps
-        ct = r.steps['compute_time'][1:n + 1]
+        ct = r.steps.compute_time[1:n + 1]
         if np.any(np.isfinite(ct) & (ct > 0)):
             ax.semilogy(np.arange(1, n + 1), np.where(ct > 0, ct * 1e3, np.nan), '.', ms=2, label=lb)
         dt_num = (r.config or {}).get('parameters', {}).get('numerical_node', {}).get('dt', dt_num)

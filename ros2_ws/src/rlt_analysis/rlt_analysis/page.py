@@ -34,15 +34,15 @@ def write_cycles_csv(path: Path, rec: RunRecord) -> None:
         w.writerow(CYCLE_COLUMNS)
         for c in rec.cycles:
             i = c.cycle
-            step = 0 < i < len(st['force'])
+            step = 0 < i < len(st.force)
             w.writerow([i, c.attempt, c.first_sample, f'{c.first_sample * Ts:.6f}', f'{c.samples[LOAD] * Ts:.6f}',
                         f'{c.samples[RESET] * Ts:.6f}', f'{c.samples[WAIT] * Ts:.6f}',
                         '' if math.isnan(c.tracking_nrmse_pct) else repr(c.tracking_nrmse_pct),
                         '' if math.isnan(c.tracking_peak_pct) else repr(c.tracking_peak_pct),
-                        (repr(float(st['repeatability_error'][i]))
-                         if step and np.isfinite(st['repeatability_error'][i]) else ''),
-                        int(st['attempts'][i]) if step and np.isfinite(st['attempts'][i]) else '',
-                        repr(float(st['force'][i])) if step and np.isfinite(st['force'][i]) else ''])
+                        (repr(float(st.repeatability_error[i]))
+                         if step and np.isfinite(st.repeatability_error[i]) else ''),
+                        int(st.attempts[i]) if step and np.isfinite(st.attempts[i]) else '',
+                        repr(float(st.force[i])) if step and np.isfinite(st.force[i]) else ''])
 
 
 # -- HTML -------------------------------------------------------------------------------------------------

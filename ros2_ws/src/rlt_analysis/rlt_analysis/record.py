@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from rlt_analysis.bag import BagSource
+from rlt_analysis.history import StepHistory
 
 LOAD, RESET, WAIT = 0, 1, 2
 PHASE_NAMES = {LOAD: 'load', RESET: 'reset', WAIT: 'wait'}
@@ -79,17 +80,16 @@ class CycleSamples:
 
 @dataclass
 class RunRecord:
-    """Everything the report needs from one bag.
+    """Everything the report needs from one bag: its per-step history and what only the bag holds (the
+    per-cycle statistics, kept samples, statuses, diagnostics).
 
     Attributes:
         bag: The bag it came from.
         config: The run-configuration document (``None`` if the bag has none).
         method, clock: From the configuration or the status messages.
         total_steps: N.
-        steps: Per-step arrays, index i = 0..N (row 0 the initial state, NaN where not reached):
-            ``target``, ``force``, ``displacement``, ``velocity``, ``attempts``, ``repeatability_error``,
-            ``flagged``, ``target_time`` (test time the target arrived, s), ``force_time`` (s),
-            ``compute_time`` (s).
+        steps: The per-step history, i = 0..N (row 0 the initial state, NaN where not reached), with the
+            bag's own columns (target and compute times, model time, command) filled.
         state: Numerical-node state per step: ``d``, ``v``, ``a``, ``ag`` (N + 1,).
         cycles: Per attempt statistics, in stream order.
         kept: ``{(cycle, attempt): CycleSamples}`` for the kept cycles.
@@ -106,7 +106,7 @@ class RunRecord:
     method: str
     clock: str
     total_steps: int
-    steps: dict[str, np.ndarray]
+    steps: StepHistory
     state: dict[str, np.ndarray]
     cycles: list[CycleStats]
     kept: dict[tuple[int, int], CycleSamples]
@@ -125,15 +125,12 @@ class RunRecord:
 
     @property
     def completed_steps(self) -> int:
-        done = np.flatnonzero(~np.isnan(self.steps['force']))
-        return int(done[-1]) if len(done) else 0
+        return self.steps.completed_steps
 
     @property
     def dt(self) -> float:
-        if self.config:
-            return float(self.config['parameters']['numerical_node']['dt'])
-        t = self.steps['target_time']
-        return 0.01 if len(t) < 2 else float(np.nanmedian(np.diff(self.steps.get('step_time', t))))
+        """The integration step (s): the configuration's, else the targets' model-time step."""
+        return self.steps.dt
 
 
 def _grow(a: np.ndarray, n: int, fill: float = math.nan) -> np.ndarray:
@@ -144,7 +141,7 @@ def _grow(a: np.ndarray, n: int, fill: float = math.nan) -> np.ndarray:
     return b
 
 
-KeepRule = Callable[[dict[str, np.ndarray]], set[int]]
+KeepRule = Callable[[StepHistory], set[int]]
 
 
 def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: bool = True) -> RunRecord:
@@ -164,11 +161,9 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
     method = str(config['method']) if config else ''
     clock = str(config['clock']) if config else ''
     total = int(config['ground_motion']['steps']) if config else 0
-    names = ('target', 'force', 'displacement', 'velocity', 'command', 'attempts', 'repeatability_error',
-             'flagged', 'target_time', 'force_time', 'compute_time', 'step_time')
-    n = total + 1
-    steps = {k: np.full(n, math.nan) for k in names}
-    state = {k: np.full(n, math.nan) for k in ('d', 'v', 'a', 'ag', 'R')}
+    dt = float(config['parameters']['numerical_node']['dt']) if config else math.nan
+    steps = StepHistory.blank(str((config or {}).get('run') or method), total, dt)
+    state = {k: np.full(total + 1, math.nan) for k in ('d', 'v', 'a', 'ag', 'R')}
     statuses: dict[str, tuple[int, str, int, float]] = {}
     aborts: list[tuple[str, str]] = []
     # Pass 1: per-step topics and status.
@@ -187,44 +182,42 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
             clock = clock or m.clock
             continue
         i = int(m.step)
-        if i + 1 > len(steps['target']):
-            for k in steps:
-                steps[k] = _grow(steps[k], i + 1)
+        if i + 1 > len(steps.target):
+            steps.grow(i + 1)
             for k in state:
                 state[k] = _grow(state[k], i + 1)
         if topic == '/rlt/target':
             total = max(total, int(m.total_steps))
-            steps['target'][i] = m.displacement
-            steps['target_time'][i] = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-            steps['compute_time'][i] = m.compute_time
-            steps['step_time'][i] = m.step_time
+            steps.target[i] = m.displacement
+            steps.target_time[i] = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+            steps.compute_time[i] = m.compute_time
+            steps.step_time[i] = m.step_time
         elif topic == '/rlt/restoring_force':
-            steps['force'][i] = m.force
-            steps['displacement'][i] = m.displacement
-            steps['velocity'][i] = m.velocity
-            steps['command'][i] = m.command
-            steps['attempts'][i] = m.attempts
-            steps['repeatability_error'][i] = m.repeatability_error
-            steps['flagged'][i] = float(m.flagged)
-            steps['force_time'][i] = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+            steps.record(i, m.force, m.displacement, m.velocity, m.attempts, m.repeatability_error, m.flagged,
+                         m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
+            steps.command[i] = m.command
         else:
             for k, v in (('d', m.displacement), ('v', m.velocity), ('a', m.acceleration),
                          ('ag', m.ground_acceleration), ('R', m.restoring_force)):
                 state[k][i] = v
-    n = max(total + 1, len(steps['target']))
-    for k in steps:
-        steps[k] = _grow(steps[k], n)
+    n = max(total + 1, len(steps.target))
+    steps.grow(n)
     for k in state:
         state[k] = _grow(state[k], n)
-    for k, v in (('target', 0.0), ('force', 0.0), ('displacement', 0.0), ('velocity', 0.0), ('target_time', 0.0),
-                 ('force_time', 0.0), ('step_time', 0.0)):
-        if math.isnan(steps[k][0]):
-            steps[k][0] = v
+    for k in ('target', 'force', 'measured_displacement', 'measured_velocity', 'target_time', 'force_test_time',
+              'step_time'):
+        a = getattr(steps, k)
+        if math.isnan(a[0]):
+            a[0] = 0.0
+    steps.label = steps.label or method
+    if math.isnan(steps.dt):  # no configuration: the model time of the targets tells the step
+        t = steps.step_time
+        steps.dt = 0.01 if len(t) < 2 else float(np.nanmedian(np.diff(t)))
 
     keep = set(keep(steps) if callable(keep) else (keep or ()))
     if method == 'rtht':
         # conventional RTHT streams each step once, 10 samples: keep the whole (short) stream
-        keep |= set(range(len(steps['target']) + 1))
+        keep |= set(range(len(steps.target) + 1))
     # Pass 2: the streams, block pair by block pair.
     cycles: list[CycleStats] = []
     current: dict[tuple[int, int], CycleStats] = {}

@@ -3,9 +3,12 @@
     rlt report BAG [BAG ...] [--out DIR] [--step I]
     ros2 run rlt_analysis report BAG [BAG ...] [--out DIR] [--step I]
 
-Each bag is rebuilt into a :class:`~rlt_analysis.record.RunRecord`; the pure-numerical reference is
-recomputed from the configuration recorded in the bag (frame, damper, the processed excitation), so
-neither the case file nor the ground-motion file is needed. Output in DIR (default ``report/``):
+One pipeline: each bag is rebuilt into a :class:`~rlt_analysis.record.RunRecord` (its per-step
+:class:`~rlt_analysis.history.StepHistory` and per-cycle statistics), then the metrics
+(:mod:`rlt_analysis.run_metrics`), then the figures, CSV and HTML. The pure-numerical reference is the one
+the caller hands over (``rlt run`` computes it once per case), or else it is computed from the configuration
+recorded in the bag (frame, damper, the processed excitation), so neither the case file nor the
+ground-motion file is needed. Output in DIR (default ``report/``):
 ``metrics.json``, PNG figures, ``cycles_<run>.csv`` (one row per loading: timing, tracking, judgment), and
 ``report.html`` embedding the figures with a table of the metrics.
 """
@@ -15,12 +18,14 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rlt_analysis.figures import make_figures
+from rlt_analysis.history import StepHistory
 from rlt_analysis.jsonfile import write_json
 from rlt_analysis.page import write_cycles_csv, write_html
 from rlt_analysis.record import read_run
@@ -29,13 +34,16 @@ from rlt_common.errors import RltError
 
 
 # -- entry point ------------------------------------------------------------------------------------------
-def make_report(bags: list[Path], out: Path, step: int | None = None) -> dict[str, Any]:
+def make_report(bags: list[Path], out: Path, step: int | None = None,
+                references: Iterable[StepHistory] = ()) -> dict[str, Any]:
     """Read ``bags`` and write ``metrics.json``, the figures and ``report.html`` to ``out``.
 
     Args:
         bags: Bag directories (one per run, e.g. RLT and RTHT of one case).
         out: Output folder (created).
         step: Step whose restart period Figs. 5-6 show; default the step of the peak target displacement.
+        references: Pure-numerical references computed already (see
+            :func:`~rlt_analysis.run_metrics.compute_metrics`); the others are computed from the bags.
 
     Returns:
         The metrics.
@@ -43,19 +51,18 @@ def make_report(bags: list[Path], out: Path, step: int | None = None) -> dict[st
     t0 = time.perf_counter()
     chosen: list[int] = []
 
-    def around(steps: dict[str, np.ndarray]) -> set[int]:
+    def around(steps: StepHistory) -> set[int]:
         if step is not None:
             chosen.append(step)
         else:
-            n = np.flatnonzero(~np.isnan(steps['force']))
-            d = np.abs(steps['target'][:int(n[-1]) + 1]) if len(n) else np.zeros(1)
+            d = np.abs(steps.target[:steps.completed_steps + 1])
             chosen.append(max(1, int(np.nanargmax(d))))
         return {chosen[0] - 1, chosen[0], chosen[0] + 1}
 
     records = [read_run(bags[0], keep=around)]
     step = chosen[0]
     records += [read_run(b, keep={step - 1, step, step + 1}) for b in bags[1:]]
-    metrics, refs = compute_metrics(records)
+    metrics, refs = compute_metrics(records, references)
     metrics['report']['step_shown'] = step
     out.mkdir(parents=True, exist_ok=True)
     figs = make_figures(records, metrics['report']['runs'], refs, out, step)

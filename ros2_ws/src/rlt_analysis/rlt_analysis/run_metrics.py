@@ -5,13 +5,15 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+from rlt_analysis.history import StepHistory
 from rlt_analysis.metrics import compare, tracking_error
 from rlt_analysis.record import LOAD, RESET, WAIT, RunRecord
-from rlt_common.errors import BagError
+from rlt_analysis.reference import config_reference_key, reference_from_config
 
 DEFINITIONS = {
     'amplitude_deviation_pct': '100 |max|x| - max|y|| / max|y| (x test, y reference), per-step signals',
@@ -47,31 +49,10 @@ DEFINITIONS = {
     'realtime.*.thread_cpu_pct': 'CPU time of the loop\'s thread / wall time since the loop started, percent of a core '
                                  '(process_cpu_s: the whole node process, start-up included)',
 }
+#: The entries of :data:`DEFINITIONS` that define :func:`comparisons`.
+COMPARISON_TERMS = ('amplitude_deviation_pct', 'nrmse_pct', 'correlation_pct', 'signals')
 #: /diagnostics status names of the two real-time loops.
 STREAM_DIAG, PLAYBACK_DIAG = 'restart_node: setpoint stream', 'actuator_node: playback'
-
-
-# -- reference --------------------------------------------------------------------------------------------
-def reference_from_config(cfg: dict[str, Any]) -> dict[str, np.ndarray]:
-    """The pure-numerical reference d_0..d_N (m), R_0..R_N (N) from a recorded run configuration."""
-    from rlt_actuator_sim.specimen import ViscousDamper
-    from rlt_analysis.reference import reference_histories
-    try:
-        n, a = cfg['parameters']['numerical_node'], cfg['parameters']['actuator_node']
-        ag = np.asarray(cfg['ground_motion']['acceleration_m_s2'], dtype=float)
-        d, r = reference_histories(n, ag, ViscousDamper(a['damper_coefficient'], a['damper_exponent']),
-                                   cfg.get('reference_velocity', 'implicit'))
-    except (KeyError, TypeError) as exc:
-        raise BagError('rlt.run_config', f'incomplete run configuration (missing {exc})') from exc
-    return {'target': d, 'force': r}
-
-
-def _ref_key(cfg: dict[str, Any]) -> tuple:
-    n, a, g = cfg['parameters']['numerical_node'], cfg['parameters']['actuator_node'], cfg['ground_motion']
-    model = tuple(sorted((k, v) for k, v in n.items() if isinstance(v, (int, float, str, bool))
-                         and k not in ('clock', 'compute_delay', 'wait_for_start', 'exit_on_finish')))
-    return (model, a['damper_coefficient'], a['damper_exponent'],
-            g['sha256'], g['steps'], g.get('scale'), cfg.get('reference_velocity'))
 
 
 # -- metrics ----------------------------------------------------------------------------------------------
@@ -136,9 +117,9 @@ def run_metrics(rec: RunRecord) -> dict[str, Any]:
         cmd, meas, what = span
         tracking['delay_s'] = tracking_error(cmd, meas, Ts)['delay_s']
         tracking['delay_over'] = what
-    rep = st['repeatability_error'][1:done + 1]
+    rep = st.repeatability_error[1:done + 1]
     judged = rep[np.isfinite(rep)]
-    att = st['attempts'][1:done + 1]
+    att = st.attempts[1:done + 1]
     rp = (rec.config or {}).get('parameters', {}).get('restart_node', {})
     samples = {ph: sum(c.samples.get(ph, 0) for c in rec.cycles) for ph in (LOAD, RESET, WAIT)}
     excitation = done * rec.dt
@@ -161,7 +142,7 @@ def run_metrics(rec: RunRecord) -> dict[str, Any]:
             'tolerance': rp.get('repeat_tolerance', math.nan),
             'attempts_total': int(np.nansum(att)), 'max_attempts': int(np.nanmax(att)) if len(att) else 0,
             'repeats': int(np.nansum(att) - np.count_nonzero(np.isfinite(att))),
-            'flagged_steps': int(np.nansum(st['flagged'][1:done + 1]))},
+            'flagged_steps': int(np.nansum(st.flagged[1:done + 1]))},
         'timing': {
             'sample_period_s': Ts, 'samples': rec.total_samples, 'test_duration_s': test_duration,
             'excitation_duration_s': excitation, 'load_time_s': samples[LOAD] * Ts,
@@ -170,10 +151,10 @@ def run_metrics(rec: RunRecord) -> dict[str, Any]:
             'time_factor': test_duration / excitation if excitation else math.nan,
             'cycles': len({c.cycle for c in loaded}), 'loadings': len(loaded),
             'mean_cycle_period_s': (test_duration / len(loaded)) if loaded else math.nan,
-            'compute_time_mean_s': float(np.nanmean(st['compute_time'][1:done + 1])) if done else math.nan,
-            'compute_time_max_s': float(np.nanmax(st['compute_time'][1:done + 1])) if done else math.nan},
-        'peaks': {'displacement_m': float(np.nanmax(np.abs(st['target'][:done + 1]))),
-                  'force_n': float(np.nanmax(np.abs(st['force'][:done + 1])))},
+            'compute_time_mean_s': float(np.nanmean(st.compute_time[1:done + 1])) if done else math.nan,
+            'compute_time_max_s': float(np.nanmax(st.compute_time[1:done + 1])) if done else math.nan},
+        'peaks': {'displacement_m': float(np.nanmax(np.abs(st.target[:done + 1]))),
+                  'force_n': float(np.nanmax(np.abs(st.force[:done + 1])))},
         'realtime': realtime_metrics(rec),
     }
 
@@ -217,12 +198,41 @@ def realtime_metrics(rec: RunRecord) -> dict[str, Any] | None:
     return out or None
 
 
-def _compare(a: dict[str, np.ndarray], na: int, b: dict[str, np.ndarray], nb: int) -> dict[str, Any] | None:
-    n = min(na, nb)
+def _compare(a: StepHistory, b: StepHistory) -> dict[str, Any] | None:
+    """Displacement and force of ``a`` (test) against ``b`` over steps 1 .. n, the last step both reached."""
+    n = min(a.completed_steps, b.completed_steps)
     if n < 2:
         return None
-    return {'displacement': compare(a['target'][1:n + 1], b['target'][1:n + 1]),
-            'force': compare(a['force'][1:n + 1], b['force'][1:n + 1]), 'steps_compared': n}
+    return {'displacement': compare(a.target[1:n + 1], b.target[1:n + 1]),
+            'force': compare(a.force[1:n + 1], b.force[1:n + 1]), 'steps_compared': n}
+
+
+def comparisons(runs: Sequence[tuple[str, str, StepHistory]],
+                references: Mapping[str, StepHistory]) -> dict[str, dict[str, Any]]:
+    """The comparisons of a set of runs, the one rule for ``rlt run``, ``rlt offline`` and the report.
+
+    Every restart-loading run against its reference, every pair of runs (restart loading first, then by
+    label), and every conventional run against its reference, each named ``<a>_vs_<b>``.
+
+    Args:
+        runs: ``(label, method, history)`` of each run.
+        references: The pure-numerical reference of each run, by label (a run without one is compared with
+            the other runs only).
+
+    Returns:
+        ``{name: {'displacement': metrics, 'force': metrics, 'steps_compared': n}}`` (percent, see
+        :data:`DEFINITIONS`); a pair with fewer than two steps in common is left out.
+    """
+    order = sorted(runs, key=lambda r: (r[1] != 'rlt', r[0]))
+    pairs = [(la, ha, references[la], 'reference') for la, m, ha in order if m == 'rlt' and la in references]
+    pairs += [(la, ha, hb, lb) for i, (la, _, ha) in enumerate(order) for lb, _, hb in order[i + 1:]]
+    pairs += [(la, ha, references[la], 'reference') for la, m, ha in order if m != 'rlt' and la in references]
+    out: dict[str, dict[str, Any]] = {}
+    for la, ha, hb, lb in pairs:
+        c = _compare(ha, hb)
+        if c:
+            out[f'{la}_vs_{lb}'] = c
+    return out
 
 
 def _labels(records: list[RunRecord]) -> list[str]:
@@ -236,36 +246,33 @@ def _labels(records: list[RunRecord]) -> list[str]:
     return out
 
 
-def compute_metrics(records: list[RunRecord]) -> tuple[dict[str, Any], dict[str, dict[str, np.ndarray]]]:
-    """Every metric of the report, and the references used (by run label)."""
+def compute_metrics(records: list[RunRecord], references: Iterable[StepHistory] = ()
+                    ) -> tuple[dict[str, Any], dict[str, StepHistory]]:
+    """Every metric of the report, and the reference of each run (by run label).
+
+    Args:
+        records: The runs, one per bag.
+        references: References computed already (``rlt run`` hands the case's): a run whose recorded
+            configuration has one's key (:func:`~rlt_analysis.reference.config_reference_key`) uses it; for
+            any other the reference is computed from the configuration, once per key. Where each run's came
+            from is in ``metrics['report']['reference']`` (``given`` or computed).
+    """
     labels = _labels(records)
-    refs: dict[str, dict[str, np.ndarray]] = {}
-    cache: dict[tuple, dict[str, np.ndarray]] = {}
+    known = {ref.info['key']: ref for ref in references}
+    given = set(known)
+    refs: dict[str, StepHistory] = {}
+    source: dict[str, str] = {}
     for label, r in zip(labels, records):
         if r.config:
-            key = _ref_key(r.config)
-            if key not in cache:
-                cache[key] = reference_from_config(r.config)
-            refs[label] = cache[key]
+            key = config_reference_key(r.config)
+            source[label] = 'given' if key in given else 'computed from the recorded configuration'
+            if key not in known:
+                known[key] = reference_from_config(r.config)
+            refs[label] = known[key]
     runs = {label: run_metrics(r) for label, r in zip(labels, records)}
-    comps: dict[str, Any] = {}
-    for label, r in zip(labels, records):
-        if label in refs:
-            ref = refs[label]
-            c = _compare(r.steps, r.completed_steps, ref, len(ref['target']) - 1)
-            if c:
-                comps[f'{label}_vs_reference'] = c
-    order = sorted(range(len(records)), key=lambda k: (records[k].method != 'rlt', labels[k]))
-    for i, ia in enumerate(order):
-        for ib in order[i + 1:]:
-            a, b = records[ia], records[ib]
-            c = _compare(a.steps, a.completed_steps, b.steps, b.completed_steps)
-            if c:
-                comps[f'{labels[ia]}_vs_{labels[ib]}'] = c
+    comps = comparisons([(label, r.method, r.steps) for label, r in zip(labels, records)], refs)
     metrics = {'report': {'created_utc': _dt.datetime.now(_dt.UTC).isoformat(timespec='seconds'),
-                          'bags': [str(r.bag.path) for r in records], 'runs': labels},
+                          'bags': [str(r.bag.path) for r in records], 'runs': labels,
+                          'reference': source},
                'runs': runs, 'comparisons': comps, 'definitions': DEFINITIONS}
     return metrics, refs
-
-
-# -- figures ----------------------------------------------------------------------------------------------

@@ -97,6 +97,9 @@ class RunConfig:
     model_notes: list[str] = field(default_factory=list)
     #: Its warnings (the first period, the damper rule close to its limit), one line each.
     model_warnings: list[str] = field(default_factory=list)
+    #: Ground motions read already, by what they were read with (see :meth:`ground_motion`); the runs of one
+    #: case share one, so a command reads each record once.
+    motions: dict[tuple[Any, ...], GroundMotion] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.label = self.label or self.method
@@ -133,10 +136,23 @@ class RunConfig:
                                f'{self.case_path}: nodes.numerical_node')
 
     def ground_motion(self) -> GroundMotion:
+        """The excitation of the run (m/s^2, one sample per step), read from its file once: later calls, and
+        the other runs of the case with the same ground-motion parameters, get the same (read-only) record.
+
+        Raises:
+            GroundMotionError: If the file cannot be read or used.
+        """
         n = self.numerical
-        return load_ground_motion(n['ground_motion_file'], units=n['ground_motion_units'], dt=n['dt'],
-                                  target_pga=n['target_pga'], duration=n['duration'],
-                                  base_dir=Path(self.case_path).parent)
+        key = (n['ground_motion_file'], n['ground_motion_units'], n['dt'], n['target_pga'], n['duration'],
+               str(Path(self.case_path).parent))
+        gm = self.motions.get(key)
+        if gm is None:
+            gm = load_ground_motion(n['ground_motion_file'], units=n['ground_motion_units'], dt=n['dt'],
+                                    target_pga=n['target_pga'], duration=n['duration'],
+                                    base_dir=Path(self.case_path).parent)
+            gm.acceleration.flags.writeable = False  # shared by every user of this run (and of its case)
+            self.motions[key] = gm
+        return gm
 
     def ros_parameters(self) -> dict[str, dict[str, dict[str, Any]]]:
         """The parameters in ROS 2 parameter-file layout (``{node: {ros__parameters: {...}}}``)."""
@@ -156,6 +172,8 @@ class Case:
     nodes: dict[str, dict[str, Any]]
     overrides: dict[str, dict[str, dict[str, Any]]]
     runs: dict[str, tuple[str, dict[str, dict[str, Any]]]] = field(default_factory=dict)
+    #: The ground motions its runs have read (shared by their :class:`RunConfig`s: one read per record).
+    motions: dict[tuple[Any, ...], GroundMotion] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not self.runs:
@@ -199,7 +217,7 @@ class Case:
         if mf and not mf.startswith('package://') and not Path(mf).expanduser().is_absolute():
             # The nodes run elsewhere: a path relative to the case file is made absolute here.
             params['numerical_node']['model_file'] = str((self.path.parent / Path(mf).expanduser()).resolve())
-        rc = RunConfig(self.name, src, method, clock, self.reference_velocity, params, run)
+        rc = RunConfig(self.name, src, method, clock, self.reference_velocity, params, run, motions=self.motions)
         num, rst, act = rc.numerical, rc.restart, rc.actuator
         if abs(num['dt'] - rst['dt']) > 1e-12:
             raise ConfigError(src, 'nodes.restart_node.dt',

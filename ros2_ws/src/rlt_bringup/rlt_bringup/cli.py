@@ -11,16 +11,18 @@
 
 ``run`` starts the three node processes over DDS for each method (``--backend udp``: the actuator node
 bridges to a controller over UDP, by default the controller emulator started on a free loopback port);
-``offline`` runs the same cores in this process without ROS. Both compute the pure-numerical reference and write to DIR:
+``offline`` runs the same cores in this process without ROS. Both compute the pure-numerical reference once
+(:mod:`rlt_bringup.results`) and write to DIR:
 
 A RUN is a method (rlt, rtht) or a run the case names (paper-experiment: rlt-1, rlt-2, rtht).
 
     histories/<run>.csv      per-step d_i, R_i, measured d and v, attempts, repeatability error
-    metrics.json             comparisons (percent) for displacement and damper force, run facts
+    metrics.json             comparisons (percent) for displacement and damper force, peaks, run facts; for
+                             run, the comparisons and peaks are the report's (derived from report/metrics.json)
     params/, logs/           (run only) each node's parameters, the run configuration, each node's log
     bags/<run>/              (run only) the rosbag2 bag of every topic
-    report/                  (run only) the report made from the bags alone: metrics.json, figures,
-                             report.html (``rlt report`` makes the same from any bags)
+    report/                  (run only) the report made from the bags and the reference: metrics.json,
+                             figures, report.html (``rlt report`` makes the same from any bags alone)
 """
 
 from __future__ import annotations
@@ -31,21 +33,11 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from rlt_common.errors import RltError
 
 if TYPE_CHECKING:
+    from rlt_analysis.history import StepHistory
     from rlt_bringup.case import RunConfig
-    from rlt_bringup.results import MethodHistory
-
-METRIC_DEFINITIONS = {
-    'amplitude_deviation_pct': '100 |max|x| - max|y|| / max|y|',
-    'nrmse_pct': '100 rms(x - y) / rms(y), normalised by the reference RMS',
-    'correlation_pct': '100 x Pearson correlation coefficient',
-    'signals': 'x, y = per-step displacement targets d_1..d_N and damper forces R_1..R_N',
-}
-
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='rlt', description='Real-time hybrid testing with restart loading.')
@@ -94,22 +86,6 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--out', type=Path, default=Path('report'), help='output folder (default ./report)')
     p.add_argument('--step', type=int, default=None, help='step shown in Figs. 5-6 (default: peak displacement)')
     return ap
-
-
-def _reference(rc: RunConfig) -> MethodHistory:
-    from rlt_actuator_sim.specimen import ViscousDamper
-    from rlt_analysis.reference import reference_histories
-    from rlt_bringup.results import MethodHistory
-    gm = rc.ground_motion()
-    act = rc.actuator
-    d, r = reference_histories(rc.numerical, gm.acceleration,
-                               ViscousDamper(act['damper_coefficient'], act['damper_exponent']), rc.reference_velocity,
-                               Path(rc.case_path).parent)
-    ref = MethodHistory.empty('reference', len(d) - 1, rc.numerical['dt'])
-    ref.target[:] = d
-    ref.force[:] = r
-    ref.info = {'velocity': rc.reference_velocity}
-    return ref
 
 
 def _operator_stop(timeout: float, out: Path | None) -> int:
@@ -248,9 +224,8 @@ def main(argv: list[str] | None = None) -> int:
     ran = False
     done: list[str] = []  # runs that ended (their histories are written)
     try:
-        from rlt_analysis.jsonfile import write_json
         from rlt_bringup.case import load_case, parse_settings
-        from rlt_bringup.results import comparisons, summary_table
+        from rlt_bringup.results import write_results, writing
         from rlt_common.errors import ConfigError
         case = load_case(args.case)
         settings = parse_settings(args.set)
@@ -304,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
             owner.update(domain=domain, session=f'{session:#018x}')
             results_lock.update(owner)  # where a tool (or rlt stop --out) finds the run's graph
             claim.lock.update(owner)
-        histories = {}
+        histories: dict[str, StepHistory] = {}
         failed = ''
         for m, rc in configs.items():
             if signals is not None and signals.requested:
@@ -353,44 +328,14 @@ def main(argv: list[str] | None = None) -> int:
                 print(f'rlt: {m}:   then actuator_node: {specimen}', file=sys.stderr, flush=True)
             if h.info.get('aborted') and not failed:
                 failed = f'{m}: {h.info["reason"]}'
-            _writing(out / 'histories' / f'{m}.csv', h.write_csv, out / 'histories' / f'{m}.csv')
+            writing(out / 'histories' / f'{m}.csv', h.write_csv, out / 'histories' / f'{m}.csv')
         if not histories:
             print('rlt: interrupted before any run started; nothing was written', file=sys.stderr)
             return 130
-        rc0 = next(iter(configs.values()))
-        ref = _reference(rc0)
-        _writing(out / 'histories' / 'reference.csv', ref.write_csv, out / 'histories' / 'reference.csv')
-        histories['reference'] = ref
-        comps = comparisons(histories, {m: rc.method for m, rc in configs.items()})
         interrupted = signals.first if signals is not None else ''
-        metrics = {
-            'case': case.name, 'case_file': str(case.path), 'command': args.command,
-            'interrupted': interrupted,
-            'comparisons': comps, 'definitions': METRIC_DEFINITIONS,
-            'runs': {m: h.info for m, h in histories.items()},
-            'not_run': [m for m in configs if m not in histories],
-            'peaks': {m: {'displacement_m': float(np.nanmax(np.abs(h.target))),
-                          'force_n': float(np.nanmax(np.abs(h.force)))} for m, h in histories.items()},
-            'wall_time_s': time.perf_counter() - t0,
-        }
-        _writing(out / 'metrics.json', write_json, out / 'metrics.json', metrics)
-        print(summary_table(comps))
-        if args.command == 'run':
-            from rlt_analysis.report import make_report
-            bags = [Path(h.info['bag']) for m, h in histories.items() if m != 'reference' and h.info.get('bag')]
-            t_rep = time.perf_counter()
-            try:
-                rep = make_report(bags, out / 'report')
-                print(f'rlt: report {out / "report" / "report.html"} from {len(bags)} bags '
-                      f'({time.perf_counter() - t_rep:.1f} s)', file=sys.stderr, flush=True)
-                for label, run in rep['runs'].items():
-                    if run['ended'] != 'finished':
-                        print(f'rlt: {label}: {run["stop"]}', file=sys.stderr)
-            except (RltError, OSError) as exc:
-                why = f'{exc.filename}: {exc.strerror}' if isinstance(exc, OSError) and exc.filename else str(exc)
-                print(f'rlt: report: error: {why}', file=sys.stderr)
-                failed = failed or f'report: {why}'
-
+        metrics, report_failure = write_results(args.command, case.name, str(case.path), configs, histories, out,
+                                                interrupted, t0)
+        failed = failed or report_failure
         print(f'rlt: results in {out} ({metrics["wall_time_s"]:.1f} s)', file=sys.stderr)
         if interrupted:
             print(f'rlt: interrupted by {interrupted}: the test was stopped with the specimen at rest; the results '
@@ -415,14 +360,6 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for lock in locks:
             lock.release()
-
-
-def _writing(path: Path, fn, *args):  # noqa: ANN001, ANN202 - a thin wrapper of the writers below
-    """``fn(*args)``, an OSError (a full disk) becoming one line naming ``path``."""
-    try:
-        return fn(*args)
-    except OSError as exc:
-        raise RltError(f'{path}: cannot write the results ({exc.strerror or exc}); the bags are as recorded') from None
 
 
 def _pid() -> int:

@@ -31,10 +31,10 @@ from typing import IO
 
 import yaml
 
+from rlt_analysis.history import StepHistory
 from rlt_bringup.case import RunConfig
 from rlt_bringup.gate import ARM_GRACE, actuator_recorded, recorder_missing, transition
 from rlt_bringup.isolation import new_session
-from rlt_bringup.results import MethodHistory
 from rlt_common.errors import ConfigError, RltError
 from rlt_common.stopping import (
     EXIT_NOW_SIGNAL,
@@ -293,7 +293,7 @@ def stop_bound(rc: RunConfig) -> float:
 def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeout: float | None = None,
               log_level: str = 'warn', record: bool = True, storage: str = 'mcap',
               emulate_controller: bool = True, emulator_args: tuple[str, ...] = (), domain: int | None = None,
-              session: int | None = None, signals: StopSignals | None = None) -> MethodHistory:
+              session: int | None = None, signals: StopSignals | None = None) -> StepHistory:
     """Run one method of a case through the three-process graph.
 
     Args:
@@ -334,7 +334,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
 
 def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float | None, log_level: str,
                record: bool, storage: str, emulate_controller: bool, emulator_args: tuple[str, ...], domain: int,
-               session: int, signals: StopSignals) -> MethodHistory:
+               session: int, signals: StopSignals) -> StepHistory:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.experimental import EventsExecutor
@@ -348,7 +348,7 @@ def _run_graph(rc: RunConfig, out_dir: Path, show_progress: bool, timeout: float
     t_wall0 = time.perf_counter()
     gm = rc.ground_motion()
     total = len(gm.acceleration)
-    hist = MethodHistory.empty(rc.label, total, rc.numerical['dt'])
+    hist = StepHistory.empty(rc.label, total, rc.numerical['dt'])
     mon = _Monitor()
 
     params = rc.ros_parameters()

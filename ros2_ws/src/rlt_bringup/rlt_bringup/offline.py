@@ -13,15 +13,15 @@ import time
 from collections.abc import Callable
 
 from rlt_actuator_sim.backends import create_hardware
+from rlt_analysis.history import StepHistory
 from rlt_bringup.case import RunConfig
-from rlt_bringup.results import MethodHistory
 from rlt_common.errors import ProtocolError, RltError
 from rlt_restart_module.core import ForceReady, TestEnded, config_from_params, make_core
 
 Progress = Callable[[int, int], None]
 
 
-def run_offline(rc: RunConfig, progress: Progress | None = None) -> MethodHistory:
+def run_offline(rc: RunConfig, progress: Progress | None = None) -> StepHistory:
     """Run one method of a case in-process.
 
     Args:
@@ -35,7 +35,7 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> MethodHistor
     num, rst = rc.numerical, rc.restart
     cd = rc.substructure()
     n_steps = cd.total_steps
-    hist = MethodHistory.empty(rc.label, n_steps, num['dt'])
+    hist = StepHistory.empty(rc.label, n_steps, num['dt'])
     hw = create_hardware(rc.actuator_params)
     hw.activate()
     core = make_core(rc.method, config_from_params(rc.restart_params), paced=False)

@@ -1,135 +1,142 @@
-"""Per-step histories of a run, their files, and the comparison metrics of a results folder."""
+"""The results folder of ``rlt run`` and ``rlt offline``: the pure-numerical reference (computed once per
+case and handed on), the report, ``metrics.json`` and the summary table.
+
+One pipeline: ``rlt run``'s comparisons and peaks are those the report computed from the bags
+(:func:`rlt_analysis.report.make_report`, handed the reference); ``metrics.json`` is derived from the
+report's ``report/metrics.json``: those comparisons and peaks, plus what only the supervisor knows of each
+run (exit codes, domain, wall time, how it was stopped). ``rlt offline`` has no bag: its comparisons come from
+its histories by the same rule (:func:`rlt_analysis.run_metrics.comparisons`).
+"""
 
 from __future__ import annotations
 
-import csv
-from dataclasses import dataclass, field
+import sys
+import time
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from rlt_analysis.history import StepHistory
+from rlt_analysis.jsonfile import write_json
+from rlt_analysis.reference import reference_history, reference_key
+from rlt_analysis.run_metrics import COMPARISON_TERMS, DEFINITIONS, comparisons
+from rlt_bringup.case import RunConfig
+from rlt_common.errors import RltError
 
-from rlt_analysis.metrics import compare
-
-HISTORY_COLUMNS = ('step', 'step_time', 'target', 'force', 'measured_displacement', 'measured_velocity',
-                   'attempts', 'repeatability_error', 'flagged', 'force_test_time')
+#: Where ``rlt run`` puts the report, relative to the results folder (``metrics.json`` names it).
+REPORT_DIR = 'report'
 
 
-@dataclass
-class MethodHistory:
-    """Per-step record of one method's run, index i = 0 .. N (row 0 is the initial state).
+class ResultsWriteError(RltError):
+    """A results file could not be written (a full disk): one line naming it."""
 
-    Attributes:
-        method: ``rlt``, ``rtht`` or ``reference``.
-        dt: Integration step (s).
-        target: d_i (m), shape ``(N + 1,)``.
-        force: R_i (N), shape ``(N + 1,)``; R_0 is the force at rest.
-        measured_displacement: Displacement read with R_i (m).
-        measured_velocity: Velocity read with R_i (m/s).
-        attempts: Loadings needed for step i.
-        repeatability_error: e_i (-), NaN where not judged.
-        flagged: Step accepted after exhausting attempts.
-        force_test_time: Test time at which R_i was measured (s).
-        info: Run facts (samples, test duration, wall time, ending).
+
+def writing(path: Path, fn: Callable[..., Any], *args: Any) -> Any:
+    """``fn(*args)``, an OSError (a full disk) becoming one line naming ``path``.
+
+    Raises:
+        ResultsWriteError: If ``fn`` raised an OSError.
     """
-
-    method: str
-    dt: float
-    target: np.ndarray
-    force: np.ndarray
-    measured_displacement: np.ndarray
-    measured_velocity: np.ndarray
-    attempts: np.ndarray
-    repeatability_error: np.ndarray
-    flagged: np.ndarray
-    force_test_time: np.ndarray
-    info: dict[str, Any] = field(default_factory=dict)
-
-    @classmethod
-    def empty(cls, method: str, total_steps: int, dt: float) -> MethodHistory:
-        n = total_steps + 1
-        nan = np.full(n, np.nan)
-        h = cls(method, dt, nan.copy(), nan.copy(), nan.copy(), nan.copy(), np.zeros(n, dtype=int), nan.copy(),
-                np.zeros(n, dtype=bool), nan.copy())
-        h.target[0] = 0.0
-        h.force[0] = 0.0
-        h.measured_displacement[0] = 0.0
-        h.measured_velocity[0] = 0.0
-        h.force_test_time[0] = 0.0
-        return h
-
-    @property
-    def total_steps(self) -> int:
-        return len(self.target) - 1
-
-    @property
-    def completed_steps(self) -> int:
-        """Largest i with R_i recorded."""
-        done = np.flatnonzero(~np.isnan(self.force))
-        return int(done[-1]) if len(done) else 0
-
-    def record(self, step: int, force: float, displacement: float, velocity: float, attempts: int,
-               error: float, flagged: bool, test_time: float) -> None:
-        self.force[step] = force
-        self.measured_displacement[step] = displacement
-        self.measured_velocity[step] = velocity
-        self.attempts[step] = attempts
-        self.repeatability_error[step] = error
-        self.flagged[step] = flagged
-        self.force_test_time[step] = test_time
-
-    def write_csv(self, path: Path) -> None:
-        """Write one row per step (columns :data:`HISTORY_COLUMNS`, SI units)."""
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open('w', newline='') as fh:
-            w = csv.writer(fh)
-            w.writerow(HISTORY_COLUMNS)
-            for i in range(len(self.target)):
-                w.writerow([i, f'{i * self.dt:.10g}', repr(float(self.target[i])), repr(float(self.force[i])),
-                            repr(float(self.measured_displacement[i])), repr(float(self.measured_velocity[i])),
-                            int(self.attempts[i]), repr(float(self.repeatability_error[i])), int(self.flagged[i]),
-                            repr(float(self.force_test_time[i]))])
+    try:
+        return fn(*args)
+    except OSError as exc:
+        raise ResultsWriteError(f'{path}: cannot write the results ({exc.strerror or exc}); the bags are as '
+                                'recorded') from None
 
 
-def comparisons(histories: dict[str, MethodHistory],
-                methods: dict[str, str] | None = None) -> dict[str, dict[str, Any]]:
-    """Metrics of every restart-loading run against the reference and against each conventional run, and
-    of each conventional run against the reference, for displacement and damper force.
-
-    Args:
-        histories: By run name; ``reference`` is the pure-numerical reference.
-        methods: Method of each run (``rlt`` or ``rtht``); by default a run's name is its method.
-
-    Signals are compared over steps 1 .. n, n being the last step both runs completed.
-    """
-    methods = methods or {}
-    kind = {name: methods.get(name, name) for name in histories}
-    rlt = [n for n in histories if kind[n] == 'rlt']
-    rtht = [n for n in histories if kind[n] == 'rtht']
-    pairs = ([(a, 'reference') for a in rlt] + [(a, b) for a in rlt for b in rtht]
-             + [(b, 'reference') for b in rtht])
-    out: dict[str, dict[str, Any]] = {}
-    for a, b in pairs:
-        if a not in histories or b not in histories:
-            continue
-        ha, hb = histories[a], histories[b]
-        n = min(ha.completed_steps, hb.completed_steps)
-        if n < 2:
-            continue
-        out[f'{a}_vs_{b}'] = {
-            'displacement': compare(ha.target[1:n + 1], hb.target[1:n + 1]),
-            'force': compare(ha.force[1:n + 1], hb.force[1:n + 1]),
-            'steps_compared': n,
-        }
+def references(configs: Mapping[str, RunConfig]) -> dict[str, StepHistory]:
+    """The pure-numerical reference of each run, by run label: computed once per distinct reference (runs that
+    differ only in what the reference does not depend on, e.g. the method or the computational delay, share
+    one; see :func:`rlt_analysis.reference.reference_key`)."""
+    by_key: dict[str, StepHistory] = {}
+    out: dict[str, StepHistory] = {}
+    for label, rc in configs.items():
+        ag = rc.ground_motion().acceleration
+        c, alpha = rc.actuator['damper_coefficient'], rc.actuator['damper_exponent']
+        key = reference_key(rc.numerical, c, alpha, rc.reference_velocity, ag)
+        if key not in by_key:
+            by_key[key] = reference_history(rc.numerical, ag, c, alpha, rc.reference_velocity,
+                                            Path(rc.case_path).parent)
+        out[label] = by_key[key]
     return out
 
 
-def summary_table(metrics: dict[str, dict[str, Any]]) -> str:
-    """A fixed-width table of the comparisons, for the terminal."""
+def summary_table(comps: Mapping[str, Mapping[str, Any]]) -> str:
+    """A fixed-width table of the comparisons (percent), for the terminal."""
     lines = [f'{"comparison":<20} {"signal":<13} {"ampl. dev. %":>13} {"NRMSE %":>10} {"corr. %":>10}']
-    for name, sig in metrics.items():
+    for name, sig in comps.items():
         for signal in ('displacement', 'force'):
             m = sig[signal]
             lines.append(f'{name:<20} {signal:<13} {m["amplitude_deviation_pct"]:>13.3f} {m["nrmse_pct"]:>10.3f} '
                          f'{m["correlation_pct"]:>10.3f}')
     return '\n'.join(lines)
+
+
+def _report(histories: Mapping[str, StepHistory], refs: Mapping[str, StepHistory], out: Path
+            ) -> tuple[dict[str, Any] | None, str]:
+    """The report of the runs' bags, handed the references; ``(metrics, '')``, or ``(None, why)`` if it failed."""
+    from rlt_analysis.report import make_report
+    bags = [Path(h.info['bag']) for h in histories.values() if h.info.get('bag')]
+    if not bags:
+        return None, 'no bag was recorded'
+    t_rep = time.perf_counter()
+    try:
+        rep = make_report(bags, out / REPORT_DIR, references=refs.values())
+    except (RltError, OSError) as exc:
+        why = f'{exc.filename}: {exc.strerror}' if isinstance(exc, OSError) and exc.filename else str(exc)
+        print(f'rlt: report: error: {why}', file=sys.stderr)
+        return None, f'report: {why}'
+    print(f'rlt: report {out / REPORT_DIR / "report.html"} from {len(bags)} bags '
+          f'({time.perf_counter() - t_rep:.1f} s)', file=sys.stderr, flush=True)
+    for label, run in rep['runs'].items():
+        if run['ended'] != 'finished':
+            print(f'rlt: {label}: {run["stop"]}', file=sys.stderr)
+    return rep, ''
+
+
+def write_results(command: str, case_name: str, case_file: str, configs: Mapping[str, RunConfig],
+                  histories: Mapping[str, StepHistory], out: Path, interrupted: str, t0: float) -> tuple[dict, str]:
+    """Write the reference's history, the report (``run``), ``metrics.json``, and print the summary table.
+
+    Args:
+        command: ``run`` or ``offline``.
+        case_name, case_file: The case, for the record.
+        configs: Every run the command was to do, by label (those not in ``histories`` did not run).
+        histories: The per-step history of each run that ran (its ``info``: the supervisor's facts).
+        out: The results folder.
+        interrupted: The signal that interrupted the command, or ``''``.
+        t0: ``time.perf_counter()`` at the command's start.
+
+    Returns:
+        ``(metrics, failure)``: what ``metrics.json`` holds, and the report's error in one line (``''`` if none).
+
+    Raises:
+        ResultsWriteError: If a file cannot be written.
+    """
+    refs = references(configs)
+    ref = refs[next(iter(configs))]
+    writing(out / 'histories' / 'reference.csv', ref.write_csv, out / 'histories' / 'reference.csv')
+    failure = ''
+    if command == 'run':
+        rep, failure = _report(histories, refs, out)
+        comps = rep['comparisons'] if rep else {}
+        peaks = {m: rep['runs'][m]['peaks'] for m in histories if rep and m in rep['runs']}
+    else:
+        comps = comparisons([(m, configs[m].method, h) for m, h in histories.items()], refs)
+        peaks = {m: h.peaks() for m, h in histories.items()}
+    peaks['reference'] = ref.peaks()
+    metrics = {
+        'case': case_name, 'case_file': case_file, 'command': command, 'interrupted': interrupted,
+        # rlt run: the comparisons and peaks are the report's, from the bags; what else is here is the supervisor's
+        'derived_from': f'{REPORT_DIR}/metrics.json' if command == 'run' and not failure else '',
+        'report_error': failure,
+        'comparisons': comps, 'definitions': {k: DEFINITIONS[k] for k in COMPARISON_TERMS},
+        'runs': {**{m: h.info for m, h in histories.items()}, 'reference': ref.info},
+        'not_run': [m for m in configs if m not in histories],
+        'peaks': peaks,
+        'wall_time_s': time.perf_counter() - t0,
+    }
+    writing(out / 'metrics.json', write_json, out / 'metrics.json', metrics)
+    if comps:
+        print(summary_table(comps))
+    return metrics, failure
