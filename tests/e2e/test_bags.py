@@ -100,6 +100,19 @@ def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path
         for sig in ('displacement', 'force'):
             for k, v in comp[sig].items():
                 assert m['comparisons'][name][sig][k] == pytest.approx(v, rel=1e-12, abs=1e-12), (name, sig, k)
+    # One pipeline: rlt run's metrics.json is derived from the report's, made with the reference rlt computed
+    # once; the monitor's own histories, compared by the same rule, give the report's numbers.
+    assert live['derived_from'] == 'report/metrics.json' and live['comparisons'] == m['comparisons']
+    assert m['report']['reference'] == {'rlt': 'given', 'rtht': 'given'}
+    from rlt_analysis.history import StepHistory
+    from rlt_analysis.run_metrics import comparisons
+    h = {n: StepHistory.read_csv(out / 'histories' / f'{n}.csv') for n in ('rlt', 'rtht', 'reference')}
+    monitor = comparisons([(n, n, h[n]) for n in ('rlt', 'rtht')], {'rlt': h['reference'], 'rtht': h['reference']})
+    assert list(monitor) == list(m['comparisons'])
+    for name, comp in monitor.items():
+        for sig in ('displacement', 'force'):
+            for k, v in comp[sig].items():
+                assert m['comparisons'][name][sig][k] == pytest.approx(v, rel=1e-12, abs=1e-12), (name, sig, k)
     for f in m['report']['figures']:
         data = (rep / f).read_bytes()
         assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 5000, f

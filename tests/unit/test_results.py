@@ -170,3 +170,16 @@ def test_the_report_uses_the_reference_it_is_handed(tmp_path, monkeypatch):
     # From the bag alone, the report computes it from the recorded configuration.
     m = make_report([tmp_path / 'bag'], tmp_path / 'rep2')
     assert m['report']['reference'] == {'rlt': 'computed from the recorded configuration'}
+
+
+def test_a_history_file_reads_back(tmp_path):
+    h = _history('rlt', np.linspace(0.0, 1.0, 6), np.linspace(1.0, 2.0, 6))
+    h.write_csv(tmp_path / 'rlt.csv')
+    back = StepHistory.read_csv(tmp_path / 'rlt.csv')
+    assert back.label == 'rlt' and back.dt == 0.01 and back.total_steps == 5
+    for name in ('target', 'force', 'measured_displacement', 'force_test_time', 'attempts'):
+        np.testing.assert_array_equal(getattr(back, name)[1:], getattr(h, name)[1:])
+    (tmp_path / 'bad.csv').write_text('step,target\n0,0.0\n')
+    from rlt_analysis.history import HistoryFileError
+    with pytest.raises(HistoryFileError, match=r'bad.csv: not a history file of step, step_time'):
+        StepHistory.read_csv(tmp_path / 'bad.csv')

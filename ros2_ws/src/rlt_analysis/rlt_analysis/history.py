@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from rlt_common.errors import RltError
+
 HISTORY_COLUMNS = ('step', 'step_time', 'target', 'force', 'measured_displacement', 'measured_velocity',
                    'attempts', 'repeatability_error', 'flagged', 'force_test_time')
 
@@ -126,6 +128,34 @@ class StepHistory:
                             repr(float(self.measured_displacement[i])), repr(float(self.measured_velocity[i])),
                             _count(self.attempts[i]), repr(float(self.repeatability_error[i])),
                             _count(self.flagged[i]), repr(float(self.force_test_time[i]))])
+
+    @classmethod
+    def read_csv(cls, path: Path, label: str = '') -> StepHistory:
+        """A history back from its file (:meth:`write_csv`; attempts and flagged read 0 where not reached).
+
+        Args:
+            path: The CSV file.
+            label: The run's name; default the file's stem.
+
+        Raises:
+            HistoryFileError: If the file lacks a column or holds a value that is not a number.
+        """
+        with path.open(newline='') as fh:
+            rows = list(csv.DictReader(fh))
+        try:
+            cols = {c: np.array([float(r[c]) for r in rows]) for c in HISTORY_COLUMNS}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise HistoryFileError(f'{path}: not a history file of {", ".join(HISTORY_COLUMNS)} ({exc})') from None
+        if len(rows) < 2:
+            raise HistoryFileError(f'{path}: a history file has row 0 and at least one step, got {len(rows)} rows')
+        h = cls.blank(label or path.stem, len(rows) - 1, float(cols['step_time'][1]))
+        for name in HISTORY_COLUMNS[2:]:
+            getattr(h, name)[:] = cols[name]
+        return h
+
+
+class HistoryFileError(RltError):
+    """A history CSV file cannot be read back: one line naming it."""
 
 
 def _count(x: float) -> int:
