@@ -150,7 +150,7 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
     Args:
         path: Bag directory.
         keep: Cycles (RLT: the step loaded) whose samples to keep, every attempt of each; or a function of
-            the per-step arrays (read first) that returns them.
+            the per-step history (read first) that returns them.
         keep_last: Also keep the last cycle that was streamed (the longest for RLT).
 
     Raises:

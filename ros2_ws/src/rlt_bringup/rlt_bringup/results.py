@@ -95,7 +95,8 @@ def _report(histories: Mapping[str, StepHistory], refs: Mapping[str, StepHistory
 
 
 def write_results(command: str, case_name: str, case_file: str, configs: Mapping[str, RunConfig],
-                  histories: Mapping[str, StepHistory], out: Path, interrupted: str, t0: float) -> tuple[dict, str]:
+                  histories: Mapping[str, StepHistory], out: Path, interrupted: str, t0: float
+                  ) -> tuple[dict[str, Any], str]:
     """Write the reference's history, the report (``run``), ``metrics.json``, and print the summary table.
 
     Args:
