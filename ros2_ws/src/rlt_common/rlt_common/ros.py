@@ -1,4 +1,8 @@
-"""Thin rclpy glue shared by the nodes: typed parameter declaration, status, and the node main loop."""
+"""Thin rclpy glue shared by the nodes: typed parameter declaration, status, and the node main loop.
+
+The rest of the glue lives beside it and is re-exported here, so ``from rlt_common.ros import ...`` keeps
+working: :mod:`rlt_common.ledger` (publication counts, session fence) and :mod:`rlt_common.heartbeat`.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +14,12 @@ from typing import Any, Protocol, cast
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
 
+from rlt_common.heartbeat import Heartbeats
+from rlt_common.ledger import CountedPublisher, PublicationLedger, SessionFence
 from rlt_common.params import ParamSpec, ParamValue
+
+__all__ = ['EXIT_SIGNALLED', 'SIGNAL_POLL', 'CountedPublisher', 'GraphNode', 'Heartbeats', 'PublicationLedger',
+           'SessionFence', 'StatusReporter', 'declare_parameters', 'descriptor', 'log_one_line_error', 'run_node']
 
 _ROS_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
               float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
@@ -59,158 +68,6 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Para
         out[spec.name] = spec.check(value, node.get_name())
     return out
 
-
-class CountedPublisher:
-    """A publisher that counts what it publishes (see :class:`PublicationLedger`)."""
-
-    def __init__(self, publisher: Any) -> None:
-        self.publisher = publisher
-        self.count = 0
-
-    def publish(self, msg: Any) -> None:
-        self.publisher.publish(msg)
-        self.count += 1
-
-    @property
-    def topic_name(self) -> str:
-        return self.publisher.topic_name
-
-    def get_subscription_count(self) -> int:
-        return self.publisher.get_subscription_count()
-
-    def wait_for_all_acked(self, timeout: Any) -> bool:
-        return bool(self.publisher.wait_for_all_acked(timeout))
-
-
-class SessionFence:
-    """Subscriptions that see only one session's messages (the first field of every ``rlt_msgs`` message).
-
-    A message of another session (another run in the same ROS domain, or a stale transient-local sample of
-    an earlier one) is dropped unread and counted in :attr:`dropped`; the first on each topic is logged as
-    a warning.
-
-    Args:
-        node: The node.
-        session: The run's session id; 0 for none (a graph started by hand: it drops other sessions too).
-    """
-
-    def __init__(self, node: Node, session: int) -> None:
-        self._node = node
-        self.session = int(session)
-        self.dropped: dict[str, int] = {}
-
-    def subscription(self, msg_type: type, topic: str, callback: Callable[[Any], None], qos_profile: Any) -> Any:
-        """``node.create_subscription`` whose callback sees only this session's messages."""
-        session = self.session
-        dropped = self.dropped
-        name = self._node.resolve_topic_name(topic)
-
-        def admit(msg: Any) -> None:
-            if msg.session == session:
-                callback(msg)
-                return
-            n = dropped.get(name, 0)
-            dropped[name] = n + 1
-            if n == 0:
-                self._node.get_logger().warning(
-                    f'dropped a message of session {msg.session:#x} on {name} (this run is {session:#x}): another '
-                    'run shares this ROS domain; its messages are counted and ignored')
-        return self._node.create_subscription(msg_type, topic, admit, qos_profile)
-
-
-class PublicationLedger:
-    """Counts every message a node publishes, per topic, and announces the counts when the node ends; fences
-    the node off from other runs' messages (:class:`SessionFence`).
-
-    The announcement (``rlt_msgs/PublicationCount`` on :data:`rlt_common.topics.PUBLICATION_COUNTS`) is made
-    only after every reliable reader has acknowledged the node's data, so a recorder that receives it can
-    compare the counts with what it wrote and state any loss. It also says how many messages of another
-    session the node received and dropped.
-
-    Args:
-        node: The node.
-        session: The run's session id (``rlt_msgs`` messages carry it as their first field); 0 for none.
-        recorded: The run is recorded by ``recorder_node``: before announcing, wait until it has subscribed
-            to every topic this node publishes (a node stopped during start-up may end before the recorder
-            has seen its topics; their transient-local history then still reaches the bag).
-    """
-
-    def __init__(self, node: Node, session: int = 0, recorded: bool = False) -> None:
-        from rlt_common import qos, topics
-        from rlt_msgs.msg import PublicationCount
-        self._node = node
-        self.fence = SessionFence(node, session)
-        self.session = self.fence.session
-        self.dropped = self.fence.dropped
-        self.recorded = recorded
-        self._msg_type = PublicationCount
-        self._publishers: list[CountedPublisher] = []
-        self._announce = node.create_publisher(PublicationCount, topics.PUBLICATION_COUNTS, qos.LATCHED)
-        self.announced = False
-
-    def publisher(self, msg_type: type, topic: str, qos_profile: Any) -> CountedPublisher:
-        """``node.create_publisher`` with counting."""
-        p = CountedPublisher(self._node.create_publisher(msg_type, topic, qos_profile))
-        self._publishers.append(p)
-        return p
-
-    def subscription(self, msg_type: type, topic: str, callback: Callable[[Any], None], qos_profile: Any) -> Any:
-        """A subscription that sees only this session's messages (:meth:`SessionFence.subscription`)."""
-        return self.fence.subscription(msg_type, topic, callback, qos_profile)
-
-    def counts(self) -> dict[str, int]:
-        """Messages published so far per fully qualified topic name."""
-        out: dict[str, int] = {}
-        for p in self._publishers:
-            out[p.topic_name] = out.get(p.topic_name, 0) + p.count
-        return out
-
-    def wait_for_recorder(self, timeout: float, recorder: str = 'recorder_node') -> bool:
-        """Wait (up to ``timeout`` s) until ``recorder`` subscribes to every topic this node published on.
-
-        Returns:
-            True when it has (or when the run is not recorded).
-        """
-        if not self.recorded:
-            return True
-        deadline = time.monotonic() + timeout
-        topics = {p.topic_name for p in self._publishers if p.count} | {self._announce.topic_name}
-        while True:
-            missing = [t for t in topics if recorder not in
-                       {i.node_name for i in self._node.get_subscriptions_info_by_topic(t)}]
-            if not missing or time.monotonic() > deadline:
-                return not missing
-            time.sleep(0.02)
-
-    def announce(self, timeout: float = 5.0) -> bool:
-        """Wait (up to ``timeout`` s in all) for every reader to acknowledge, then publish the counts once.
-
-        Returns:
-            True when every reliable reader acknowledged every message within the timeout.
-        """
-        from rclpy.duration import Duration
-        if self.announced:
-            return True
-        self.announced = True
-        deadline = time.monotonic() + timeout
-        self.wait_for_recorder(0.6 * timeout)
-        complete = True
-        for p in self._publishers:
-            left = max(0.0, deadline - time.monotonic())
-            complete &= p.wait_for_all_acked(Duration(seconds=left))
-        msg = self._msg_type()
-        msg.session = self.session
-        msg.header.stamp = self._node.get_clock().now().to_msg()
-        msg.node = self._node.get_fully_qualified_name()
-        counts = self.counts()
-        msg.topics = list(counts)
-        msg.counts = [int(c) for c in counts.values()]
-        msg.complete = complete
-        msg.dropped_topics = list(self.dropped)
-        msg.dropped_counts = [int(c) for c in self.dropped.values()]
-        self._announce.publish(msg)
-        left = max(0.5, deadline - time.monotonic())
-        return bool(self._announce.wait_for_all_acked(Duration(seconds=left))) and complete
 
 
 class StatusReporter:
@@ -337,88 +194,3 @@ def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None
                 node.ledger.announce()
             node.destroy_node()
         rclpy.try_shutdown()
-
-
-class Heartbeats:
-    """This node's heartbeat on :data:`rlt_common.topics.HEARTBEAT`, sent from a thread of its own, and the
-    watch of its peers' heartbeats (:class:`rlt_common.liveness.PeerWatch`).
-
-    Args:
-        node: The node.
-        state: Returns the node's ``TestStatus.STATE_*`` (read by the heartbeat thread).
-        peers: Node names whose silence matters to this node.
-        period: Heartbeat period (s).
-        timeout: Silence of a peer that counts as lost (s).
-        on_lost: Called once, in the executor, with ``(peer, silence s)`` for the first peer lost.
-        ledger: Counts the heartbeats published. The nodes pass none: heartbeats start with the node, before
-            the recorder has matched, so their first ones are never in the bag, and a loss account of them
-            would report that every time; they are recorded, but liveness is not test data.
-        session: The run's session id (heartbeats of other sessions are ignored); defaults to the ledger's.
-    """
-
-    def __init__(self, node: Node, state: Callable[[], int], peers: Sequence[str], period: float, timeout: float,
-                 on_lost: Callable[[str, float], None], ledger: PublicationLedger | None = None,
-                 session: int | None = None) -> None:
-        import threading
-
-        from rlt_common import qos, topics
-        from rlt_common.liveness import PeerWatch
-        from rlt_msgs.msg import Heartbeat, TestStatus
-        self._node = node
-        self._state = state
-        self._period = period
-        self._finished = TestStatus.STATE_FINISHED
-        self._msg = Heartbeat()
-        self._msg.source = node.get_name()
-        self.session = int(session if session is not None else ledger.session if ledger is not None else 0)
-        self._msg.session = self.session
-        self._pub = (ledger.publisher(Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT) if ledger is not None
-                     else node.create_publisher(Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT))
-        self.watch = PeerWatch(tuple(peers), timeout)
-        self._on_lost = on_lost
-        self._reported = False
-        self._sub = node.create_subscription(Heartbeat, topics.HEARTBEAT, self._on_heartbeat, qos.HEARTBEAT)
-        self._timer = node.create_timer(period, self._check)
-        self._stop = threading.Event()
-        self._lock = threading.Lock()
-        self._thread = threading.Thread(target=self._beat, name='rlt-heartbeat', daemon=True)
-        self._thread.start()
-
-    def _publish(self) -> None:
-        from rlt_common.convert import to_time
-        with self._lock:  # the thread and stop() may both publish; the sequence stays ordered
-            m = self._msg
-            m.header.stamp = to_time(time.time())
-            m.state = int(self._state())
-            self._pub.publish(m)
-            m.sequence += 1
-
-    def _beat(self) -> None:
-        while not self._stop.wait(self._period):
-            if not self._node.context.ok():
-                return
-            try:
-                self._publish()
-            except Exception:  # noqa: BLE001 - the context went away under the thread at shutdown
-                return
-
-    def _on_heartbeat(self, msg: Any) -> None:
-        if msg.session != self.session:
-            return  # another run's node of the same name must not keep a lost peer alive
-        self.watch.observe(msg.source, time.monotonic(), finished=msg.state >= self._finished)  # or aborted
-
-    def _check(self) -> None:
-        lost = self.watch.lost(time.monotonic())
-        if lost and not self._reported:
-            self._reported = True
-            self._on_lost(*lost[0])
-
-    def stop(self) -> None:
-        """Stop the heartbeat, sending a last one with the node's current state (a node calls this when its
-        test has ended: its peers then stop watching it, and its publication counts are final)."""
-        if self._stop.is_set():
-            return
-        self._stop.set()
-        self._thread.join(timeout=1.0)
-        if self._node.context.ok():
-            self._publish()

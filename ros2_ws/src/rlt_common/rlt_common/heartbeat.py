@@ -1,0 +1,96 @@
+"""A node's heartbeat and the watch of its peers' (rclpy glue around :class:`rlt_common.liveness.PeerWatch`)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from rclpy.node import Node
+
+from rlt_common.ledger import PublicationLedger
+
+
+class Heartbeats:
+    """This node's heartbeat on :data:`rlt_common.topics.HEARTBEAT`, sent from a thread of its own, and the
+    watch of its peers' heartbeats (:class:`rlt_common.liveness.PeerWatch`).
+
+    Args:
+        node: The node.
+        state: Returns the node's ``TestStatus.STATE_*`` (read by the heartbeat thread).
+        peers: Node names whose silence matters to this node.
+        period: Heartbeat period (s).
+        timeout: Silence of a peer that counts as lost (s).
+        on_lost: Called once, in the executor, with ``(peer, silence s)`` for the first peer lost.
+        ledger: Counts the heartbeats published. The nodes pass none: heartbeats start with the node, before
+            the recorder has matched, so their first ones are never in the bag, and a loss account of them
+            would report that every time; they are recorded, but liveness is not test data.
+        session: The run's session id (heartbeats of other sessions are ignored); defaults to the ledger's.
+    """
+
+    def __init__(self, node: Node, state: Callable[[], int], peers: Sequence[str], period: float, timeout: float,
+                 on_lost: Callable[[str, float], None], ledger: PublicationLedger | None = None,
+                 session: int | None = None) -> None:
+        import threading
+
+        from rlt_common import qos, topics
+        from rlt_common.liveness import PeerWatch
+        from rlt_msgs.msg import Heartbeat, TestStatus
+        self._node = node
+        self._state = state
+        self._period = period
+        self._finished = TestStatus.STATE_FINISHED
+        self._msg = Heartbeat()
+        self._msg.source = node.get_name()
+        self.session = int(session if session is not None else ledger.session if ledger is not None else 0)
+        self._msg.session = self.session
+        self._pub = (ledger.publisher(Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT) if ledger is not None
+                     else node.create_publisher(Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT))
+        self.watch = PeerWatch(tuple(peers), timeout)
+        self._on_lost = on_lost
+        self._reported = False
+        self._sub = node.create_subscription(Heartbeat, topics.HEARTBEAT, self._on_heartbeat, qos.HEARTBEAT)
+        self._timer = node.create_timer(period, self._check)
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._thread = threading.Thread(target=self._beat, name='rlt-heartbeat', daemon=True)
+        self._thread.start()
+
+    def _publish(self) -> None:
+        from rlt_common.convert import to_time
+        with self._lock:  # the thread and stop() may both publish; the sequence stays ordered
+            m = self._msg
+            m.header.stamp = to_time(time.time())
+            m.state = int(self._state())
+            self._pub.publish(m)
+            m.sequence += 1
+
+    def _beat(self) -> None:
+        while not self._stop.wait(self._period):
+            if not self._node.context.ok():
+                return
+            try:
+                self._publish()
+            except Exception:  # noqa: BLE001 - the context went away under the thread at shutdown
+                return
+
+    def _on_heartbeat(self, msg: Any) -> None:
+        if msg.session != self.session:
+            return  # another run's node of the same name must not keep a lost peer alive
+        self.watch.observe(msg.source, time.monotonic(), finished=msg.state >= self._finished)  # or aborted
+
+    def _check(self) -> None:
+        lost = self.watch.lost(time.monotonic())
+        if lost and not self._reported:
+            self._reported = True
+            self._on_lost(*lost[0])
+
+    def stop(self) -> None:
+        """Stop the heartbeat, sending a last one with the node's current state (a node calls this when its
+        test has ended: its peers then stop watching it, and its publication counts are final)."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        if self._node.context.ok():
+            self._publish()
