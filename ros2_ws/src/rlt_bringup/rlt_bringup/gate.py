@@ -1,5 +1,6 @@
 """The start gate of the graph: what must hold before the actuator is armed and before the test is released,
-shared by ``rlt run`` (:mod:`rlt_bringup.graph`) and ``ros2 launch`` (the ``start_gate`` executable).
+shared by ``rlt run`` (:mod:`rlt_bringup.graph`) and ``ros2 launch`` (the ``start_gate`` executable); the
+processes it waits for are :mod:`rlt_bringup.topology`'s.
 
 1. The recorder has subscribed to every topic the actuator node publishes (its lifecycle ``transition_event``
    is volatile), then :data:`ARM_GRACE` passes: only then is the actuator configured and activated, so the
@@ -16,12 +17,13 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
-#: The graph's nodes, by name.
-NODE_NAMES = ('actuator_node', 'restart_node', 'numerical_node')
-RECORDER_NAME = 'recorder_node'
+from rlt_bringup.topology import ACTUATOR, ARMING, NODE_NAMES, RECORDER_NAME
+
+__all__ = ['ARM_GRACE', 'NODE_NAMES', 'RECORDER_NAME', 'actuator_recorded', 'arm', 'ready_to_release',
+           'recorder_missing', 'transition']
 #: Wait after the recorder's subscriptions to the actuator are seen, before arming it (s): this node sees the
 #: subscription before the actuator has matched it (each participant learns of it on its own); without a grace
 #: a run here missed the first transition.
@@ -42,11 +44,11 @@ def recorder_missing(node: Any, nodes: Iterable[str] = NODE_NAMES, recorder: str
 def actuator_recorded(node: Any, recorder: str = RECORDER_NAME) -> bool:
     """The actuator node is up and ``recorder`` has subscribed to every topic it publishes."""
     try:
-        mine = node.get_publisher_names_and_types_by_node('actuator_node', '/')
+        mine = node.get_publisher_names_and_types_by_node(ACTUATOR.name, '/')
     except Exception:  # noqa: BLE001 - rclpy raises while the node is not yet in the graph
         return False
     topics = {t for t, _ in mine}
-    return bool(topics) and not (topics & set(recorder_missing(node, ('actuator_node',), recorder)))
+    return bool(topics) and not (topics & set(recorder_missing(node, (ACTUATOR.name,), recorder)))
 
 
 #: The primary state each lifecycle transition ends in (lifecycle_msgs: configure 1 -> inactive 2, cleanup 2 ->
@@ -130,6 +132,33 @@ def transition(node: Any, executor: Any, target: str, transition_id: int, timeou
         node.destroy_client(client)
         node.destroy_client(state_client)
 
+
+def arm(node: Any, executor: Any, timeout: float, stop: Callable[[], bool] = lambda: False) -> bool:
+    """Arm the actuator: the :data:`~rlt_bringup.topology.ARMING` transitions, in order (see :func:`transition`).
+
+    Returns:
+        True once armed; False when ``stop`` said to give up first.
+
+    Raises:
+        RltError: If a transition is refused (the hardware is not at rest...) or not answered.
+    """
+    for tr in ARMING:
+        if stop():
+            return False
+        transition(node, executor, ACTUATOR.name, tr, timeout, stop)
+    return not stop()
+
+
+def ready_to_release(node: Any, states: Mapping[str, int], start: Any, record: bool) -> bool:
+    """Stage 2 of the gate: every node (and, recorded, the recorder) says READY in ``states`` (``TestStatus``
+    states by source), the numerical node's start service ``start`` is up, and the recorder has subscribed to
+    every topic the nodes publish."""
+    from rlt_msgs.msg import TestStatus
+    ready = (*NODE_NAMES, *((RECORDER_NAME,) if record else ()))
+    return (all(states.get(n, -1) >= TestStatus.STATE_READY for n in ready) and start.service_is_ready()
+            and not (record and recorder_missing(node)))
+
+
 def main(argv: list[str] | None = None) -> int:
     """``ros2 run rlt_bringup start_gate``: the gate of a graph started by ``ros2 launch``."""
     ap = argparse.ArgumentParser(prog='start_gate', description=__doc__.splitlines()[0])
@@ -165,19 +194,14 @@ def main(argv: list[str] | None = None) -> int:
                 raise RltError(f'{what}: not within {args.timeout:.0f} s')
 
     try:
-        from lifecycle_msgs.msg import Transition
         if not args.no_arm:
             if record:
                 wait('the recorder to subscribe to the actuator node', lambda: actuator_recorded(node))
                 t_grace = time.monotonic() + ARM_GRACE
                 wait('the arming grace', lambda: time.monotonic() >= t_grace)
-            for tr in (Transition.TRANSITION_CONFIGURE, Transition.TRANSITION_ACTIVATE):
-                transition(node, executor, 'actuator_node', tr, args.timeout)
-        ready = (*NODE_NAMES, *((RECORDER_NAME,) if record else ()))
+            arm(node, executor, args.timeout)
         start = node.create_client(Trigger, topics.START)
-        wait('every node READY and recorded',
-             lambda: all(states.get(n, -1) >= TestStatus.STATE_READY for n in ready) and start.service_is_ready()
-             and not (record and recorder_missing(node)))
+        wait('every node READY and recorded', lambda: ready_to_release(node, states, start, record))
         fut = start.call_async(Trigger.Request())
         wait('the numerical node to accept the start', fut.done)
         if not fut.result().success:

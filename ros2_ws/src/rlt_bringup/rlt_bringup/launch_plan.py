@@ -1,9 +1,15 @@
-"""What ``ros2 launch rlt_bringup rlt_graph.launch.py`` starts, as plain data: the processes of one run of a
-case, their parameter file and the start gate (:mod:`rlt_bringup.gate`), so the launch file only translates
-them into launch actions and a test can start the same processes without the launch tool.
+"""The one description of a run's graph: its processes in start order (:mod:`rlt_bringup.topology`), their ROS
+parameters and the files they read, used by ``rlt run`` (:mod:`rlt_bringup.graph`) and by ``ros2 launch
+rlt_bringup rlt_graph.launch.py`` (:func:`plan`), so the launch file only translates it into launch actions and a
+test can start the same processes without the launch tool.
 
-The parameter file and the run configuration the recorder stores are written beside the bag, in
-``<bag>.launch/`` (nothing is left in ``/tmp``); the bag itself is created by the recorder.
+What both starts share (:func:`graph_plan`): the numerical node waits for the start gate (``wait_for_start``);
+every node carries the run's session and knows whether it is recorded; a recorded accelerated stream runs at
+most :data:`RECORD_WINDOW` blocks ahead of the recorder (nothing is lost however slow it is); the recorder stops
+once the three nodes have ended, or :func:`stop_bound` plus a margin after a stop; the run configuration the
+recorder stores holds the parameters the nodes were given. A launch writes its parameter file and run
+configuration beside the bag, in ``<bag>.launch/`` (nothing is left in ``/tmp``); the bag itself is created by
+the recorder.
 """
 
 from __future__ import annotations
@@ -11,38 +17,111 @@ from __future__ import annotations
 import datetime
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import yaml
 
-from rlt_bringup.case import load_case
+from rlt_bringup.case import RunConfig, load_case
 from rlt_bringup.provenance import write_run_config
+from rlt_bringup.topology import EMULATOR, GATE, NODE_NAMES, NODES, RECORDER, RECORDER_NAME, Process
 from rlt_common.errors import ConfigError
+from rlt_common.modes import ClockMode
+
+#: Blocks the accelerated stream may run ahead of the recorder (restart_node.record_window).
+RECORD_WINDOW = 128
+#: How much longer than :func:`stop_bound` the recorder keeps recording after a stop (s): the nodes' last
+#: announcements reach it after their controlled stops.
+RECORDER_STOP_MARGIN = 30.0
+
+__all__ = ['RECORD_WINDOW', 'GraphPlan', 'Process', 'graph_parameters', 'graph_plan', 'plan', 'stop_bound']
 
 
 @dataclass(frozen=True)
-class Process:
-    """One process of the graph: ``ros2 run <package> <executable> [arguments]`` with the parameter file."""
-
-    package: str
-    executable: str
-    arguments: tuple[str, ...] = ()
-    lifecycle: bool = False
-    parameters: bool = True
-
-
-@dataclass(frozen=True)
-class LaunchPlan:
-    """The processes of one run, in start order, and where its files are."""
+class GraphPlan:
+    """The processes of one run, in start order, their parameters and where its files are."""
 
     bag: Path
     folder: Path
     params_file: Path
     processes: tuple[Process, ...] = field(default_factory=tuple)
+    #: The content of :attr:`params_file` (``{node: {ros__parameters: {...}}}``).
+    parameters: dict[str, Any] = field(default_factory=dict)
+
+    def process(self, name: str) -> Process | None:
+        """The process named ``name``, if the plan starts one."""
+        return next((p for p in self.processes if p.name == name), None)
+
+
+def stop_bound(rc: RunConfig) -> float:
+    """How long the graph may take to stop under control after it is told to (s): the actuator's return to
+    rest from anywhere in its stroke within the abort bounds, a lost peer's heartbeat timeout, and margins for
+    start-up and the announcements."""
+    a = rc.actuator
+    ramp = (a['velocity_limit'] / a['abort_acceleration'] + 2.0 * a['stroke_limit'] / a['abort_velocity']
+            + 2.0 * a['abort_velocity'] / a['abort_acceleration'])
+    return ramp + max(a['heartbeat_timeout'], rc.restart['heartbeat_timeout']) + 20.0
+
+
+def graph_parameters(rc: RunConfig, *, session: int = 0, record: bool = True, bag: Path | None = None,
+                     storage: str = 'mcap', run_config_file: Path | None = None,
+                     actuator: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The ROS parameter file of one run of the graph.
+
+    Args:
+        rc: Validated run configuration.
+        session: The run's session id (0: none, a graph started by hand).
+        record: A recorder is in the graph (``bag``, ``storage`` and ``run_config_file`` are its).
+        actuator: Actuator parameters that replace the case's (the hardware, the controller's address).
+    """
+    params: dict[str, Any] = rc.ros_parameters()
+    params['actuator_node']['ros__parameters'].update(actuator or {})
+    params['numerical_node']['ros__parameters']['wait_for_start'] = True  # the start gate releases the test
+    for name in NODE_NAMES:
+        params[name]['ros__parameters']['session'] = session
+        params[name]['ros__parameters']['recorded'] = record  # each waits for the recorder before it ends
+    if record:
+        if rc.clock == ClockMode.ACCELERATED:
+            params['restart_node']['ros__parameters']['record_window'] = RECORD_WINDOW
+        params[RECORDER_NAME] = {'ros__parameters': {
+            'bag_path': str(bag), 'storage': storage, 'run_config_file': str(run_config_file), 'session': session,
+            'stop_after_nodes': ','.join(NODE_NAMES), 'stop_timeout': stop_bound(rc) + RECORDER_STOP_MARGIN}}
+    return params
+
+
+def graph_plan(rc: RunConfig, *, bag: Path, params_file: Path, run_config_file: Path, record: bool = True,
+               storage: str = 'mcap', session: int = 0, actuator: dict[str, Any] | None = None,
+               emulator: bool = True, emulator_args: tuple[str, ...] = (),
+               gate: tuple[str, ...] | None = None) -> GraphPlan:
+    """Write the parameter file (and, recorded, the run configuration) of one run; return its processes.
+
+    Args:
+        bag: The bag the recorder creates (it must not exist; not checked here).
+        emulator: With ``hardware: udp``, start the controller emulator on ``controller_port``.
+        emulator_args: Extra arguments of the emulator (fault injection).
+        gate: Start the ``start_gate`` executable last, with these arguments (``ros2 launch``; ``rlt run``
+            gates the graph itself).
+    """
+    params = graph_parameters(rc, session=session, record=record, bag=bag, storage=storage,
+                              run_config_file=run_config_file, actuator=actuator)
+    if record:
+        write_run_config(rc, run_config_file, parameters={n: dict(params[n]['ros__parameters']) for n in NODE_NAMES})
+    params_file.parent.mkdir(parents=True, exist_ok=True)
+    params_file.write_text(yaml.safe_dump(params, sort_keys=False))
+    act = params['actuator_node']['ros__parameters']
+    procs: list[Process] = []
+    if emulator and act.get('hardware') == 'udp':
+        procs.append(Process(EMULATOR.package, EMULATOR.executable, ('--port', str(act['controller_port']),
+                                                                     '--params-file', str(params_file),
+                                                                     *emulator_args), parameters=False))
+    procs += [*((RECORDER,) if record else ()), *NODES]
+    if gate is not None:
+        procs.append(Process(GATE.package, GATE.executable, gate, parameters=False))
+    return GraphPlan(bag, params_file.parent, params_file, tuple(procs), params)
 
 
 def plan(case: str, method: str, bag: str = '', storage: str = 'mcap', hardware: str = '', controller: str = '',
          emulator: bool = True, arm: bool = True, duration: float | None = None,
-         here: Path | None = None) -> LaunchPlan:
+         here: Path | None = None) -> GraphPlan:
     """The launch of ``method`` of ``case``, as ``rlt run`` validates and expands it.
 
     Args:
@@ -59,8 +138,7 @@ def plan(case: str, method: str, bag: str = '', storage: str = 'mcap', hardware:
     """
     c = load_case(case)
     rc = c.run_config(method, duration=duration)
-    params = rc.ros_parameters()
-    act = params['actuator_node']['ros__parameters']
+    act: dict[str, Any] = {}
     if hardware:
         act['hardware'] = hardware
     if controller:
@@ -68,30 +146,10 @@ def plan(case: str, method: str, bag: str = '', storage: str = 'mcap', hardware:
         if not host or not port.isdigit():
             raise ConfigError('launch', 'controller', f'expected HOST:PORT, got {controller!r}')
         act.update(hardware='udp', controller_host=host, controller_port=int(port))
-    params['numerical_node']['ros__parameters']['wait_for_start'] = True  # the start gate releases the test
-    for name in ('numerical_node', 'restart_node', 'actuator_node'):
-        params[name]['ros__parameters']['recorded'] = True  # each waits for the recorder before it ends
     stamp = datetime.datetime.now(datetime.UTC).strftime('%Y%m%dT%H%M%SZ')
-    bag_path = (here or Path.cwd()) / (bag or f'rlt-{c.name}-{rc.label}-{stamp}')
-    bag_path = bag_path.resolve()
+    bag_path = ((here or Path.cwd()) / (bag or f'rlt-{c.name}-{rc.label}-{stamp}')).resolve()
     if bag_path.exists():
         raise ConfigError('launch', 'bag', f'{bag_path} exists already; a bag is never overwritten')
     folder = bag_path.with_name(bag_path.name + '.launch')
-    folder.mkdir(parents=True, exist_ok=True)
-    cfg = folder / 'run_config.json'
-    write_run_config(rc, cfg)
-    params['recorder_node'] = {'ros__parameters': {
-        'bag_path': str(bag_path), 'storage': storage, 'run_config_file': str(cfg),
-        'stop_after_nodes': 'numerical_node,restart_node,actuator_node'}}
-    pfile = folder / 'params.yaml'
-    pfile.write_text(yaml.safe_dump(params))
-    procs: list[Process] = []
-    if act.get('hardware') == 'udp' and emulator:
-        procs.append(Process('rlt_actuator_sim', 'controller_emulator',
-                             ('--port', str(act['controller_port']), '--params-file', str(pfile)), parameters=False))
-    procs += [Process('rlt_recorder', 'recorder_node'),
-              Process('rlt_actuator_sim', 'actuator_node', lifecycle=True),
-              Process('rlt_restart_module', 'restart_node'),
-              Process('rlt_numerical', 'numerical_node'),
-              Process('rlt_bringup', 'start_gate', () if arm else ('--no-arm',), parameters=False)]
-    return LaunchPlan(bag_path, folder, pfile, tuple(procs))
+    return graph_plan(rc, bag=bag_path, params_file=folder / 'params.yaml', run_config_file=folder / 'run_config.json',
+                      storage=storage, actuator=act, emulator=emulator, gate=() if arm else ('--no-arm',))
