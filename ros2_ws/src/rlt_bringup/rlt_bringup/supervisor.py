@@ -14,7 +14,7 @@ from typing import Any
 from rlt_bringup.case import RunConfig
 from rlt_bringup.dds import explicit_domain, free_udp_port, node_environment
 from rlt_bringup.gate import ARM_GRACE, actuator_recorded, arm, ready_to_release
-from rlt_bringup.isolation import DomainClaim, new_session
+from rlt_bringup.isolation import DomainClaim, claim_domain, new_session
 from rlt_bringup.launch_plan import GraphPlan, graph_plan, stop_bound
 from rlt_bringup.monitor import Monitor, cause_first, progress_line, root_cause
 from rlt_bringup.processes import Launcher, Proc, ShmJanitor, end_emulator, end_nodes, end_recorder, stragglers
@@ -127,7 +127,6 @@ class Supervisor:
         """Claim a ROS domain no live graph on the host uses, unless the caller holds one."""
         if self.domain is not None:
             return
-        from rlt_bringup.isolation import claim_domain
         claim = claim_domain(explicit_domain(), {'command': 'run', 'case': self.rc.case_name, 'runs': self.rc.label,
                                                  'pid': os.getpid(), 'out': str(self.out_dir), 'started': time.time()})
         self._claim, self.domain = claim, claim.domain
@@ -169,7 +168,8 @@ class Supervisor:
         The recorder and the nodes start together (their imports take most of a second each): nothing of the test
         is lost meanwhile, since it is released only once the recorder has subscribed to every topic the nodes
         publish, and what they publish before (statuses) is transient-local. The monitor comes up while they
-        import: it reads the statuses from their latched history.
+        import, and reads their statuses from that latched history: made before them (as it was), its own start
+        held theirs back by 0.1-0.8 s on a loaded host.
         """
         assert self.domain is not None  # claimed by the first step
         launcher = Launcher(node_environment(self.domain), self.log_dir, self.rc.label, self.opt.log_level)
