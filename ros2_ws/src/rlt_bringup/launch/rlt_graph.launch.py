@@ -9,8 +9,9 @@
     ros2 launch rlt_bringup rlt_graph.launch.py hardware:=udp emulator:=false controller:=192.168.1.20:47000
 
 The case file is validated and expanded into one ROS parameter file by the same code the ``rlt``
-command uses (:mod:`rlt_bringup.launch_plan`), so both start identical graphs; that file and the run
-configuration are written beside the bag, in ``<bag>.launch/``. The recorder writes every topic to ``bag``
+command uses (:func:`rlt_bringup.launch_plan.graph_plan`: the processes of :mod:`rlt_bringup.topology`, their
+parameters and run configuration), so both start identical graphs; that file and the run configuration are
+written beside the bag, in ``<bag>.launch/``. The recorder writes every topic to ``bag``
 (default ``rlt-<case>-<run>-<UTC time>`` in the working directory) and stops once the three nodes have ended;
 ``ros2 run rlt_analysis report BAG`` then makes the report. The start gate (``rlt_bringup start_gate``,
 :mod:`rlt_bringup.gate`, the same as ``rlt run``'s) arms the actuator once the recorder has subscribed to its
