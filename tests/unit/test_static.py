@@ -1,5 +1,6 @@
 """The static checks of the test command (issue 9): ruff with the project's rules (ruff.toml), mypy (mypy.ini:
-strict on the pure cores, normal elsewhere), and the import graph of the workspace's modules (no circle)."""
+strict on the pure cores, normal elsewhere), the import graph of the workspace's modules (no circle), and the
+sizes the architecture keeps (no module over 400 lines, the actuator node within 250)."""
 
 import ast
 import subprocess
@@ -87,3 +88,20 @@ def test_no_type_ignore_on_parameter_plumbing():
     hits = [f'{f.relative_to(ROOT)}:{k}' for f in SRC.glob('rlt_*/rlt_*/*.py')
             for k, line in enumerate(f.read_text().splitlines(), 1) if 'type: ignore[arg-type]' in line]
     assert hits == []
+
+
+def test_modules_stay_within_the_architecture_sizes():
+    sizes = {str(f.relative_to(SRC)): len(f.read_text().splitlines()) for f in SRC.glob('rlt_*/rlt_*/*.py')}
+    assert len(sizes) > 50
+    assert {m: n for m, n in sizes.items() if n > 400} == {}
+    assert sizes['rlt_actuator_sim/rlt_actuator_sim/actuator_node.py'] <= 250
+
+
+def test_the_hardware_interface_stays_narrow():
+    """ros2_control's shape: a lifecycle, write and read, a declared clock; one member more per clock."""
+    from rlt_actuator_sim.hardware import HardwareInterface, QueuedHardware, TickedHardware
+    base = {n for n in vars(HardwareInterface) if not n.startswith('_')}
+    assert base == {'clock', 'stroke_limit', 'initial_position', 'samples_played', 'activate', 'deactivate',
+                    'write', 'read', 'service', 'abort'}
+    assert {n for n in vars(TickedHardware) if not n.startswith('_')} - base == {'step'}
+    assert {n for n in vars(QueuedHardware) if not n.startswith('_')} - base == {'start'}
