@@ -10,7 +10,8 @@
   nothing goes through shared memory: when rlt itself is killed (SIGKILL) it leaves no segments in /dev/shm
   (its nodes, told of its death, end cleanly and remove theirs).
 
-  heartbeatPeriod: 50 ms, as for the nodes (see fastdds_nodes.xml).
+  heartbeatPeriod: 50 ms, as for the nodes (see fastdds_nodes.xml); participant announcements every 0.25 s, as
+  for the nodes.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
@@ -27,6 +28,15 @@
   <participant profile_name="rlt_default_participant" is_default_profile="true">
     <rtps>
       <builtin>
+        <discovery_config>
+          <!-- a participant re-announces itself every 0.25 s (default 3 s): one that starts while another's
+               initial announcements are under way is found within a quarter of a second, not up to 3 s later -->
+          <leaseAnnouncement><sec>0</sec><nanosec>250000000</nanosec></leaseAnnouncement>
+          <initialAnnouncements>
+            <count>10</count>
+            <period><sec>0</sec><nanosec>100000000</nanosec></period>
+          </initialAnnouncements>
+        </discovery_config>
         <!-- discovery by unicast to this host's participants, as ROS 2's LOCALHOST range does: no multicast -->
         <initialPeersList>
           <locator>
