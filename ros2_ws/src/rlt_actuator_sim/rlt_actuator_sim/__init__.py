@@ -8,3 +8,5 @@ Pure-Python core: :mod:`actuator` (servo-hydraulic actuator model), :mod:`specim
 :mod:`block_driver`, :mod:`clocked_driver`, :mod:`forward_driver`, chosen by :mod:`drivers`) and its
 publishers (:mod:`outputs`).
 """
+
+import rlt_common  # noqa: F401 - first, before numpy loads: it lets OpenBLAS's idle threads sleep

@@ -8,3 +8,5 @@ the interface checks, equations, masses and pre-flight facts; :mod:`opensees_mod
 :mod:`substructure` (the model and integrator chosen by the parameters, and the reference of any of them),
 :mod:`params` (node parameters). The rclpy node is :mod:`numerical_node`.
 """
+
+import rlt_common  # noqa: F401 - first, before numpy loads: it lets OpenBLAS's idle threads sleep

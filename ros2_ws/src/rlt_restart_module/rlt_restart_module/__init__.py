@@ -6,3 +6,5 @@ settings, segment queue and the base of both cores), :mod:`core` (the stream sta
 and conventional RTHT), :mod:`params`. The rclpy node is :mod:`restart_node`; in real time its stream runs on the
 deadline thread of :mod:`realtime_stream`.
 """
+
+import rlt_common  # noqa: F401 - first, before numpy loads: it lets OpenBLAS's idle threads sleep
