@@ -120,3 +120,37 @@ def test_the_run_reports_the_cause_not_the_nodes_that_followed_it():
     assert root_cause(own) == own[0]
     # only consequences (the cause's own status was lost): the first is reported, not nothing
     assert root_cause(aborts[:2]) == aborts[0] and _cause_first([]) == []
+
+
+HANGS = '''
+import sys, time
+from rlt_common.stopping import StopSignals
+s = StopSignals(prog='child', quiet=True).install()
+def hang_here_on_exit():
+    print('up', flush=True)
+    while True:  # a stop signal is counted, and changes nothing: as a node stuck in its cleanup
+        time.sleep(0.01)
+hang_here_on_exit()
+'''
+
+
+def test_a_process_hanging_on_exit_gets_its_stop_signal_then_its_stacks_written_then_sigkill(tmp_path):
+    from rlt_bringup.processes import Proc, stragglers
+    log_path = tmp_path / 'child.log'
+    log = log_path.open('wb')
+    child = subprocess.Popen([sys.executable, '-c', HANGS], stdout=subprocess.PIPE, stderr=log)
+    assert child.stdout is not None and child.stdout.readline().strip() == b'up'
+    p = Proc('hanging_node', child, log)
+    t0 = time.monotonic()
+    stragglers([p], stopped_at=t0 - 1.0, bound=0.3)  # told to stop 1 s ago, bound 0.3 s: its stop signal now
+    assert p.signalled is not None and p.alive
+    deadline = t0 + 10.0
+    while p.alive:
+        assert time.monotonic() < deadline
+        stragglers([p], stopped_at=t0 - 1.0, bound=0.3)
+        time.sleep(0.02)
+    log.close()
+    assert p.returncode == -signal.SIGKILL
+    assert time.monotonic() - t0 >= 0.3  # not killed before its bound
+    text = log_path.read_text()
+    assert 'hang_here_on_exit' in text and 'Current thread' in text  # where it hung, from faulthandler

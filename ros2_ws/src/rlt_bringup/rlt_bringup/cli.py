@@ -326,6 +326,9 @@ def main(argv: list[str] | None = None) -> int:
             if h.info.get('aborted') and specimen and not any(a.startswith('actuator_node: ') for a in aborts):
                 # the actuator ended its part as streamed (the restart node's return to rest): where it left it
                 print(f'rlt: {m}:   then actuator_node: {specimen}', file=sys.stderr, flush=True)
+            for name, fault in h.info.get('exit_faults', {}).items():
+                print(f'rlt: {m}:   warning: {name} ended its test FINISHED but did not exit cleanly (exit code '
+                      f'{fault["exit_code"]}); its threads\' stacks are in {fault["log"]}', file=sys.stderr, flush=True)
             if h.info.get('aborted') and not failed:
                 failed = f'{m}: {h.info["reason"]}'
             writing(out / 'histories' / f'{m}.csv', h.write_csv, out / 'histories' / f'{m}.csv')

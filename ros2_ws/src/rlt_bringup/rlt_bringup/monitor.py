@@ -155,6 +155,10 @@ class Monitor:
         """``source`` has said how it ended (FINISHED or ABORTED)."""
         return self.state(source) >= self._status.STATE_FINISHED
 
+    def completed(self, source: str) -> bool:
+        """``source`` said its test ended FINISHED (not ABORTED): what it published is final."""
+        return self.state(source) == self._status.STATE_FINISHED
+
     def all_finished(self) -> bool:
         """Every node has said how it ended."""
         return all(self.finished(n) for n in NODE_NAMES)

@@ -16,7 +16,7 @@ from typing import IO
 
 from rlt_bringup.dds import executable
 from rlt_bringup.topology import RECORDER_NAME, Process
-from rlt_common.stopping import EXIT_NOW_SIGNAL, GRAPH_ENDED_SIGNAL, NICE_ENV, stop_signals_blocked
+from rlt_common.stopping import EXIT_NOW_SIGNAL, GRAPH_ENDED_SIGNAL, NICE_ENV, STACKS_SIGNAL, stop_signals_blocked
 
 #: Niceness of the recorder process (``RLT_RECORDER_NICE``): it takes the CPU the test leaves, and the
 #: stream waits for it only when it is more than RECORD_WINDOW blocks behind.
@@ -26,6 +26,8 @@ RECORDER_NICE = int(os.environ.get('RLT_RECORDER_NICE', '10'))
 RECORDER_CLOSE = 120.0
 RECORDER_EXIT = 10.0
 EMULATOR_EXIT = 15.0
+#: How long a hanging process is given to write its threads' stacks before SIGKILL (s).
+STACKS_WAIT = 0.5
 #: How long the recorder is given to stop by itself once every node has exited (s): the nodes' last
 #: announcements may still be on their way to it.
 ANNOUNCE_GRACE = 5.0
@@ -63,8 +65,11 @@ class Proc:
             return False
 
     def kill(self) -> None:
-        """SIGKILL, and reap it."""
-        self.proc.kill()
+        """Its threads' stacks into its log (where it hangs), then SIGKILL, and reap it."""
+        self.signal(STACKS_SIGNAL)
+        self.wait(STACKS_WAIT)
+        if self.alive:
+            self.proc.kill()
         self.proc.wait()
 
 
@@ -117,7 +122,7 @@ def stragglers(procs: Iterable[Proc], stopped_at: float, bound: float) -> None:
             p.signal(signal.SIGINT)  # its own controlled stop
             p.signalled = now
         elif p.signalled is not None and now - p.signalled > bound:
-            p.proc.kill()
+            p.kill()
 
 
 def end_nodes(procs: Iterable[Proc], bound: float) -> None:

@@ -62,9 +62,7 @@ class Supervisor:
     def __init__(self, rc: RunConfig, out_dir: Path, options: RunOptions, domain: int | None = None,
                  session: int | None = None, signals: StopSignals | None = None) -> None:
         self.rc = rc
-        self.out_dir = out_dir
-        self.opt = options
-        self.domain = domain
+        self.out_dir, self.opt, self.domain = out_dir, options, domain
         self.session = session or new_session()
         self.signals = signals or StopSignals(prog='rlt')
         self._claim: DomainClaim | None = None
@@ -79,6 +77,7 @@ class Supervisor:
         self.stop_at: float | None = None  # when the graph was told to stop
         self.why_stopped: list[str] = []
         self.reported_dead: set[str] = set()
+        self.exit_faults: dict[str, int | None] = {}  # a node that ended FINISHED, then did not exit cleanly
         self.urgent_sent = False
         self.failure: RltError | None = None
         self.run_wall = 0.0
@@ -289,7 +288,9 @@ class Supervisor:
         m, rec, hist, failure = self.monitor, self.recorder, self.hist, self.failure
         if rec is not None and rec.returncode not in (0, 130) and rec.name not in self.reported_dead:
             m.aborts.append((rec.name, f'exited with code {rec.returncode}'))
-        failed = [(p.name, p.returncode) for p in self.procs if p.returncode not in (0, 130)]
+        bad = [(p.name, p.returncode) for p in self.procs if p.returncode not in (0, 130)]
+        self.exit_faults.update((n, c) for n, c in bad if m.completed(n))  # e.g. its exit watchdog's code 1
+        failed = [(n, c) for n, c in bad if n not in self.exit_faults]
         reason = ''
         if failure is not None:
             reason = str(failure)
@@ -309,6 +310,8 @@ class Supervisor:
                           'session': f'{self.session:#018x}', 'interrupted': self.signals.first,
                           'wall_time_s': time.perf_counter() - self.t_wall0, 'run_wall_time_s': self.run_wall,
                           'exit_codes': {p.name: p.returncode for p in self.procs},
+                          'exit_faults': {n: {'exit_code': c, 'log': str(self.log_dir / f'{self.rc.label}-{n}.log')}
+                                          for n, c in self.exit_faults.items()},
                           'aborts': [f'{s}: {msg}' for s, msg in cause_first(m.aborts)],
                           'final_status': {n: msg for n, (_state, msg) in m.states.items()}})
         if self.emulator is not None:
@@ -353,6 +356,11 @@ class Supervisor:
         dead = [(p.name, p.proc.returncode) for p in self.everyone()
                 if not p.alive and p.proc.returncode != 0 and p.name not in self.reported_dead
                 and (p.proc.returncode < 0 or not m.finished(p.name))]
+        # A node that ended FINISHED, then hung on its exit and was killed: what it published is final (the bag's
+        # account says whether all of it arrived). A fault to report, not a stop of the test.
+        self.exit_faults.update((n, c) for n, c in dead if m.completed(n))
+        self.reported_dead.update(self.exit_faults)
+        dead = [(n, c) for n, c in dead if n not in self.exit_faults]
         if dead:
             self.reported_dead.update(n for n, _ in dead)
             self.say_aborted('; '.join(f'{n} exited with code {c}' for n, c in dead))

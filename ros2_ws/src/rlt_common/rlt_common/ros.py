@@ -120,6 +120,11 @@ def log_one_line_error(name: str, exc: BaseException) -> None:
 
 #: Exit code of a node stopped by a signal (after its controlled stop), as a shell reports SIGINT.
 EXIT_SIGNALLED = 130
+#: How long a node may take from the end of its test to its exit (s): the announcement of its counts (at most
+#: 5 s), the node's destruction, the context's shutdown and the interpreter's. Past it, every thread's stack is
+#: written to stderr and the process exits with code 1 (``faulthandler``, whose thread needs no GIL): an exit
+#: that hangs in a C library no longer waits for the supervisor's SIGKILL, and says where it hung.
+EXIT_WATCHDOG = 15.0
 #: How often the main loop of a node looks at the signals received (s): the latency of a stop request.
 SIGNAL_POLL = 0.05
 
@@ -156,6 +161,8 @@ def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None
     ``rlt`` that started it dies. A user error (:class:`RltError`) raised while the node is built is printed
     as one line and gives exit code 2.
     """
+    import faulthandler
+
     import rclpy
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -166,6 +173,7 @@ def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None
     watch_supervisor()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    executor: Any = None  # rclpy.experimental.EventsExecutor (a factory function, not a type)
     try:
         node = factory()
         executor = EventsExecutor()
@@ -188,9 +196,13 @@ def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None
         log_one_line_error(name, exc)
         return 2
     finally:
+        # Runs on to the interpreter's exit: cancelled only by the process's end.
+        faulthandler.dump_traceback_later(EXIT_WATCHDOG, exit=True, file=sys.__stderr__ or sys.stderr)
         if node is not None:
             if not signals.exit_now and node.context.ok():
                 # Let the recorder receive everything, then say what was published (it checks for loss).
                 node.ledger.announce()
+            if executor is not None:
+                executor.shutdown(timeout_sec=1.0)  # no callback runs while the node is destroyed
             node.destroy_node()
         rclpy.try_shutdown()

@@ -33,6 +33,9 @@ from dataclasses import dataclass, field
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: Signal that asks for an immediate exit (what the supervisor sends on its third stop signal).
 EXIT_NOW_SIGNAL = signal.SIGUSR1
+#: Signal that makes a process write every thread's stack to its stderr (its log) and go on: what the
+#: supervisor sends a process that has not exited long after its end, before it kills it.
+STACKS_SIGNAL = signal.SIGQUIT
 #: Signal by which the supervisor tells the recorder that every node process of the graph has exited.
 GRAPH_ENDED_SIGNAL = signal.SIGUSR2
 #: Signal the kernel sends a child of ``rlt`` when ``rlt`` dies (a real-time signal: none of the usual ones).
@@ -99,6 +102,11 @@ class StopSignals:
         Args:
             graph_ended: Also handle SIGUSR2 (the recorder).
         """
+        import faulthandler
+        try:  # in C: answers even while the GIL is held; to fd 2, the process's log
+            faulthandler.register(STACKS_SIGNAL, file=sys.__stderr__ or sys.stderr, all_threads=True)
+        except (AttributeError, OSError, ValueError):
+            pass  # no stderr with a file descriptor (an embedding): the stacks cannot be written anywhere
         for s in STOP_SIGNALS:
             signal.signal(s, self._on_stop)
         signal.signal(EXIT_NOW_SIGNAL, self._on_exit_now)
