@@ -10,19 +10,21 @@ from rlt_cli import CASE, rlt
 
 
 def test_graph_over_dds_equals_offline(tmp_path):
-    g = rlt('run', 'paper-simulation', '--duration', '0.5', '--out', str(tmp_path / 'g'), '--quiet')
+    # 1.5 s: rlt-window's cycles from step 100 on are windowed (0.5-s run-up + 0.5-s window), and its first
+    # window check (against a full restart) is at step 100.
+    g = rlt('run', 'paper-simulation', '--duration', '1.5', '--out', str(tmp_path / 'g'), '--quiet')
     assert g.returncode == 0, g.stderr
-    o = rlt('offline', 'paper-simulation', '--duration', '0.5', '--out', str(tmp_path / 'o'))
+    o = rlt('offline', 'paper-simulation', '--duration', '1.5', '--out', str(tmp_path / 'o'))
     assert o.returncode == 0, o.stderr
-    for method in ('rlt', 'rtht'):
+    for method in ('rlt', 'rtht', 'rlt-window'):
         a = np.genfromtxt(tmp_path / 'g' / 'histories' / f'{method}.csv', delimiter=',', names=True)
         b = np.genfromtxt(tmp_path / 'o' / 'histories' / f'{method}.csv', delimiter=',', names=True)
-        assert len(a) == 51
+        assert len(a) == 151
         for col in ('target', 'force', 'measured_velocity'):
             scale = np.max(np.abs(b[col]))
             assert scale > 0 and np.max(np.abs(a[col] - b[col])) <= 1e-9 * scale, (method, col)
     m = json.loads((tmp_path / 'g' / 'metrics.json').read_text())
-    for key in ('rlt_vs_reference', 'rlt_vs_rtht', 'rtht_vs_reference'):
+    for key in ('rlt_vs_reference', 'rlt_vs_rtht', 'rtht_vs_reference', 'rlt_vs_rlt-window'):
         for sig in ('displacement', 'force'):
             assert set(m['comparisons'][key][sig]) == {'amplitude_deviation_pct', 'nrmse_pct', 'correlation_pct'}
     assert m['wall_time_s'] > 0 and m['runs']['rlt']['exit_codes'] == {

@@ -146,3 +146,16 @@ def test_a_bag_that_ends_before_the_start_gate_is_reported(tmp_path, capsys):
     assert 'the record stops at step 0/10' in err
     m = json.loads((tmp_path / 'rep' / 'metrics.json').read_text())
     assert m['runs']['rlt']['ended'] == 'truncated' and m['runs']['rlt']['completed_steps'] == 0
+
+
+@pytest.mark.parametrize('setting,fragment', [
+    ('restart_node.restart_window=-0.5', 'restart_window'),
+    ('restart_node.restart_window=0.015', 'restart_window'),  # not a multiple of dt = 0.01 s
+    ('restart_node.window_check_every=0', 'window_check_every'),
+    ('restart_node.runup_duration=0.05', 'runup_duration'),  # the run-ups would need over 90 % of 0.5 m/s
+])
+def test_a_bad_restart_window_is_refused_naming_the_parameter_before_anything_starts(tmp_path, capsys, setting,
+                                                                                      fragment):
+    one_line_error(capsys, ['run', 'paper-simulation', '--method', 'rlt-window', '--set', setting, '--out',
+                            str(tmp_path / 'o')], fragment)
+    assert not (tmp_path / 'o' / 'bags').exists()  # nothing started

@@ -43,12 +43,14 @@ def own_handlers(tmp_path, monkeypatch):
 
 
 def test_rlt_offline_reads_the_ground_motion_once(reads, tmp_path, own_handlers, capsys):
-    """Both runs of the case, their validation, the runs and the reference: one read (there were 9)."""
+    """The case's runs (rlt, rtht, rlt-window), their validation, the runs and the reference: one read (there were
+    9 for two runs)."""
     from rlt_bringup.cli import main
     assert main(['offline', 'paper-simulation', '--duration', '0.2', '--out', str(tmp_path / 'o'), '--quiet']) == 0
     assert len(reads) == 1, reads
     m = json.loads((tmp_path / 'o' / 'metrics.json').read_text())
-    assert list(m['comparisons']) == ['rlt_vs_reference', 'rlt_vs_rtht', 'rtht_vs_reference']
+    assert list(m['comparisons']) == ['rlt_vs_reference', 'rlt-window_vs_reference', 'rlt_vs_rlt-window',
+                                      'rlt_vs_rtht', 'rlt-window_vs_rtht', 'rtht_vs_reference']
     assert m['derived_from'] == '' and set(m['definitions']) == {'amplitude_deviation_pct', 'nrmse_pct',
                                                                  'correlation_pct', 'signals'}
     assert 'rlt_vs_reference' in capsys.readouterr().out

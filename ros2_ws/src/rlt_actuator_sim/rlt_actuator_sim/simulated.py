@@ -66,12 +66,17 @@ class SimulatedHardware(TickedHardware):
         """Play ``block`` at once; its measurements wait for :meth:`read`."""
         admit(block, self._active, self._next_sample, self.stroke_limit)
         cmd = np.asarray(block.command, dtype=float)
-        if block.held:
+        if block.held and not getattr(self.damper, 'memory', False):
             d1, v1 = self.actuator.hold(float(cmd[0]), block.count)
             d, v = np.array([d1]), np.array([v1])
+        elif block.held:  # a specimen with a state lives through every sample of the hold
+            d, v = self.actuator.respond(np.full(block.count, float(cmd[0])))
+            f = self.damper.force(v)
+            d, v, f = d[-1:], v[-1:], f[-1:]
         else:
             d, v = self.actuator.respond(cmd)
-        f = self.damper.force(v)
+        if not (block.held and getattr(self.damper, 'memory', False)):
+            f = self.damper.force(v)
         if self.displacement_noise > 0:
             d = d + self._rng.normal(0.0, self.displacement_noise, d.shape)
         if self.force_noise > 0:

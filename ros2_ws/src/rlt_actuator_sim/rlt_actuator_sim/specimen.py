@@ -17,6 +17,9 @@ class ViscousDamper:
         exponent: alpha (-), > 0 (0.5 in the paper; 1 is a linear dashpot).
     """
 
+    #: The force depends on the current velocity only: a hold needs only its last sample.
+    memory = False
+
     def __init__(self, coefficient: float, exponent: float) -> None:
         if not (coefficient >= 0 and math.isfinite(coefficient)):
             raise ConfigError('specimen', 'damper_coefficient', f'must be >= 0, got {coefficient!r}')

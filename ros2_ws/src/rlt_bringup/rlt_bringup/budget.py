@@ -4,8 +4,9 @@
 test that stops half-way because the disk is full costs a specimen's test, and the record's end is then the
 disk's, not the test's. The estimate counts what the bag will hold:
 
-* the streamed samples: a restart cycle of step i loads ``m i + 1`` samples (``m = dt / sample_period``) and
-  resets over ``reset_duration``; the conventional RTHT ramps ``m`` samples per step; each sample costs a
+* the streamed samples: a restart cycle of step i loads ``m i + 1`` samples (``m = dt / sample_period``), or
+  with a restart window W the run-up and ``m W / dt + 1`` samples (and every K-th windowed cycle a check of
+  2 W), and resets over ``reset_duration``; the conventional RTHT ramps ``m`` samples per step; each sample costs a
   command (8 bytes) and a measurement (displacement, velocity, force: 24 bytes);
 * the blocks that carry them (accelerated: ``block_size`` samples per block; real time: one block per
   ``stream_period``, waits included), each a setpoint and a measurement message of about
@@ -20,6 +21,8 @@ write-error handling covers a disk that fills anyway.
 from __future__ import annotations
 
 import math
+
+import numpy as np
 
 from rlt_bringup.case import RunConfig
 from rlt_common.timebase import samples_per_step, seconds_to_samples
@@ -50,15 +53,23 @@ def estimate_bag_bytes(rc: RunConfig, storage: str = 'mcap') -> int:
     reset = seconds_to_samples(rst['reset_duration'], Ts)
     realtime = rc.clock == 'realtime'
     if rc.method == 'rlt':
-        loads = m * n_steps * (n_steps + 1) // 2 + n_steps
-        samples = loads + n_steps * reset
+        lengths = m * np.arange(1, n_steps + 1) + 1  # each cycle's load: d_0 .. d_i
+        if rst['restart_window'] > 0:
+            # a windowed cycle loads the run-up and the last W; every K-th windowed one also a 2 W check
+            w, runup = round(rst['restart_window'] / rst['dt']), seconds_to_samples(rst['runup_duration'], Ts)
+            windowed = m * np.arange(1, n_steps + 1) >= m * w + runup
+            lengths = np.where(windowed, runup + m * w + 1, lengths)
+            checks = math.ceil(int(windowed.sum()) / rst['window_check_every'])
+            lengths = np.append(lengths, [min(runup + 2 * m * w + 1, m * n_steps + 1)] * checks)
+        loads = int(lengths.sum())
+        samples = loads + len(lengths) * reset
         if realtime:
             period = rst['cycle_period']
             duration = n_steps * period if period > 0 else samples * Ts
         else:
             block = rst['block_size']
-            blocks = sum(math.ceil((m * i + 1) / block) for i in range(1, n_steps + 1))
-            blocks += n_steps * (math.ceil(reset / block) + 1)  # resets and waits
+            blocks = int(np.ceil(lengths / block).sum())
+            blocks += len(lengths) * (math.ceil(reset / block) + 1)  # resets and waits
             duration = 0.0
     else:
         samples = m * n_steps + 1

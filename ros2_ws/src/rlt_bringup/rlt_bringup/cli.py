@@ -43,7 +43,8 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='rlt', description='Real-time hybrid testing with restart loading.')
     sub = ap.add_subparsers(dest='command', required=True)
     for name, helptext in (('run', 'run a case through the three-process ROS 2 graph'),
-                           ('offline', 'run a case with the same cores in one process, without ROS')):
+                           ('offline', 'run a case with the same cores in one process, without ROS'),
+                           ('plan', "each run's lab time, samples, bag size and peak command rates (no ROS)")):
         p = sub.add_parser(name, help=helptext)
         p.add_argument('case', help='shipped case name (paper-simulation) or path to a case YAML')
         p.add_argument('--method', '--run', dest='method', default='all', metavar='RUN',
@@ -251,8 +252,22 @@ def main(argv: list[str] | None = None) -> int:
             emulator_args = _emulator_args(args.emulator_args)
         runs = list(case.runs) if args.method == 'all' else [args.method]
         # offline runs the cores unpaced whatever the case says: its configuration is the accelerated one
-        clock = args.clock if args.command == 'run' else 'accelerated'
+        clock = args.clock if args.command == 'run' else None if args.command == 'plan' else 'accelerated'
         configs = {m: case.run_config(m, duration=args.duration, clock=clock, settings=settings) for m in runs}
+        if args.command in ('plan', 'run'):
+            from rlt_bringup.plan import describe, plan_run
+            for rc in configs.values():
+                if args.command == 'run' and rc.method != 'rlt':
+                    continue  # the conventional RTHT's lab time is its record's
+                plan = plan_run(rc)
+                if args.command == 'plan':
+                    print('\n'.join(describe(plan)), flush=True)
+                    continue
+                plan.check_limits(rc.actuator['velocity_limit'], rc.actuator['acceleration_limit'],
+                                  f'{case.path}: nodes.restart_node')
+                print(f'rlt: {describe(plan)[0]}', file=sys.stderr, flush=True)
+            if args.command == 'plan':
+                return 0
         first = next(iter(configs.values()))
         for note in first.model_notes:  # the model is the same in every run of a case
             print(f'rlt: model: {note}', file=sys.stderr, flush=True)

@@ -8,6 +8,7 @@ this runner therefore give the same histories (to rounding).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from collections.abc import Callable
@@ -43,6 +44,7 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> StepHistory:
     delay = num['compute_delay']
     block = rst['block_size']
     compute_times: list[float] = []
+    windows: list[float] = []  # W of each step's force (s; 0: a full restart)
 
     def timed(fn: Callable[[], float]) -> tuple[float, float]:
         """The target and the test time the step took (as the node stamps it, see numerical_node)."""
@@ -75,6 +77,7 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> StepHistory:
             continue
         for ev in core.on_measurements(meas):
             if isinstance(ev, ForceReady):
+                windows.append(ev.window)
                 hist.record(ev.step, ev.force, ev.displacement, ev.velocity, ev.attempts, ev.repeatability_error,
                             ev.flagged, ev.test_time)
                 if progress is not None:
@@ -100,4 +103,13 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> StepHistory:
         'compute_time_mean_s': float(sum(compute_times) / max(len(compute_times), 1)),
         'compute_time_max_s': max(compute_times, default=0.0),
     })
+    if rc.method == 'rlt' and rst['restart_window'] > 0:
+        st = core.stats
+        hist.info['window'] = {
+            'window_s': rst['restart_window'], 'runup_duration_s': rst['runup_duration'],
+            'windowed_cycles': st.windowed, 'runup_samples': st.runup_samples, 'checks': st.window_checks,
+            'checks_failed': st.window_checks_failed, 'check_samples': st.check_samples,
+            'final_window_s': windows[-1] if windows else rst['restart_window'],
+            'per_step_window_s': windows,
+            'check_log': [dataclasses.asdict(c) for c in getattr(core, 'window_history', [])]}
     return hist

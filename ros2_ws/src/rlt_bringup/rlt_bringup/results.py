@@ -44,11 +44,15 @@ def writing(path: Path, fn: Callable[..., Any], *args: Any) -> Any:
                                 'recorded') from None
 
 
+#: The references computed in this process, by key: the planner's and the report's are one computation.
+_REFERENCES: dict[str, StepHistory] = {}
+
+
 def references(configs: Mapping[str, RunConfig]) -> dict[str, StepHistory]:
     """The pure-numerical reference of each run, by run label: computed once per distinct reference (runs that
     differ only in what the reference does not depend on, e.g. the method or the computational delay, share
     one; see :func:`rlt_analysis.reference.reference_key`)."""
-    by_key: dict[str, StepHistory] = {}
+    by_key = _REFERENCES
     out: dict[str, StepHistory] = {}
     for label, rc in configs.items():
         ag = rc.ground_motion().acceleration

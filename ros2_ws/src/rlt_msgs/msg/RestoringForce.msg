@@ -10,3 +10,6 @@ float64 command             # commanded displacement at that sample, = d_i (m)
 uint32 attempts             # loading attempts needed for this step (1 = accepted at once)
 float64 repeatability_error # normalised RMS force difference vs the previous cycle (-); NaN if not judged
 bool flagged                # attempts were exhausted and the force was accepted per the policy
+float64 window              # restart window W of the load that gave the force (s); 0: a full restart from t = 0
+float64 window_check_error  # this step's window check: |R_W - R_longer| / max(|R_longer|, F_floor) (-); NaN: none
+uint32 window_checks_failed # window checks at this step that disagreed (each doubled the window)

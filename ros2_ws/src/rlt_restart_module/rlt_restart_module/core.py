@@ -24,6 +24,7 @@ Waits after cycle i's reset carry cycle number i; cycle 0 is the wait for the fi
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -31,16 +32,17 @@ import numpy as np
 from rlt_common.errors import ConfigError
 from rlt_common.modes import Method
 from rlt_common.stream import Measurements, Phase
-from rlt_common.timebase import samples_until
+from rlt_common.timebase import samples_until, seconds_to_samples
 from rlt_restart_module.cycle_builder import check_period, fixed_period_wait
-from rlt_restart_module.events import CycleJudged, Event, ForceReady, StreamStats, TestEnded
+from rlt_restart_module.events import CycleJudged, Event, ForceReady, StreamStats, TestEnded, WindowChecked
 from rlt_restart_module.judgment import Decision, JudgmentConfig, decide, repeatability_error
 from rlt_restart_module.params import RestartParams
 from rlt_restart_module.stream_core import Segment, StreamConfig, StreamCore
+from rlt_restart_module.window import LoadSpan, WindowConfig, runup_peaks, shared, window_check_error
 
 # The events, the counters and the base are imported from here by the node, the offline runner and the tests.
 __all__ = ['ConventionalCore', 'CycleJudged', 'Event', 'ForceReady', 'RestartLoadingCore', 'StreamConfig',
-           'StreamCore', 'StreamStats', 'TestEnded', 'config_from_params', 'make_core']
+           'StreamCore', 'StreamStats', 'TestEnded', 'WindowChecked', 'config_from_params', 'make_core']
 
 
 class RestartLoadingCore(StreamCore):
@@ -61,6 +63,23 @@ class RestartLoadingCore(StreamCore):
         self._buf_disturbed = 0
         self._previous_force: np.ndarray | None = None
         self._load_reset_len = 0
+        # The restart window (all 0: full restarts, the paper's path untouched).
+        w = config.window
+        w.validate(config.dt, config.sample_period)
+        self._window_steps = round(w.window / config.dt) if w.enabled else 0  # current W / dt; 0: full
+        self._runup_samples = seconds_to_samples(w.runup_duration, config.sample_period) if w.enabled else 0
+        self._windowed_accepted = 0  # windowed cycles accepted so far (every K-th is checked)
+        self._buf_span = LoadSpan(0, 0, 0)
+        self._buf_check = False  # the attempt in the buffer is a window check's longer loading
+        self._buf_window = 0  # its window in steps as loaded (0: from t = 0, also when the history was shorter)
+        self._buf_nominal = 0  # the window it was asked for (steps)
+        self._previous_span = LoadSpan(0, 0, 0)
+        self._previous_window = 0  # the previous accepted load's window as loaded (steps; 0: from t = 0)
+        self._widened = 0  # attempts of this cycle repeated with a longer window (not counted by the judgment)
+        self._check_due: int | None = None  # window (steps, 0: full) of the check attempt to run next
+        self._pending: ForceReady | None = None  # the windowed force awaiting its check
+        self.window_history: list[WindowChecked] = []
+        self._check_redos = 0  # disturbed loads of the check under way
 
     def _check_config(self, total_steps: int) -> None:
         check_period(self.config.cycle_period, total_steps, self.config.dt, self.config.reset_duration,
@@ -75,9 +94,18 @@ class RestartLoadingCore(StreamCore):
             w = max(w, samples_until(arrival, self.test_time, self.config.sample_period))
         return max(0, w)
 
-    def _start_attempt(self, cycle: int, attempt: int) -> None:
+    def _start_attempt(self, cycle: int, attempt: int, window_steps: int | None = None, check: bool = False) -> None:
         history = np.asarray(self.targets[:cycle])
-        load = self.builder.load(history)
+        ws = self._window_steps if window_steps is None else window_steps
+        if ws > 0:
+            load, span = self.builder.windowed_load(history, ws, self._runup_samples, self.config.sample_period)
+        else:
+            load, span = self.builder.load(history), LoadSpan(0, 0, self.n * cycle)
+        if span.offset and not self._runup_within_limits(cycle, history, span):
+            return
+        self._buf_span, self._buf_check, self._buf_window, self._buf_nominal = span, check, ws if span.offset else 0, ws
+        self.stats.runup_samples += 0 if check else span.offset  # a check's run-up is the check's cost
+        self.stats.check_samples += len(load) if check else 0
         self._queue.append(Segment(cycle, attempt, Phase.LOAD, 0, len(load), load))
         self._queue.append(Segment(cycle, attempt, Phase.RESET, -1, self.reset_samples,
                                     self.builder.reset(history[-1]), end_of_cycle=True))
@@ -91,6 +119,23 @@ class RestartLoadingCore(StreamCore):
         self._state = 'await_judgment'
         self.stats.attempts += 1
 
+    def _runup_within_limits(self, cycle: int, history: np.ndarray, span: LoadSpan) -> bool:
+        """A run-up faster than the actuator's limits is never sent: the test stops at rest (False)."""
+        w = self.config.window
+        k0 = span.start // self.n
+        x = float(history[k0 - 1])
+        v = float(history[k0] - x) / self.config.dt
+        vmax, amax = runup_peaks(self.d0, x, v, w.runup_duration)
+        self.stats.runup_velocity = max(self.stats.runup_velocity, vmax)
+        self.stats.runup_acceleration = max(self.stats.runup_acceleration, amax)
+        if vmax <= w.velocity_limit and amax <= w.acceleration_limit:
+            return True
+        self.abort(f'cycle {cycle}: the run-up to the window\'s start (d = {x:.6g} m, v = {v:.6g} m/s in '
+                   f'{w.runup_duration:g} s) needs {vmax:.4g} m/s and {amax:.4g} m/s^2, over the limits '
+                   f'{w.velocity_limit:g} m/s, {w.acceleration_limit:g} m/s^2: lengthen runup_duration')
+        self._state = 'done'
+        return False
+
     def _queue_wait(self, count: int) -> None:
         if count > 0:
             self._queue.append(Segment(self._cycle, self._attempt, Phase.WAIT, -1, count, None, self.d0))
@@ -101,6 +146,7 @@ class RestartLoadingCore(StreamCore):
             if len(self.targets) <= k:
                 return False
             self._queue_wait(self._wait_samples(self.available_at[k]))
+            self._widened = 0
             self._start_attempt(k + 1, 1)
             return True
         if self._state == 'await_judgment':
@@ -111,6 +157,11 @@ class RestartLoadingCore(StreamCore):
                 self.stats.repeats += 1
                 self._queue_wait(self._wait_samples(None))
                 self._start_attempt(self._cycle, self._attempt + 1)
+                return True
+            if self._check_due is not None:  # the windowed force is checked against a longer loading first
+                ws, self._check_due = self._check_due, None
+                self._queue_wait(self._wait_samples(None))
+                self._start_attempt(self._cycle, self._attempt + 1, ws, check=True)
                 return True
             if self._cycle == self.total_steps:
                 self._queue_end()
@@ -133,14 +184,29 @@ class RestartLoadingCore(StreamCore):
             return []
         self._buf_last = (float(m.displacement[-1]), float(m.velocity[-1]))
         cycle, attempt = sp.cycle, sp.attempt
-        error = repeatability_error(self._buf_force, self._previous_force, self.config.judgment.force_floor)
+        if self._buf_check:
+            return self._on_check(m)
+        error = self._repeatability()
         disturbed = self._buf_disturbed
-        decision = decide(math.inf if disturbed else error, attempt, self.config.judgment)
+        decision = decide(math.inf if disturbed else error, attempt - self._widened, self.config.judgment)
         if math.isfinite(error):
             self.stats.max_repeatability_error = max(self.stats.max_repeatability_error, error)
         self.stats.disturbed += int(disturbed > 0)
         events: list[Event] = [CycleJudged(cycle, attempt, error, decision, disturbed)]
         self._buf_key = None
+        if decision in (Decision.REPEAT, Decision.ABORT) and not disturbed and self._buf_window:
+            # A windowed load that the previous accepted one does not repeat over the history both share: the
+            # window is too short for this specimen (what it forgets differs as the window slides on), or the
+            # specimen does not repeat at all. The window is doubled and the cycle loaded again, not counted as
+            # an attempt; once the loads are from t = 0 the judgment alone decides, as in the paper.
+            events.append(self._window_failed(WindowChecked(
+                cycle, attempt, self._buf_window * self.config.dt, self._previous_window * self.config.dt,
+                float(m.force[-1]), math.nan, error, False), 2 * self._buf_nominal))
+            self._widened += 1
+            self._decisions[(cycle, attempt)] = Decision.REPEAT
+            # Which of the two forgot too much is not known: the longer load is judged against the next cycle.
+            self._previous_force = None
+            return events
         if decision is Decision.ABORT:
             why = (f'the load paused for {disturbed} samples (stream underrun)' if disturbed else
                    f'repeatability error {error:.4g} above tolerance {self.config.judgment.tolerance:.4g}')
@@ -151,11 +217,85 @@ class RestartLoadingCore(StreamCore):
             return events
         flagged = decision is Decision.ACCEPT_FLAGGED
         self.stats.flagged += int(flagged)
-        self._previous_force = self._buf_force
+        self._previous_force, self._previous_span = self._buf_force, self._buf_span
+        self._previous_window = self._buf_window
         idx = sp.sample_index + sp.count - 1
-        events.append(ForceReady(cycle, float(m.force[-1]), self._buf_last[0], self._buf_last[1],
-                                 float(sp.command[-1]), attempt, error, flagged, idx,
-                                 idx * self.config.sample_period))
+        ready = ForceReady(cycle, float(m.force[-1]), self._buf_last[0], self._buf_last[1], float(sp.command[-1]),
+                           attempt, error, flagged, idx, idx * self.config.sample_period,
+                           window=self._buf_window * self.config.dt)
+        if self._buf_window and self._windowed_accepted % self.config.window.check_every == 0:
+            self._pending, self._check_due = ready, 2 * self._buf_nominal  # a longer loading first
+            return events
+        self._windowed_accepted += int(self._buf_window > 0)
+        self.stats.windowed += int(self._buf_window > 0)
+        events.append(ready)
+        return events
+
+    def _window_failed(self, checked: WindowChecked, longer: int) -> WindowChecked:
+        """Record a check that disagreed and make ``longer`` (steps) the window for the rest of the test; the
+        next windowed cycle is checked again."""
+        self.window_history.append(checked)
+        self.stats.window_checks += 1
+        self.stats.window_checks_failed += 1
+        self._window_steps = longer
+        self._windowed_accepted = 0
+        return checked
+
+    def _repeatability(self) -> float:
+        """e_i over the history this load shares with the previous accepted one (run-ups excluded)."""
+        if self._previous_force is None:
+            return math.nan
+        both = shared(self._buf_span, self._previous_span)
+        if both is None:
+            return math.nan
+        return repeatability_error(self._buf_force[both[0]], self._previous_force[both[1]],
+                                   self.config.judgment.force_floor)
+
+    def _on_check(self, m: Measurements) -> list[Event]:
+        """A check's longer loading has been measured: compare its force at d_i with the pending one's."""
+        pending, sp, dt = self._pending, m.setpoints, self.config.dt
+        assert pending is not None
+        j = self.config.judgment
+        self._decisions[(sp.cycle, sp.attempt)] = Decision.ACCEPT
+        self._buf_key = None
+        if self._buf_disturbed:  # the specimen paused in the check's load: its force says nothing; load it again
+            self.stats.disturbed += 1
+            self._check_redos += 1
+            if self._check_redos >= j.max_attempts:
+                self.abort(f'cycle {sp.cycle}: the window check\'s load paused for {self._buf_disturbed} samples '
+                           f'(stream underrun) at every try')
+                return []
+            self._check_due = self._buf_nominal
+            return []
+        self._check_redos = 0
+        check_force = float(m.force[-1])
+        error = window_check_error(pending.force, check_force, j.force_floor)
+        passed = error <= j.tolerance
+        checked = WindowChecked(sp.cycle, sp.attempt, pending.window, self._buf_window * dt, pending.force,
+                                check_force, error, passed)
+        events: list[Event] = [checked]
+        if passed:
+            self.window_history.append(checked)
+            self.stats.window_checks += 1
+        else:
+            # The window was too short for this specimen: the longer one is the window from now on, and its
+            # force this cycle's; a windowed one is checked in turn, until two agree or one loads from t = 0.
+            self._window_failed(checked, self._buf_nominal)
+            self._previous_force, self._previous_span = self._buf_force, self._buf_span
+            self._previous_window = self._buf_window
+            idx = sp.sample_index + sp.count - 1
+            pending = ForceReady(sp.cycle, check_force, self._buf_last[0], self._buf_last[1],
+                                 float(sp.command[-1]), sp.attempt, pending.repeatability_error, pending.flagged,
+                                 idx, idx * self.config.sample_period, window=self._buf_window * dt)
+            if self._buf_window:
+                self._pending, self._check_due = pending, 2 * self._buf_nominal
+                return events
+        self._pending = None
+        self._windowed_accepted += int(pending.window > 0)
+        self.stats.windowed += int(pending.window > 0)
+        failed = sum(1 for c in self.window_history if c.cycle == sp.cycle and not c.passed)
+        events.append(dataclasses.replace(pending, attempts=sp.attempt, window_check_error=error,
+                                          window_checks_failed=failed))
         return events
 
 
@@ -228,7 +368,9 @@ def config_from_params(p: RestartParams) -> StreamConfig:
         reset_duration=p.reset_duration, reset_profile=p.reset_profile.value,
         cycle_period=p.cycle_period if p.method is Method.RLT else 0.0, settle_time=p.settle_time,
         stroke_limit=p.stroke_limit, abort_velocity=p.abort_velocity, abort_acceleration=p.abort_acceleration,
-        judgment=JudgmentConfig(p.repeat_tolerance, p.force_floor, p.max_attempts, p.exhausted_policy))
+        judgment=JudgmentConfig(p.repeat_tolerance, p.force_floor, p.max_attempts, p.exhausted_policy),
+        window=WindowConfig(p.restart_window if p.method is Method.RLT else 0.0, p.runup_duration,
+                            p.window_check_every, p.velocity_limit, p.acceleration_limit))
 
 
 def make_core(method: Method | str, config: StreamConfig, paced: bool) -> StreamCore:

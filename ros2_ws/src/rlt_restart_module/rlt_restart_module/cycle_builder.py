@@ -22,6 +22,7 @@ from typing import Protocol
 import numpy as np
 
 from rlt_common.errors import ConfigError
+from rlt_restart_module.window import LoadSpan, runup
 
 
 class ResetProfile(Protocol):
@@ -75,13 +76,46 @@ class CycleBuilder:
         Returns:
             Shape ``(n i + 1,)`` (m).
         """
-        d = np.concatenate(([self.initial_displacement], np.asarray(targets, dtype=float)))
+        return self._through(np.concatenate(([self.initial_displacement], np.asarray(targets, dtype=float))))
+
+    def _through(self, d: np.ndarray) -> np.ndarray:
+        """The linear interpolation through d[0] .. d[-1] at n samples per step, ending on d[-1]."""
         start = d[:-1, None]
         delta = (d[1:] - d[:-1])[:, None]
         u = np.empty(self.samples_per_step * (len(d) - 1) + 1)
         u[:-1] = (start + delta * self._frac[None, :]).ravel()
         u[-1] = d[-1]
         return u
+
+    def windowed_load(self, targets: np.ndarray, window_steps: int, runup_samples: int,
+                      sample_period: float) -> tuple[np.ndarray, LoadSpan]:
+        """Load command for d_i = ``targets[-1]`` from a window of the last ``window_steps`` steps.
+
+        A cycle whose history (i steps) is shorter than the window plus the run-up, in samples, is a full
+        restart (:meth:`load`). Otherwise the load is the run-up (:func:`~rlt_restart_module.window.runup`,
+        ``runup_samples`` samples from rest at d_0 to the command's state at step ``i - window_steps``) and then
+        the full load's samples from that step on: ``runup_samples + n window_steps + 1`` samples.
+
+        Args:
+            targets: d_1 .. d_i, shape ``(i,)`` (m).
+            window_steps: W / dt, >= 1.
+            runup_samples: T_run / Ts, >= 1.
+            sample_period: Ts (s).
+
+        Returns:
+            The commands (m) and where they sit on the history.
+        """
+        i, n = len(targets), self.samples_per_step
+        if n * i < n * window_steps + runup_samples:
+            load = self.load(targets)
+            return load, LoadSpan(0, 0, n * i)
+        d = np.asarray(targets, dtype=float)
+        k0 = i - window_steps  # the window starts at d_k0 (k0 >= 1 here: the run-up is at least one sample)
+        x = float(d[k0 - 1])  # d_k0 (d[j] is d_{j+1})
+        v = float(d[k0] - x) / (n * sample_period)  # the velocity of the step from d_k0 to d_k0+1
+        tail = self._through(d[k0 - 1:])
+        head = runup(self.initial_displacement, x, v, runup_samples, sample_period)
+        return np.concatenate((head, tail)), LoadSpan(runup_samples, n * k0, n * i)
 
     def ramp(self, d_from: float, d_to: float) -> np.ndarray:
         """One step's ramp for conventional RTHT: samples j = 1 .. n of the linear interpolation (the last

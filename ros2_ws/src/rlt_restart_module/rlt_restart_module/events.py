@@ -26,6 +26,9 @@ class ForceReady:
     flagged: bool
     sample_index: int
     test_time: float
+    window: float = 0.0  #: W of the load that gave the force (s); 0: a full restart
+    window_check_error: float = float('nan')  #: the window check's error at this step; NaN: not checked
+    window_checks_failed: int = 0  #: checks at this step that disagreed (each made the window longer)
 
 
 @dataclass(frozen=True)
@@ -40,6 +43,29 @@ class CycleJudged:
 
 
 @dataclass(frozen=True)
+class WindowChecked:
+    """A window check at cycle ``cycle``: the force at d_i from the window against a longer loading's.
+
+    Attributes:
+        window: W of the checked force (s).
+        check_window: The longer loading's window (s); 0: a full restart from t = 0.
+        force: The checked force (N).
+        check_force: The longer loading's (N).
+        error: |force - check_force| / max(|check_force|, F_floor) (-).
+        passed: ``error`` within the judgment's tolerance; otherwise the window becomes ``check_window``.
+    """
+
+    cycle: int
+    attempt: int
+    window: float
+    check_window: float
+    force: float
+    check_force: float
+    error: float
+    passed: bool
+
+
+@dataclass(frozen=True)
 class TestEnded:
     """The last block has been measured: the specimen is at rest at the initial state."""
 
@@ -48,7 +74,7 @@ class TestEnded:
     sample_index: int
 
 
-Event = ForceReady | CycleJudged | TestEnded
+Event = ForceReady | CycleJudged | WindowChecked | TestEnded
 
 
 @dataclass
@@ -66,4 +92,11 @@ class StreamStats:
     max_repeatability_error: float = 0.0
     underruns: int = 0
     disturbed: int = 0
+    windowed: int = 0  #: cycles whose force came from a window (accepted attempts)
+    runup_samples: int = 0  #: load samples that were run-ups
+    window_checks: int = 0
+    window_checks_failed: int = 0
+    check_samples: int = 0  #: load samples of the check attempts
+    runup_velocity: float = 0.0  #: largest |velocity| of the run-ups (m/s, of the continuous quintic)
+    runup_acceleration: float = 0.0  #: largest |acceleration| of the run-ups (m/s^2)
 

@@ -43,6 +43,18 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               1000),
     ParamSpec('exhausted_policy', str, 'abort', 'When attempts are exhausted: abort the test or accept the last '
               'attempt with a flag.', choices=choices(ExhaustedPolicy)),
+    ParamSpec('restart_window', float, 0.0, 'Restart window W: a cycle runs up from rest to the state at i dt - W '
+              'and plays only the last W of the history up to d_i; 0 restarts from t = 0 (the paper). A whole '
+              'multiple of dt.', 's', 0.0, 1.0e6),
+    ParamSpec('runup_duration', float, 0.5, 'With a window: duration of the quintic run-up from rest at d_0 to the '
+              'window\'s start (position, velocity and acceleration matched there).', 's', 0.0, 3600.0),
+    ParamSpec('window_check_every', int, 100, 'With a window: the first windowed cycle and every K-th after it '
+              'also load a longer window (2 W, or from t = 0) and compare the force at d_i; on disagreement the '
+              'window is doubled for the rest of the test.', '', 1, 1_000_000_000),
+    ParamSpec('velocity_limit', float, 0.5, "The actuator's command velocity limit (rlt run sets it from the "
+              "actuator's): no run-up may exceed it.", 'm/s', 0.0, 1.0e3, exclusive_minimum=True),
+    ParamSpec('acceleration_limit', float, 500.0, "The actuator's command acceleration limit (set as "
+              'velocity_limit is).', 'm/s^2', 0.0, 1.0e6, exclusive_minimum=True),
     ParamSpec('stroke_limit', float, 0.25, 'Largest |target| accepted; a target beyond it aborts the test.', 'm',
               0.0, 10.0, exclusive_minimum=True),
     ParamSpec('abort_velocity', float, 0.05, 'Speed bound of the return to the initial state when the test aborts '
@@ -102,6 +114,11 @@ class RestartParams(Params):
     force_floor: float  # N
     max_attempts: int
     exhausted_policy: ExhaustedPolicy
+    restart_window: float  # s
+    runup_duration: float  # s
+    window_check_every: int
+    velocity_limit: float  # m/s
+    acceleration_limit: float  # m/s^2
     stroke_limit: float  # m
     abort_velocity: float  # m/s
     abort_acceleration: float  # m/s^2

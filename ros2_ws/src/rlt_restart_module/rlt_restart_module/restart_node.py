@@ -34,6 +34,7 @@ from rlt_common.stopping import ABORTING, FOLLOWED
 from rlt_common.stream import Setpoints
 from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RecordProgress, RestoringForce, SetpointBlock, TestStatus
 from rlt_restart_module.core import CycleJudged, Event, ForceReady, TestEnded, config_from_params, make_core
+from rlt_restart_module.events import WindowChecked
 from rlt_restart_module.judgment import Decision
 from rlt_restart_module.params import PARAMETERS, RestartParams
 from rlt_restart_module.realtime_stream import RealtimeStream
@@ -325,6 +326,8 @@ class RestartNode(Node):
             m.step, m.force, m.displacement, m.velocity, m.command = (ev.step, ev.force, ev.displacement,
                                                                       ev.velocity, ev.command)
             m.attempts, m.repeatability_error, m.flagged = ev.attempts, ev.repeatability_error, ev.flagged
+            m.window, m.window_check_error, m.window_checks_failed = (ev.window, ev.window_check_error,
+                                                                      ev.window_checks_failed)
             self.pub_force.publish(m)
             self._step = ev.step
             if ev.step % 100 == 0 or ev.step == self.core.total_steps:
@@ -336,6 +339,11 @@ class RestartNode(Node):
                 why = f'load paused {ev.underruns} samples by underruns' if ev.underruns else \
                     f'repeatability error {ev.error:.4g}'
                 self.get_logger().warning(f'cycle {ev.cycle} attempt {ev.attempt}: {why} -> {ev.decision.value}')
+        elif isinstance(ev, WindowChecked):
+            log = self.get_logger().info if ev.passed else self.get_logger().warning
+            longer = f'{ev.check_window:g} s' if ev.check_window else 'a full restart'
+            log(f'cycle {ev.cycle}: window check, W = {ev.window:g} s against {longer}: force error {ev.error:.3g}'
+                + ('' if ev.passed else f' -> the window is now {longer}'))
         elif isinstance(ev, TestEnded):
             self._end(not ev.aborted, ev.reason or f'{self._step} steps loaded; specimen at rest')
 

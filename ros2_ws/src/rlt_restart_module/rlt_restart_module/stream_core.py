@@ -22,6 +22,7 @@ from rlt_common.timebase import samples_per_step, seconds_to_samples
 from rlt_restart_module.cycle_builder import CycleBuilder
 from rlt_restart_module.events import Event, StreamStats, TestEnded
 from rlt_restart_module.judgment import JudgmentConfig
+from rlt_restart_module.window import WindowConfig
 
 
 @dataclass(frozen=True)
@@ -40,6 +41,7 @@ class StreamConfig:
         abort_velocity: Speed bound of the return to the initial state on an abort (m/s).
         abort_acceleration: Acceleration bound of that return (m/s^2).
         judgment: Repeatability-check settings (RLT only).
+        window: The restart window (RLT only; disabled by default: full restarts as in the paper).
     """
 
     sample_period: float = 0.001
@@ -53,6 +55,7 @@ class StreamConfig:
     abort_velocity: float = 0.05
     abort_acceleration: float = 10.0
     judgment: JudgmentConfig = field(default_factory=JudgmentConfig)
+    window: WindowConfig = field(default_factory=WindowConfig)
 
 
 @dataclass
