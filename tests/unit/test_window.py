@@ -162,3 +162,32 @@ def test_a_specimen_with_a_long_memory_makes_the_check_widen_the_window_until_th
     peak = np.max(np.abs(f_full))
     late = slice(200, 300)  # after the window settled: within the judgment's 2 % of the peak
     assert np.max(np.abs(f_win[late] - f_full[late])) <= 0.02 * peak
+
+
+@pytest.mark.parametrize('x,v', [(0.02, 0.05), (-0.01, 0.08), (0.0, -0.03)])
+def test_the_smooth_reset_leaves_the_load_with_its_velocity_and_arrives_at_rest(x, v):
+    b = CycleBuilder(N, 1000, 0.0, 'smooth')
+    u = b.reset(x, v, TS)
+    assert u.shape == (1000,) and u[-1] == 0.0
+    vel = np.diff(np.concatenate(([x], u))) / TS
+    assert abs(vel[0] - v) < 1e-3 * max(abs(v), 1e-3)  # no velocity step at the end of the load
+    acc = np.diff(vel) / TS
+    # at rest, and the acceleration fades out (O(1/N_r) of its peak at the last sample, not a step)
+    assert abs(vel[-1]) < 1e-3 * np.max(np.abs(vel)) and abs(acc[-1]) < 1e-2 * np.max(np.abs(acc))
+    # the paper's quadratic starts from rest instead: a velocity step of v
+    q = CycleBuilder(N, 1000, 0.0, 'quadratic').reset(x, v, TS)
+    assert abs((q[0] - x) / TS - v) > 0.5 * abs(v) or v == 0
+
+
+def test_a_reset_too_fast_for_the_actuator_is_refused_by_the_plan():
+    from rlt_bringup.case import load_case
+    from rlt_bringup.plan import plan_run
+    rc = load_case('paper-simulation').run_config('rlt-window', duration=2.0, settings={'restart_node': {
+        'reset_profile': 'smooth', 'reset_duration': 0.01}})
+    plan = plan_run(rc)
+    with pytest.raises(ConfigError, match='reset_duration'):
+        plan.check_limits(0.5, 500.0, 'case')
+    ok = plan_run(load_case('paper-simulation').run_config('rlt-window', duration=2.0, settings={
+        'restart_node': {'reset_profile': 'smooth'}}))
+    ok.check_limits(0.5, 500.0, 'case')
+    assert ok.peaks['reset'][1] < 0.2 * plan.peaks['reset'][1]

@@ -59,8 +59,9 @@ method_overrides:
 
 # Named runs: `rlt run paper-simulation` runs all three. rlt-window restarts from a 0.5-s window after a 0.5-s
 # run-up (docs/restart-window.md has the convergence study behind the choice), checks the window every 100th
-# windowed cycle against 1 s, has no fixed period and waits 0.2 s at rest after each reset: about 2.3 h of test
-# time instead of 39 h, with the full restarts' forces.
+# windowed cycle against 1 s, resets smoothly in 0.5 s (no velocity step at the end of the load), has no fixed
+# period and waits 0.2 s at rest after each reset: 1.76 h of test time instead of 39 h, with the full
+# restarts' forces (`rlt plan paper-simulation`).
 runs:
   rlt: {method: rlt}
   rtht: {method: rtht}
@@ -68,4 +69,4 @@ runs:
     method: rlt
     overrides:
       restart_node: {restart_window: 0.5, runup_duration: 0.5, window_check_every: 100, cycle_period: 0.0,
-                     settle_time: 0.2}
+                     settle_time: 0.2, reset_profile: smooth, reset_duration: 0.5}

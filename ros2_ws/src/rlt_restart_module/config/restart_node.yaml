@@ -8,7 +8,7 @@ restart_node:
     dt: 0.01                                    # Integration step of the numerical substructure; a whole multiple of sample_period. [s] (> 0.0, <= 10.0)
     initial_displacement: 0.0                   # Initial state d_0 the specimen starts, resets and ends at. [m] (>= -10.0, <= 10.0)
     reset_duration: 1.0                         # Duration of the static reset to the initial state. [s] (> 0.0, <= 3600.0)
-    reset_profile: quadratic                    # Shape of the reset in time. (quadratic)
+    reset_profile: quadratic                    # Shape of the reset in time: quadratic (the paper's, a velocity step at the end of the load) or smooth (from the load's end position and velocity to rest). (quadratic | smooth)
     cycle_period: 38.0                          # Fixed restart period (load + reset + wait); 0 for none. [s] (>= 0.0, <= 1000000.0)
     settle_time: 0.0                            # Least wait at the initial state after each reset. [s] (>= 0.0, <= 3600.0)
     repeat_tolerance: 0.02                      # Largest normalised RMS force difference from the previous cycle over the common history for a cycle to be accepted. (>= 0.0, <= 1000.0)

@@ -108,7 +108,7 @@ class RestartLoadingCore(StreamCore):
         self.stats.check_samples += len(load) if check else 0
         self._queue.append(Segment(cycle, attempt, Phase.LOAD, 0, len(load), load))
         self._queue.append(Segment(cycle, attempt, Phase.RESET, -1, self.reset_samples,
-                                    self.builder.reset(history[-1]), end_of_cycle=True))
+                                    self._reset_from(history), end_of_cycle=True))
         self._cycle, self._attempt = cycle, attempt
         self._wait_cycle, self._wait_attempt = cycle, attempt
         self._load_reset_len = len(load) + self.reset_samples
@@ -334,7 +334,7 @@ class ConventionalCore(StreamCore):
             self._wait_cycle = self._step
             if self._step == self.total_steps:
                 self._queue.append(Segment(self._step, 1, Phase.RESET, -1, self.reset_samples,
-                                            self.builder.reset(self.targets[-1])))
+                                            self._reset_from(np.asarray(self.targets))))
                 self._queue_end()
                 self._state = 'done'
                 return True

@@ -37,7 +37,20 @@ def quadratic_reset(tau: np.ndarray) -> np.ndarray:
     return (1.0 - tau) ** 2
 
 
-RESET_PROFILES: dict[str, Callable[[np.ndarray], np.ndarray]] = {'quadratic': quadratic_reset}
+def smooth_reset(tau: np.ndarray) -> np.ndarray:
+    """The position part of the smooth reset, ``1 - h(tau)`` with the run-up's quintic h: no velocity or
+    acceleration at either end; the end velocity of the load is carried by :func:`smooth_reset_velocity`."""
+    return 1.0 - tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+
+
+def smooth_reset_velocity(tau: np.ndarray) -> np.ndarray:
+    """``k(tau) = tau - 6 tau^3 + 8 tau^4 - 3 tau^5``: k'(0) = 1, and k, k', k'' vanish at 1 (k''(0) = 0):
+    the reset leaves the load's last sample with its velocity V (the term ``V T k``) and arrives at rest."""
+    return tau - 6.0 * tau**3 + 8.0 * tau**4 - 3.0 * tau**5
+
+
+RESET_PROFILES: dict[str, Callable[[np.ndarray], np.ndarray]] = {'quadratic': quadratic_reset,
+                                                                  'smooth': smooth_reset}
 
 
 class CycleBuilder:
@@ -125,10 +138,19 @@ class CycleBuilder:
         u[-1] = d_to
         return u
 
-    def reset(self, d_from: float) -> np.ndarray:
-        """Reset command from ``d_from`` (m) back to d_0: shape ``(N_r,)``, the last sample exactly d_0."""
+    def reset(self, d_from: float, v_from: float = 0.0, sample_period: float = 0.001) -> np.ndarray:
+        """Reset command from ``d_from`` (m) back to d_0: shape ``(N_r,)``, the last sample exactly d_0.
+
+        Args:
+            d_from: The load's last command (m).
+            v_from: Its velocity, the last step's (m/s): the smooth profile starts with it (the paper's
+                quadratic ignores it, and keeps the velocity step at the end of the load).
+            sample_period: Ts (s), for the smooth profile's duration N_r Ts.
+        """
         d0 = self.initial_displacement
         u = d0 + (d_from - d0) * self._profile(self._tau)
+        if self._profile is smooth_reset:
+            u += v_from * self.reset_samples * sample_period * smooth_reset_velocity(self._tau)
         u[-1] = d0
         return u
 

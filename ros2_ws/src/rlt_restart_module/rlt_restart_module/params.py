@@ -14,7 +14,8 @@ from rlt_restart_module.judgment import ExhaustedPolicy
 class ResetProfile(StrEnum):
     """Shape of the static reset in time."""
 
-    QUADRATIC = 'quadratic'
+    QUADRATIC = 'quadratic'  #: the paper's (1 - tau)^2: it keeps the velocity step at the end of the load
+    SMOOTH = 'smooth'  #: a quintic from the load's end position and velocity to d_0 at rest: no step
 
 
 
@@ -31,7 +32,9 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               -10.0, 10.0),
     ParamSpec('reset_duration', float, 1.0, 'Duration of the static reset to the initial state.', 's', 0.0,
               3600.0, exclusive_minimum=True),
-    ParamSpec('reset_profile', str, 'quadratic', 'Shape of the reset in time.', choices=choices(ResetProfile)),
+    ParamSpec('reset_profile', str, 'quadratic', 'Shape of the reset in time: quadratic (the paper\'s, a velocity '
+              'step at the end of the load) or smooth (from the load\'s end position and velocity to rest).',
+              choices=choices(ResetProfile)),
     ParamSpec('cycle_period', float, 38.0, 'Fixed restart period (load + reset + wait); 0 for none.', 's', 0.0,
               1.0e6),
     ParamSpec('settle_time', float, 0.0, 'Least wait at the initial state after each reset.', 's', 0.0, 3600.0),

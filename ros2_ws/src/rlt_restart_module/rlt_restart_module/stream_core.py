@@ -213,6 +213,12 @@ class StreamCore:
             self.stats.wait_samples += k
         return block
 
+    def _reset_from(self, history: np.ndarray) -> np.ndarray:
+        """The reset after a load through ``history`` (d_1 .. d_i, m), from d_i with the last step's velocity."""
+        d_prev = float(history[-2]) if len(history) > 1 else self.d0
+        v = (float(history[-1]) - d_prev) / self.config.dt
+        return self.builder.reset(float(history[-1]), v, self.config.sample_period)
+
     def _plan(self) -> bool:
         """Append the next segments if they can be determined now; return whether any were added."""
         raise NotImplementedError
