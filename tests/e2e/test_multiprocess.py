@@ -1,6 +1,7 @@
 """The node executables as separate processes over DDS, through the rlt command, against offline."""
 
 import json
+import re
 import subprocess
 
 import numpy as np
@@ -30,6 +31,13 @@ def test_graph_over_dds_equals_offline(tmp_path):
     assert m['wall_time_s'] > 0 and m['runs']['rlt']['exit_codes'] == {
         'actuator_node': 0, 'restart_node': 0, 'numerical_node': 0}
     assert 'rlt_vs_reference' in g.stdout
+    # rlt run printed each restart-loading run's plan before it started: its test time is the bag's
+    report = json.loads((tmp_path / 'g' / 'report' / 'metrics.json').read_text())
+    for run in ('rlt', 'rlt-window'):
+        planned = re.search(rf'rlt: {run}: test time \S+ \(([0-9.]+) s\)', g.stderr)
+        assert planned, g.stderr
+        assert float(planned.group(1)) == pytest.approx(report['runs'][run]['timing']['test_duration_s'], abs=1e-3)
+    assert re.search(r'^rlt-window +0:0\d:\d\d\.\d{3} ', g.stdout, re.M)  # the summary's test-time table
 
 
 def test_missing_ground_motion_is_one_line_error(tmp_path):

@@ -149,7 +149,7 @@ def describe(p: RunPlan) -> list[str]:
     split = ', '.join(f'{name} {_hms(v)} ({100 * v / tt:.1f} %)' for name, v in
                       (('load', p.load_s), ('run-up', p.runup_s), ('reset', p.reset_s), ('wait', p.wait_s),
                        ('checks', p.check_s)) if v > 0 or name in ('load', 'reset', 'wait'))
-    return [f'{p.label}: test time {_hms(p.test_time_s)} ({p.test_time_s / 3600:.2f} h) for {p.steps} steps, '
+    return [f'{p.label}: test time {_hms(p.test_time_s)} ({p.test_time_s:.3f} s) for {p.steps} steps, '
             f'{p.attempts} loadings, {p.load_samples:,} load samples, bag about {human_bytes(p.bag_bytes)}',
             f'{p.label}:   {split}',
             f'{p.label}:   peak command velocity {p.peak_velocity:.4g} m/s, acceleration {p.peak_acceleration:.4g} '

@@ -122,6 +122,7 @@ def write_results(command: str, case_name: str, case_file: str, configs: Mapping
     ref = refs[next(iter(configs))]
     writing(out / 'histories' / 'reference.csv', ref.write_csv, out / 'histories' / 'reference.csv')
     failure = ''
+    rep: dict[str, Any] | None = None
     if command == 'run':
         rep, failure = _report(histories, refs, out)
         comps = rep['comparisons'] if rep else {}
@@ -144,4 +145,16 @@ def write_results(command: str, case_name: str, case_file: str, configs: Mapping
     writing(out / 'metrics.json', write_json, out / 'metrics.json', metrics)
     if comps:
         print(summary_table(comps))
+    if rep:
+        print(test_time_table({m: rep['runs'][m]['timing'] for m in histories if m in rep['runs']}))
     return metrics, failure
+
+
+def test_time_table(timing: Mapping[str, Mapping[str, Any]]) -> str:
+    """Each run's test time from its bag, for the terminal (``rlt run``'s summary)."""
+    lines = [f'{"run":<20} {"test time":>12} {"h":>8} {"time factor":>12}']
+    for m, t in timing.items():
+        s = float(t['test_duration_s'])
+        hms = f'{int(s // 3600)}:{int(s % 3600 // 60):02d}:{s % 60:06.3f}'
+        lines.append(f'{m:<20} {hms:>12} {s / 3600:>8.3f} {t["time_factor"]:>12.1f}')
+    return '\n'.join(lines)
