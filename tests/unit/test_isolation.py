@@ -38,23 +38,27 @@ def _hold_in_child(path: Path, owner: dict) -> subprocess.Popen:
 
 def test_an_explicit_domain_held_by_another_run_is_refused_naming_it(lockdir):
     lockdir.mkdir()
+    # A domain whose ports nobody binds (this test session's own domain, say, has participants in it).
+    free = iso.claim_domain(None, {'pid': os.getpid()})
+    d = free.domain
+    free.release()
     owner = {'command': 'run', 'case': 'paper-simulation', 'runs': 'rlt', 'pid': 4242, 'out': '/data/a',
              'started': time.time()}
-    p = _hold_in_child(lockdir / 'domain-7.lock', owner)
+    p = _hold_in_child(lockdir / f'domain-{d}.lock', owner)
     try:
-        with pytest.raises(ConfigError, match=r"^ROS_DOMAIN_ID: 7: in use by rlt run paper-simulation \(run rlt, pid "
-                                              r"4242, results /data/a, since \d\d:\d\d:\d\d\)$"):
-            iso.claim_domain(7, {'pid': os.getpid()})
+        with pytest.raises(ConfigError, match=rf"^ROS_DOMAIN_ID: {d}: in use by rlt run paper-simulation \(run rlt, "
+                                              r"pid 4242, results /data/a, since \d\d:\d\d:\d\d\)$"):
+            iso.claim_domain(d, {'pid': os.getpid()})
         # An automatic pick goes around it, and around the domains whose ports are bound.
         claims = [iso.claim_domain(None, {'pid': os.getpid()}) for _ in range(3)]
-        assert len({c.domain for c in claims}) == 3 and 7 not in {c.domain for c in claims}
+        assert len({c.domain for c in claims}) == 3 and d not in {c.domain for c in claims}
         for c in claims:
             c.release()
     finally:
         p.kill()
         p.wait()
     # Released by the kernel when its holder dies: free again.
-    iso.claim_domain(7, {'pid': os.getpid()}).release()
+    iso.claim_domain(d, {'pid': os.getpid()}).release()
 
 
 def test_a_domain_whose_ports_another_process_binds_is_refused_and_skipped(lockdir):

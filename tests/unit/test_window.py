@@ -8,7 +8,7 @@ import pytest
 
 from rlt_actuator_sim.actuator import SecondOrderActuator
 from rlt_actuator_sim.simulated import SimulatedHardware
-from rlt_actuator_sim.specimen import ViscousDamper
+from rlt_actuator_sim.specimen import MaxwellDamper, ViscousDamper
 from rlt_common.errors import ConfigError
 from rlt_common.stream import Phase
 from rlt_restart_module.core import ForceReady, RestartLoadingCore, StreamConfig, WindowChecked
@@ -85,26 +85,6 @@ def test_bad_window_settings_are_refused_naming_the_parameter(cfg, key):
         RestartLoadingCore(StreamConfig(window=cfg), paced=False)
 
 
-class LinearMaxwell:
-    """A spring k in series with a linear dashpot c (relaxation time tau = c / k), driven by velocity: the force
-    remembers about 5 tau of the motion. Exact for velocity held over each sample."""
-
-    memory = True  # the simulated hardware plays every sample of a hold through it
-
-    def __init__(self, c: float, tau: float, ts: float = TS) -> None:
-        self.c, self.decay, self.f = c, math.exp(-ts / tau), 0.0
-
-    def force(self, velocity: np.ndarray) -> np.ndarray:
-        out = np.empty(len(np.atleast_1d(velocity)))
-        for k, v in enumerate(np.atleast_1d(velocity)):
-            self.f = self.decay * self.f + self.c * (1.0 - self.decay) * float(v)
-            out[k] = self.f
-        return out
-
-    def force_scalar(self, velocity: float) -> float:
-        return float(self.force(np.array([velocity]))[0])
-
-
 def _drive(core, targets, specimen):
     hw = SimulatedHardware(SecondOrderActuator(100.0, 0.8, TS), specimen, 0.25)
     hw.activate()
@@ -146,10 +126,10 @@ def test_a_viscous_damper_gives_the_full_restarts_forces_from_a_short_window():
 
 def test_a_specimen_with_a_long_memory_makes_the_check_widen_the_window_until_the_forces_agree():
     targets = 0.01 * np.sin(2 * np.pi * 1.0 * DT * np.arange(1, 301))
-    spec = dict(c=20000.0, tau=0.3)
-    full, _ = _drive(RestartLoadingCore(_config(0.0, settle_time=3.0), paced=False), targets, LinearMaxwell(**spec))
+    spec = dict(coefficient=20000.0, exponent=1.0, relaxation_time=0.3, sample_period=TS)
+    full, _ = _drive(RestartLoadingCore(_config(0.0, settle_time=3.0), paced=False), targets, MaxwellDamper(**spec))
     win, _ = _drive(RestartLoadingCore(_config(0.05, 0.1, 100, settle_time=3.0), paced=False), targets,
-                    LinearMaxwell(**spec))
+                    MaxwellDamper(**spec))
     checks = [e for e in win if isinstance(e, WindowChecked)]
     failed = [c for c in checks if not c.passed]
     assert len(failed) >= 1 and checks[0].window == 0.05 and not checks[0].passed

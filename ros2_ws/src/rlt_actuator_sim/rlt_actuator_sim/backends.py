@@ -12,9 +12,9 @@ from collections.abc import Callable
 
 from rlt_actuator_sim.actuator import SecondOrderActuator
 from rlt_actuator_sim.hardware import HardwareInterface
-from rlt_actuator_sim.params import ActuatorParams, HardwareKind
+from rlt_actuator_sim.params import ActuatorParams, HardwareKind, SpecimenKind
 from rlt_actuator_sim.simulated import SimulatedHardware
-from rlt_actuator_sim.specimen import ViscousDamper
+from rlt_actuator_sim.specimen import BoucWenSpecimen, MaxwellDamper, Specimen, ViscousDamper
 from rlt_actuator_sim.udp_bridge import UdpStreamHardware, UdpUploadHardware, open_bridge
 
 HardwareFactory = Callable[[ActuatorParams], HardwareInterface]
@@ -23,8 +23,18 @@ HardwareFactory = Callable[[ActuatorParams], HardwareInterface]
 def simulated_from_params(p: ActuatorParams) -> SimulatedHardware:
     """The simulated backend from the actuator node's parameters (the controller emulator runs it too)."""
     actuator = SecondOrderActuator(p.natural_frequency, p.damping_ratio, p.sample_period)
-    damper = ViscousDamper(p.damper_coefficient, p.damper_exponent)
-    return SimulatedHardware(actuator, damper, p.stroke_limit, p.displacement_noise, p.force_noise, p.noise_seed)
+    return SimulatedHardware(actuator, specimen_from_params(p), p.stroke_limit, p.displacement_noise, p.force_noise,
+                             p.noise_seed)
+
+
+def specimen_from_params(p: ActuatorParams) -> Specimen:
+    """The simulated specimen ``p.specimen`` names (the controller emulator plays it too)."""
+    if p.specimen is SpecimenKind.MAXWELL:
+        return MaxwellDamper(p.damper_coefficient, p.damper_exponent, p.relaxation_time, p.sample_period)
+    if p.specimen is SpecimenKind.BOUC_WEN:
+        return BoucWenSpecimen(p.bouc_wen_stiffness, p.bouc_wen_post_yield_ratio, p.bouc_wen_A, p.bouc_wen_beta,
+                               p.bouc_wen_gamma, p.bouc_wen_n, p.sample_period)
+    return ViscousDamper(p.damper_coefficient, p.damper_exponent)
 
 
 def udp_from_params(p: ActuatorParams) -> UdpStreamHardware | UdpUploadHardware:

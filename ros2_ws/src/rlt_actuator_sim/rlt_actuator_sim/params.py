@@ -17,6 +17,14 @@ class HardwareKind(StrEnum):
     UDP = 'udp'              #: a real-time controller, through the UDP bridge
 
 
+class SpecimenKind(StrEnum):
+    """The simulated specimen."""
+
+    VISCOUS = 'viscous'    #: the paper's viscous damper R = c sgn(v)|v|^alpha
+    MAXWELL = 'maxwell'    #: that dashpot in series with a spring: a viscoelastic damper with a memory
+    BOUC_WEN = 'bouc_wen'  #: a hysteretic specimen whose state a restart does not reset
+
+
 class BridgeMode(StrEnum):
     """How the UDP bridge hands a block to the controller."""
 
@@ -56,6 +64,18 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               'N*(s/m)^alpha', 0.0, 1.0e9),
     ParamSpec('damper_exponent', float, 0.5, 'Damper velocity exponent alpha.', '', 0.0, 10.0,
               exclusive_minimum=True),
+    ParamSpec('specimen', str, 'viscous', 'Simulated specimen: viscous (the paper\'s damper), maxwell (that dashpot '
+              'in series with a spring, relaxation time relaxation_time) or bouc_wen (hysteretic, bouc_wen_*).',
+              choices=choices(SpecimenKind)),
+    ParamSpec('relaxation_time', float, 0.3, 'Maxwell damper: c / k_d, which sets the spring k_d.', 's', 0.0, 1.0e3,
+              exclusive_minimum=True),
+    ParamSpec('bouc_wen_stiffness', float, 2.0e5, 'Bouc-Wen: initial stiffness k.', 'N/m', 0.0, 1.0e12,
+              exclusive_minimum=True),
+    ParamSpec('bouc_wen_post_yield_ratio', float, 0.1, 'Bouc-Wen: post-yield stiffness ratio a.', '', 0.0, 0.999),
+    ParamSpec('bouc_wen_A', float, 1.0, 'Bouc-Wen: A.', '', 0.0, 1.0e6, exclusive_minimum=True),
+    ParamSpec('bouc_wen_beta', float, 150.0, 'Bouc-Wen: beta.', '1/m', -1.0e9, 1.0e9),
+    ParamSpec('bouc_wen_gamma', float, 50.0, 'Bouc-Wen: gamma (beta + gamma > 0).', '1/m', -1.0e9, 1.0e9),
+    ParamSpec('bouc_wen_n', float, 1.0, 'Bouc-Wen: smoothness n.', '', 1.0, 20.0),
     ParamSpec('stroke_limit', float, 0.25, 'Largest |command| the actuator accepts.', 'm', 0.0, 10.0,
               exclusive_minimum=True),
     ParamSpec('displacement_noise', float, 0.0, 'Standard deviation of displacement measurement noise.', 'm',
@@ -139,6 +159,14 @@ class ActuatorParams(Params):
     damping_ratio: float
     damper_coefficient: float  # N*(s/m)^alpha
     damper_exponent: float
+    specimen: SpecimenKind
+    relaxation_time: float  # s
+    bouc_wen_stiffness: float  # N/m
+    bouc_wen_post_yield_ratio: float
+    bouc_wen_A: float
+    bouc_wen_beta: float  # 1/m
+    bouc_wen_gamma: float  # 1/m
+    bouc_wen_n: float
     stroke_limit: float  # m
     displacement_noise: float  # m
     force_noise: float  # N

@@ -11,7 +11,7 @@ import numpy as np
 
 from rlt_actuator_sim.actuator import SecondOrderActuator
 from rlt_actuator_sim.hardware import TickedHardware, admit
-from rlt_actuator_sim.specimen import ViscousDamper
+from rlt_actuator_sim.specimen import Specimen
 from rlt_common.errors import SafetyError
 from rlt_common.stream import Measurements, Setpoints
 
@@ -31,7 +31,7 @@ class SimulatedHardware(TickedHardware):
         noise_seed: Seed of the noise generator (runs are repeatable).
     """
 
-    def __init__(self, actuator: SecondOrderActuator, damper: ViscousDamper, stroke_limit: float,
+    def __init__(self, actuator: SecondOrderActuator, damper: Specimen, stroke_limit: float,
                  displacement_noise: float = 0.0, force_noise: float = 0.0, noise_seed: int = 0) -> None:
         self.actuator = actuator
         self.damper = damper
@@ -55,6 +55,8 @@ class SimulatedHardware(TickedHardware):
 
     def activate(self) -> None:
         self.actuator.reset(self._initial)
+        if self.damper.memory:
+            self.damper.reset()  # the specimen is new, at rest, at the start of a test
         self._next_sample = 0
         self._measured.clear()
         self._active = True
@@ -66,17 +68,17 @@ class SimulatedHardware(TickedHardware):
         """Play ``block`` at once; its measurements wait for :meth:`read`."""
         admit(block, self._active, self._next_sample, self.stroke_limit)
         cmd = np.asarray(block.command, dtype=float)
-        if block.held and not getattr(self.damper, 'memory', False):
+        if block.held and not self.damper.memory:
             d1, v1 = self.actuator.hold(float(cmd[0]), block.count)
             d, v = np.array([d1]), np.array([v1])
+            f = self.damper.respond(d, v)
         elif block.held:  # a specimen with a state lives through every sample of the hold
             d, v = self.actuator.respond(np.full(block.count, float(cmd[0])))
-            f = self.damper.force(v)
+            f = self.damper.respond(d, v)
             d, v, f = d[-1:], v[-1:], f[-1:]
         else:
             d, v = self.actuator.respond(cmd)
-        if not (block.held and getattr(self.damper, 'memory', False)):
-            f = self.damper.force(v)
+            f = self.damper.respond(d, v)
         if self.displacement_noise > 0:
             d = d + self._rng.normal(0.0, self.displacement_noise, d.shape)
         if self.force_noise > 0:
@@ -98,7 +100,8 @@ class SimulatedHardware(TickedHardware):
         d, v = float(self.actuator.state[0]), float(self.actuator.state[1])
         self.actuator.state[0] = a00 * d + a01 * v + b0 * command
         self.actuator.state[1] = a10 * d + a11 * v + b1 * command
-        f = self.damper.force_scalar(v)
+        f = self.damper.force_scalar(v) if not self.damper.memory else \
+            float(self.damper.respond(np.array([d]), np.array([v]))[0])
         if self.displacement_noise > 0:
             d += float(self._rng.normal(0.0, self.displacement_noise))
         if self.force_noise > 0:

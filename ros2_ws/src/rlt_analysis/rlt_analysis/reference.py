@@ -95,6 +95,13 @@ def _recorded(cfg: Mapping[str, Any]) -> tuple[dict[str, Any], float, float, Vel
         raise BagError('rlt.run_config', f'incomplete run configuration (missing {exc})') from exc
 
 
+def specimen_without_reference(actuator: Mapping[str, Any]) -> str:
+    """The specimen of an actuator configuration when it has no pure-numerical reference here (the reference
+    models the case's viscous damper only), else ``''``."""
+    kind = str(actuator.get('specimen', 'viscous'))
+    return '' if kind == 'viscous' else kind
+
+
 def config_reference_key(cfg: Mapping[str, Any]) -> str:
     """:func:`reference_key` of a recorded run configuration (``rlt.run_config``).
 

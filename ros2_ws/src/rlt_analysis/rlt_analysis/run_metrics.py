@@ -13,7 +13,7 @@ import numpy as np
 from rlt_analysis.history import StepHistory
 from rlt_analysis.metrics import compare, tracking_error
 from rlt_analysis.record import LOAD, RESET, WAIT, RunRecord
-from rlt_analysis.reference import config_reference_key, reference_from_config
+from rlt_analysis.reference import config_reference_key, reference_from_config, specimen_without_reference
 
 DEFINITIONS = {
     'amplitude_deviation_pct': '100 |max|x| - max|y|| / max|y| (x test, y reference), per-step signals',
@@ -263,7 +263,11 @@ def compute_metrics(records: list[RunRecord], references: Iterable[StepHistory] 
     refs: dict[str, StepHistory] = {}
     source: dict[str, str] = {}
     for label, r in zip(labels, records):
-        if r.config:
+        other = specimen_without_reference(r.config.get('parameters', {}).get('actuator_node', {})) \
+            if r.config else ''
+        if other:
+            source[label] = f'none: the {other} specimen has no pure-numerical reference'
+        elif r.config:
             key = config_reference_key(r.config)
             source[label] = 'given' if key in given else 'computed from the recorded configuration'
             if key not in known:

@@ -101,7 +101,11 @@ def plan_run(rc: RunConfig, targets: np.ndarray | None = None) -> RunPlan:
     t0 = time.perf_counter()
     if targets is None:
         from rlt_bringup.results import references
-        targets = np.asarray(references({rc.label: rc})[rc.label].target[1:], dtype=float)
+        ref = references({rc.label: rc}).get(rc.label)
+        if ref is None:  # a specimen without a reference: the targets of an offline run of the case
+            from rlt_bringup.offline import run_offline
+            ref = run_offline(rc)
+        targets = np.asarray(ref.target[1:], dtype=float)
     n_steps = len(targets)
     rp = rc.restart_params
     Ts = rp.sample_period

@@ -18,7 +18,7 @@ from typing import Any
 
 from rlt_analysis.history import StepHistory
 from rlt_analysis.jsonfile import write_json
-from rlt_analysis.reference import reference_history, reference_key
+from rlt_analysis.reference import reference_history, reference_key, specimen_without_reference
 from rlt_analysis.run_metrics import COMPARISON_TERMS, DEFINITIONS, comparisons
 from rlt_bringup.case import RunConfig
 from rlt_common.errors import RltError
@@ -55,6 +55,8 @@ def references(configs: Mapping[str, RunConfig]) -> dict[str, StepHistory]:
     by_key = _REFERENCES
     out: dict[str, StepHistory] = {}
     for label, rc in configs.items():
+        if specimen_without_reference(rc.actuator):
+            continue  # compared with the other runs only
         ag = rc.ground_motion().acceleration
         c, alpha = rc.actuator['damper_coefficient'], rc.actuator['damper_exponent']
         key = reference_key(rc.numerical, c, alpha, rc.reference_velocity, ag)
@@ -119,8 +121,9 @@ def write_results(command: str, case_name: str, case_file: str, configs: Mapping
         ResultsWriteError: If a file cannot be written.
     """
     refs = references(configs)
-    ref = refs[next(iter(configs))]
-    writing(out / 'histories' / 'reference.csv', ref.write_csv, out / 'histories' / 'reference.csv')
+    ref = next(iter(refs.values()), None)
+    if ref is not None:
+        writing(out / 'histories' / 'reference.csv', ref.write_csv, out / 'histories' / 'reference.csv')
     failure = ''
     rep: dict[str, Any] | None = None
     if command == 'run':
@@ -130,14 +133,15 @@ def write_results(command: str, case_name: str, case_file: str, configs: Mapping
     else:
         comps = comparisons([(m, configs[m].method, h) for m, h in histories.items()], refs)
         peaks = {m: h.peaks() for m, h in histories.items()}
-    peaks['reference'] = ref.peaks()
+    if ref is not None:
+        peaks['reference'] = ref.peaks()
     metrics = {
         'case': case_name, 'case_file': case_file, 'command': command, 'interrupted': interrupted,
         # rlt run: the comparisons and peaks are the report's, from the bags; what else is here is the supervisor's
         'derived_from': f'{REPORT_DIR}/metrics.json' if command == 'run' and not failure else '',
         'report_error': failure,
         'comparisons': comps, 'definitions': {k: DEFINITIONS[k] for k in COMPARISON_TERMS},
-        'runs': {**{m: h.info for m, h in histories.items()}, 'reference': ref.info},
+        'runs': {**{m: h.info for m, h in histories.items()}, **({'reference': ref.info} if ref else {})},
         'not_run': [m for m in configs if m not in histories],
         'peaks': peaks,
         'wall_time_s': time.perf_counter() - t0,

@@ -222,7 +222,7 @@ class RestartLoadingCore(StreamCore):
         idx = sp.sample_index + sp.count - 1
         ready = ForceReady(cycle, float(m.force[-1]), self._buf_last[0], self._buf_last[1], float(sp.command[-1]),
                            attempt, error, flagged, idx, idx * self.config.sample_period,
-                           window=self._buf_window * self.config.dt)
+                           window=self._buf_window * self.config.dt, window_checks_failed=self._failed_at(cycle))
         if self._buf_window and self._windowed_accepted % self.config.window.check_every == 0:
             self._pending, self._check_due = ready, 2 * self._buf_nominal  # a longer loading first
             return events
@@ -230,6 +230,15 @@ class RestartLoadingCore(StreamCore):
         self.stats.windowed += int(self._buf_window > 0)
         events.append(ready)
         return events
+
+    def _failed_at(self, cycle: int) -> int:
+        """Window checks of ``cycle`` that disagreed (the last few of the log: they are in cycle order)."""
+        n = 0
+        for c in reversed(self.window_history):
+            if c.cycle != cycle:
+                break
+            n += int(not c.passed)
+        return n
 
     def _window_failed(self, checked: WindowChecked, longer: int) -> WindowChecked:
         """Record a check that disagreed and make ``longer`` (steps) the window for the rest of the test; the
@@ -293,9 +302,8 @@ class RestartLoadingCore(StreamCore):
         self._pending = None
         self._windowed_accepted += int(pending.window > 0)
         self.stats.windowed += int(pending.window > 0)
-        failed = sum(1 for c in self.window_history if c.cycle == sp.cycle and not c.passed)
         events.append(dataclasses.replace(pending, attempts=sp.attempt, window_check_error=error,
-                                          window_checks_failed=failed))
+                                          window_checks_failed=self._failed_at(sp.cycle)))
         return events
 
 
