@@ -117,6 +117,12 @@ class RunRecord:
     ended: str
     stop: str
     diagnostics: dict[str, list[tuple[float, dict[str, str]]]] = field(default_factory=dict)
+    #: Per step: the restart window of its force (s; 0: from t = 0), its window check's error (NaN: none) and
+    #: the checks that failed at it (from ``rlt/restoring_force``; bags before windows: all 0 / NaN).
+    windows: dict[int, tuple[float, float, int]] = field(default_factory=dict)
+    #: What the specimen went through over every streamed sample with a measurement: ``stroke_m`` (sum of
+    #: |change| of the measured displacement) and ``energy_j`` (sum of force x velocity x Ts).
+    exposure: dict[str, float] = field(default_factory=dict)
 
     @property
     def label(self) -> str:
@@ -166,6 +172,7 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
     state = {k: np.full(total + 1, math.nan) for k in ('d', 'v', 'a', 'ag', 'R')}
     statuses: dict[str, tuple[int, str, int, float]] = {}
     aborts: list[tuple[str, str]] = []
+    windows: dict[int, tuple[float, float, int]] = {}
     # Pass 1: per-step topics and status.
     diagnostics: dict[str, list[tuple[float, dict[str, str]]]] = {}
     for topic, ts, m in bag.messages(_SMALL):
@@ -196,6 +203,8 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
             steps.record(i, m.force, m.displacement, m.velocity, m.attempts, m.repeatability_error, m.flagged,
                          m.header.stamp.sec + m.header.stamp.nanosec * 1e-9)
             steps.command[i] = m.command
+            windows[i] = (float(getattr(m, 'window', 0.0)), float(getattr(m, 'window_check_error', math.nan)),
+                          int(getattr(m, 'window_checks_failed', 0)))
         else:
             for k, v in (('d', m.displacement), ('v', m.velocity), ('a', m.acceleration),
                          ('ag', m.ground_acceleration), ('R', m.restoring_force)):
@@ -226,6 +235,8 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
     sample_period = float(config['parameters']['restart_node']['sample_period']) if config else math.nan
     total_samples = 0
     cur_cycle = -1
+    exposure = {'stroke_m': 0.0, 'energy_j': 0.0}
+    last_d: list[float] = []
 
     def fold(sp: Any, me: Any | None) -> None:
         nonlocal total_samples, cur_cycle
@@ -246,6 +257,13 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
             cs.err_peak = max(cs.err_peak, float(np.max(np.abs(e))) if len(e) else 0.0)
             cs.cmd_peak = max(cs.cmd_peak, float(np.max(np.abs(cmd))) if len(cmd) else 0.0)
             cs.load_samples += len(e)
+        if me is not None and not sp.held and len(me.displacement) == len(cmd) and len(cmd):
+            d = np.asarray(me.displacement, dtype=float)
+            exposure['stroke_m'] += float(np.sum(np.abs(np.diff(d)))) + (abs(float(d[0]) - last_d[0]) if last_d
+                                                                        else 0.0)
+            exposure['energy_j'] += float(np.dot(np.asarray(me.force, dtype=float),
+                                                 np.asarray(me.velocity, dtype=float))) * sample_period
+            last_d[:] = [float(d[-1])]
         if key[0] != cur_cycle:
             # a new cycle: the previous one's samples go unless they were asked for
             for k in [k for k in parts if k[0] == cur_cycle and cur_cycle not in keep]:
@@ -293,7 +311,7 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
         kept[key] = CycleSamples(*(np.concatenate([p[j] for p in ps]) for j in range(6)))
 
     rec = RunRecord(bag, config, method, clock, total, steps, state, cycles, kept, statuses, aborts,
-                    sample_period, total_samples, '', '', diagnostics)
+                    sample_period, total_samples, '', '', diagnostics, windows, exposure)
     rec.ended, rec.stop = _ending(rec)
     return rec
 

@@ -46,6 +46,14 @@ DEFINITIONS = {
                                        'the end block, x Ts',
     'realtime.stream.latency_*_s': 'time from publishing a setpoint block to receiving its measurements (the '
                                    'look-ahead in flight plus transport)',
+    'window.*': 'the restart window of each step\'s force (rlt/restoring_force): steps from a window and from t = 0, '
+                'the first and final W, its changes, the window checks made and failed and their largest error',
+    'exposure.stroke_m': 'sum of |change| of the measured displacement over every sample streamed (m); '
+                         'stroke_ratio: over one conventional pass, sum |d_i - d_(i-1)| of the accepted targets',
+    'exposure.energy_j': 'sum of force x velocity x Ts over every sample: the energy the specimen dissipated (J); '
+                         'energy_ratio: over one pass, sum R_i (d_i - d_(i-1))',
+    'exposure.loadings': 'times the specimen was loaded from rest (restart loading: every attempt and check; the '
+                         'conventional RTHT: 1); loadings_ratio: over one pass',
     'realtime.*.thread_cpu_pct': 'CPU time of the loop\'s thread / wall time since the loop started, percent of a core '
                                  '(process_cpu_s: the whole node process, start-up included)',
 }
@@ -156,7 +164,39 @@ def run_metrics(rec: RunRecord) -> dict[str, Any]:
         'peaks': {'displacement_m': float(np.nanmax(np.abs(st.target[:done + 1]))),
                   'force_n': float(np.nanmax(np.abs(st.force[:done + 1])))},
         'realtime': realtime_metrics(rec),
+        'window': window_metrics(rec),
+        'exposure': exposure_metrics(rec),
     }
+
+
+def window_metrics(rec: RunRecord) -> dict[str, Any] | None:
+    """The restart window over the run (``None`` when every force came from t = 0 and nothing was checked)."""
+    w = [rec.windows[i] for i in sorted(rec.windows)]
+    if not w or not any(x[0] > 0 or math.isfinite(x[1]) for x in w):
+        return None
+    windowed = [x[0] for x in w if x[0] > 0]
+    return {'windowed_steps': len(windowed), 'full_restart_steps': len(w) - len(windowed),
+            'first_window_s': windowed[0] if windowed else 0.0, 'final_window_s': w[-1][0],
+            'window_changes': int(sum(1 for a, b in zip(windowed, windowed[1:]) if b != a)),
+            'checks': int(sum(1 for x in w if math.isfinite(x[1]))),
+            'checks_failed': int(sum(x[2] for x in w)),
+            'max_check_error': max((x[1] for x in w if math.isfinite(x[1])), default=math.nan)}
+
+
+def exposure_metrics(rec: RunRecord) -> dict[str, Any]:
+    """What the specimen went through (from every sample measured), and as a ratio to one conventional pass
+    through the accepted targets (stroke: sum |d_i - d_{i-1}|; energy: sum R_i (d_i - d_{i-1}); one loading)."""
+    done = rec.completed_steps
+    d = rec.steps.target[:done + 1]
+    f = rec.steps.force[1:done + 1]
+    dd = np.diff(d)
+    one_stroke = float(np.nansum(np.abs(dd)))
+    one_energy = float(np.nansum(f * dd))
+    stroke, energy = rec.exposure.get('stroke_m', math.nan), rec.exposure.get('energy_j', math.nan)
+    loadings = len([c for c in rec.cycles if c.samples.get(LOAD)]) if rec.method == 'rlt' else 1
+    return {'stroke_m': stroke, 'energy_j': energy, 'loadings': loadings,
+            'stroke_ratio': stroke / one_stroke if one_stroke else math.nan,
+            'energy_ratio': energy / one_energy if one_energy else math.nan, 'loadings_ratio': float(loadings)}
 
 
 def diag_number(text: str) -> float:

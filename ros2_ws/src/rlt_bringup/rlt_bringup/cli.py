@@ -265,7 +265,9 @@ def main(argv: list[str] | None = None) -> int:
                     continue
                 plan.check_limits(rc.actuator['velocity_limit'], rc.actuator['acceleration_limit'],
                                   f'{case.path}: nodes.restart_node')
-                print(f'rlt: {describe(plan)[0]}', file=sys.stderr, flush=True)
+                lines = describe(plan)
+                for line in lines[:1] + (lines[-1:] if plan.stopped else []):
+                    print(f'rlt: {line}', file=sys.stderr, flush=True)
             if args.command == 'plan':
                 return 0
         first = next(iter(configs.values()))

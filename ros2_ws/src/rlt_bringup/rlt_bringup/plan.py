@@ -20,7 +20,7 @@ import numpy as np
 
 from rlt_bringup.budget import estimate_bag_bytes, human_bytes
 from rlt_bringup.case import RunConfig
-from rlt_common.errors import ConfigError
+from rlt_common.errors import ConfigError, RltError
 from rlt_common.stream import Measurements
 from rlt_restart_module.core import ForceReady, config_from_params, make_core
 
@@ -48,6 +48,7 @@ class RunPlan:
         peaks: The same by phase: ``{'load' | 'reset' | 'wait': (m/s, m/s^2)}`` (run-ups are in the loads).
         runup_peaks: The run-ups' largest |velocity| (m/s) and |acceleration| (m/s^2), of the continuous quintic
             (what the restart node checks before it sends one).
+        stopped: Why the planned test stops before its end (a reference target outside the stroke...), or ``''``.
         window_checks: Window checks planned.
         wall_s: Time the plan took (s).
     """
@@ -69,6 +70,7 @@ class RunPlan:
     wall_s: float
     peaks: dict[str, tuple[float, float]]
     runup_peaks: tuple[float, float] = (0.0, 0.0)
+    stopped: str = ''
 
     def check_limits(self, velocity_limit: float, acceleration_limit: float, source: str) -> None:
         """Refuse, before anything moves, a run whose commands would break the actuator's limits.
@@ -111,7 +113,17 @@ def plan_run(rc: RunConfig, targets: np.ndarray | None = None) -> RunPlan:
     Ts = rp.sample_period
     core = make_core(rc.method, config_from_params(rp), paced=False)
     delay = float(rc.numerical['compute_delay'])
-    core.add_target(1, float(targets[0]), delay, n_steps)
+    stopped = ''
+
+    def give(step: int, at: float) -> None:
+        nonlocal stopped
+        try:
+            core.add_target(step, float(targets[step - 1]), at, n_steps)
+        except RltError as exc:  # as the restart node would: the test stops there, at rest
+            stopped = f'the plan stops at step {step}: {exc}'
+            core.abort(str(exc))
+
+    give(1, delay)
     prev = np.array([rp.initial_displacement, rp.initial_displacement])  # the two last commands
     peaks: dict[str, tuple[float, float]] = {}
     while not core.finished:
@@ -132,14 +144,14 @@ def plan_run(rc: RunConfig, targets: np.ndarray | None = None) -> RunPlan:
                             else np.full(1, sp.command[0]), velocity=zeros, force=zeros)
         for ev in core.on_measurements(meas):
             if isinstance(ev, ForceReady) and ev.step < n_steps:
-                core.add_target(ev.step + 1, float(targets[ev.step]), ev.test_time + delay, n_steps)
+                give(ev.step + 1, ev.test_time + delay)
     st = core.stats
     runup, check_samples = st.runup_samples, st.check_samples
     loads = st.load_samples - runup - check_samples
     return RunPlan(rc.label, n_steps, st.attempts, st.samples * Ts, loads * Ts, runup * Ts, st.reset_samples * Ts,
                    st.wait_samples * Ts, check_samples * Ts, st.load_samples, estimate_bag_bytes(rc),
                    max(v for v, _ in peaks.values()), max(a for _, a in peaks.values()), st.window_checks,
-                   time.perf_counter() - t0, peaks, (st.runup_velocity, st.runup_acceleration))
+                   time.perf_counter() - t0, peaks, (st.runup_velocity, st.runup_acceleration), stopped)
 
 
 def _hms(seconds: float) -> str:
@@ -157,7 +169,7 @@ def describe(p: RunPlan) -> list[str]:
             f'{p.attempts} loadings, {p.load_samples:,} load samples, bag about {human_bytes(p.bag_bytes)}',
             f'{p.label}:   {split}',
             f'{p.label}:   peak command velocity {p.peak_velocity:.4g} m/s, acceleration {p.peak_acceleration:.4g} '
-            f'm/s^2; window checks {p.window_checks}']
+            f'm/s^2; window checks {p.window_checks}'] + ([f'{p.label}:   {p.stopped}'] if p.stopped else [])
 
 
 __all__ = ['RunPlan', 'describe', 'plan_run']
