@@ -36,3 +36,18 @@ def test_the_plan_sees_the_peak_command_rates_of_the_loads():
     # the steepest step of the ramps: max |d_k - d_k-1| / dt
     steepest = float(np.max(np.abs(np.diff(np.concatenate(([0.0], targets)))))) / 0.01
     assert plan.peak_velocity == pytest.approx(steepest, rel=1e-9)
+
+
+def test_the_progress_eta_follows_the_plan():
+    from rlt_bringup.monitor import _clock_text, progress_line
+    rc = load_case('paper-simulation').run_config('rlt', duration=3.0)
+    plan = plan_run(rc)
+    assert len(plan.progress) == 300 and plan.progress[-1][1] == plan.load_samples - 0  # all loaded at the end
+    t100, loaded100 = plan.progress[99]
+    # real time: the planned test time left; accelerated: the wall time so far scaled by the samples left
+    assert plan.eta(100, 50.0, realtime=True) == pytest.approx(plan.test_time_s - t100)
+    assert plan.eta(100, 5.0, realtime=False) == pytest.approx(5.0 * (plan.load_samples - loaded100) / loaded100)
+    # restart cycles grow with the step: a third of the steps is far less than a third of the samples
+    assert loaded100 < plan.load_samples / 5
+    line = progress_line('rlt', 100, 300, 5.0, {}, 0.0, lambda s, e: plan.eta(s, e, realtime=False))
+    assert f'ETA {_clock_text(plan.eta(100, 5.0, realtime=False))}' in line

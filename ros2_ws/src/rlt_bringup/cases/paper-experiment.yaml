@@ -74,3 +74,10 @@ runs:
   rlt-1: {method: rlt, overrides: {restart_node: {cycle_period: 7.0}}}   # RTHT-RLT-1, 4200 s
   rlt-2: {method: rlt, overrides: {restart_node: {cycle_period: 8.0}}}   # RTHT-RLT-2, 4800 s
   rtht: {method: rtht}                                                   # conventional RTHT, 6 s
+  # RTHT-RLT from a 0.5-s window after a 0.5-s run-up, checked every 100th windowed cycle, a smooth 0.5-s
+  # reset and 0.2 s at rest, no fixed period: `rlt plan paper-experiment --method rlt-window`.
+  rlt-window:
+    method: rlt
+    overrides:
+      restart_node: {restart_window: 0.5, runup_duration: 0.5, window_check_every: 100, cycle_period: 0.0,
+                     settle_time: 0.2, reset_profile: smooth, reset_duration: 0.5}

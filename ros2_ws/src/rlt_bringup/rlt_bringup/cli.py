@@ -28,8 +28,10 @@ A RUN is a method (rlt, rtht) or a run the case names (paper-experiment: rlt-1, 
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -254,9 +256,10 @@ def main(argv: list[str] | None = None) -> int:
         # offline runs the cores unpaced whatever the case says: its configuration is the accelerated one
         clock = args.clock if args.command == 'run' else None if args.command == 'plan' else 'accelerated'
         configs = {m: case.run_config(m, duration=args.duration, clock=clock, settings=settings) for m in runs}
+        etas: dict[str, Callable[[int, float], float]] = {}
         if args.command in ('plan', 'run'):
             from rlt_bringup.plan import describe, plan_run
-            for rc in configs.values():
+            for m, rc in configs.items():
                 if args.command == 'run' and rc.method != 'rlt':
                     continue  # the conventional RTHT's lab time is its record's
                 plan = plan_run(rc)
@@ -266,6 +269,7 @@ def main(argv: list[str] | None = None) -> int:
                 plan.check_limits(rc.actuator['velocity_limit'], rc.actuator['acceleration_limit'],
                                   f'{case.path}: nodes.restart_node')
                 lines = describe(plan)
+                etas[m] = functools.partial(plan.eta, realtime=rc.clock == 'realtime')
                 for line in lines[:1] + (lines[-1:] if plan.stopped else []):
                     print(f'rlt: {line}', file=sys.stderr, flush=True)
             if args.command == 'plan':
@@ -319,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
                 try:
                     h = run_graph(rc, out, show_progress=not args.quiet, storage=args.storage,
                                   emulate_controller=emulate, emulator_args=emulator_args, domain=domain,
-                                  session=session, signals=signals)
+                                  session=session, signals=signals, eta=etas.get(m))
                 finally:
                     # the results are written from the record whatever the first two signals said; a third skips
                     signals.interrupt_after = 3

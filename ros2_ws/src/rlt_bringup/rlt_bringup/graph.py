@@ -26,6 +26,7 @@ re-exported.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from rlt_analysis.history import StepHistory
@@ -46,7 +47,8 @@ _cause_first = cause_first  # its former name, for the tests that import it
 def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeout: float | None = None,
               log_level: str = 'warn', record: bool = True, storage: str = 'mcap',
               emulate_controller: bool = True, emulator_args: tuple[str, ...] = (), domain: int | None = None,
-              session: int | None = None, signals: StopSignals | None = None) -> StepHistory:
+              session: int | None = None, signals: StopSignals | None = None,
+              eta: Callable[[int, float], float] | None = None) -> StepHistory:
     """Run one method of a case through the three-process graph (:class:`Supervisor`).
 
     Args:
@@ -66,11 +68,12 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
         session: The run's session id (``None``: draw one).
         signals: The stop signals received by this process (``rlt`` installs them): the first stops the
             test under control, a third makes every process exit at once.
+        eta: The progress line's ETA ``(step, elapsed s) -> s`` left, from the run's plan (``None``: extrapolated).
 
     Returns:
         The per-step history, with ``info`` holding the outcome (``aborted``, ``reason``, ``interrupted``)
         and timings.
     """
-    options = RunOptions(show_progress, timeout, log_level, record, storage, emulate_controller, emulator_args)
+    options = RunOptions(show_progress, timeout, log_level, record, storage, emulate_controller, emulator_args, eta)
     return Supervisor(rc, out_dir, options, domain, session, signals).run()
 

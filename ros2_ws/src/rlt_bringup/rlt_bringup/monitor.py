@@ -28,18 +28,22 @@ def _clock_text(seconds: float) -> str:
 
 
 def progress_line(label: str, step: int, total: int, elapsed: float, timing: dict[str, dict[str, str]],
-                  period: float = 0.0) -> str:
+                  period: float = 0.0, eta: Callable[[int, float], float] | None = None) -> str:
     """``rlt: RUN step i/N (p %) elapsed h:mm:ss ETA h:mm:ss [real-time figures]``.
 
     With a fixed restart period ``period`` (s of test time, real time) the ETA is the cycles left times
     the period. Otherwise it extrapolates the average rate since the start: restart cycles grow longer with
     the step, so an early ETA is a lower bound. The real-time figures are the latest ``/diagnostics`` of
-    the playback clock (underruns, lowest buffer level, p99 lateness).
+    the playback clock (underruns, lowest buffer level, p99 lateness). With ``eta(step, elapsed)`` (the run's
+    lab-time plan, :meth:`rlt_bringup.plan.RunPlan.eta`) the ETA follows the plan instead.
     """
     rate = step / elapsed if elapsed > 0 else 0.0
-    eta = (total - step) * period if period > 0 else (total - step) / rate if rate > 0 else math.inf
+    left = (total - step) * period if period > 0 else (total - step) / rate if rate > 0 else math.inf
+    if eta is not None and step > 0:
+        left = eta(step, elapsed)
+    eta_s = left
     line = (f'rlt: {label} step {step}/{total} ({100.0 * step / max(total, 1):.1f} %)  elapsed {_clock_text(elapsed)}'
-            f'  ETA {_clock_text(eta)}')
+            f'  ETA {_clock_text(eta_s)}')
     play = timing.get('actuator_node: playback')
     if play:
         try:

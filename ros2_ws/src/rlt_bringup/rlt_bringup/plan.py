@@ -13,6 +13,7 @@ sample streamed (as the actuator's interlocks compute them), run-ups and resets 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -49,6 +50,7 @@ class RunPlan:
         runup_peaks: The run-ups' largest |velocity| (m/s) and |acceleration| (m/s^2), of the continuous quintic
             (what the restart node checks before it sends one).
         stopped: Why the planned test stops before its end (a reference target outside the stroke...), or ``''``.
+        progress: ``(test time s, load samples so far)`` when each step's force is out, steps 1 .. N.
         window_checks: Window checks planned.
         wall_s: Time the plan took (s).
     """
@@ -71,6 +73,18 @@ class RunPlan:
     peaks: dict[str, tuple[float, float]]
     runup_peaks: tuple[float, float] = (0.0, 0.0)
     stopped: str = ''
+    progress: tuple[tuple[float, int], ...] = ()
+
+    def eta(self, step: int, elapsed: float, realtime: bool) -> float:
+        """Seconds left once ``step`` forces are out after ``elapsed`` s of wall time, by the plan: in real time
+        the planned test time left; accelerated, the elapsed time scaled by the load samples left (the wall
+        time of an accelerated run goes with the samples it loads, not with its waits)."""
+        if not self.progress or step < 1:
+            return math.inf
+        t, loaded = self.progress[min(step, len(self.progress)) - 1]
+        if realtime:
+            return max(0.0, self.test_time_s - t)
+        return elapsed * (self.load_samples - loaded) / loaded if loaded else math.inf
 
     def check_limits(self, velocity_limit: float, acceleration_limit: float, source: str) -> None:
         """Refuse, before anything moves, a run whose commands would break the actuator's limits.
@@ -124,6 +138,7 @@ def plan_run(rc: RunConfig, targets: np.ndarray | None = None) -> RunPlan:
             core.abort(str(exc))
 
     give(1, delay)
+    progress: list[tuple[float, int]] = []
     prev = np.array([rp.initial_displacement, rp.initial_displacement])  # the two last commands
     peaks: dict[str, tuple[float, float]] = {}
     while not core.finished:
@@ -143,15 +158,18 @@ def plan_run(rc: RunConfig, targets: np.ndarray | None = None) -> RunPlan:
         meas = Measurements(setpoints=sp, displacement=np.asarray(sp.command, dtype=float)[-k:] if not sp.held
                             else np.full(1, sp.command[0]), velocity=zeros, force=zeros)
         for ev in core.on_measurements(meas):
-            if isinstance(ev, ForceReady) and ev.step < n_steps:
-                give(ev.step + 1, ev.test_time + delay)
+            if isinstance(ev, ForceReady):
+                progress.append((ev.test_time, core.stats.load_samples))
+                if ev.step < n_steps:
+                    give(ev.step + 1, ev.test_time + delay)
     st = core.stats
     runup, check_samples = st.runup_samples, st.check_samples
     loads = st.load_samples - runup - check_samples
     return RunPlan(rc.label, n_steps, st.attempts, st.samples * Ts, loads * Ts, runup * Ts, st.reset_samples * Ts,
                    st.wait_samples * Ts, check_samples * Ts, st.load_samples, estimate_bag_bytes(rc),
                    max(v for v, _ in peaks.values()), max(a for _, a in peaks.values()), st.window_checks,
-                   time.perf_counter() - t0, peaks, (st.runup_velocity, st.runup_acceleration), stopped)
+                   time.perf_counter() - t0, peaks, (st.runup_velocity, st.runup_acceleration), stopped,
+                   tuple(progress))
 
 
 def _hms(seconds: float) -> str:

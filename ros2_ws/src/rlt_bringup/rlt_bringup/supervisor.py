@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,6 +46,7 @@ class RunOptions:
     storage: str = 'mcap'
     emulate_controller: bool = True
     emulator_args: tuple[str, ...] = ()
+    eta: Callable[[int, float], float] | None = None  # the plan's ETA (step, elapsed s) -> s left
 
 
 class Supervisor:
@@ -54,8 +56,7 @@ class Supervisor:
         rc: Validated run configuration.
         out_dir: Results folder; parameters go to ``params/``, node logs to ``logs/``, the bag to ``bags/``.
         options: How to run it.
-        domain: The ROS domain, held by the caller (``None``: :meth:`claim_isolation` claims one).
-        session: The run's session id (``None``: draw one).
+        domain, session: The ROS domain, held by the caller, and the session id (``None``: claim one, draw one).
         signals: The stop signals received by this process.
     """
 
@@ -82,8 +83,7 @@ class Supervisor:
         self.failure: RltError | None = None
         self.run_wall = 0.0
 
-    # set by the steps of run(), in order
-    t_wall0: float
+    t_wall0: float  # these are set by the steps of run(), in order
     t_run0: float
     total: int
     hist: StepHistory
@@ -255,7 +255,7 @@ class Supervisor:
             if self.opt.show_progress and self.released and self.stop_at is None \
                     and time.monotonic() - t_print >= every:
                 print(progress_line(rc.label, m.last_step, self.total, time.perf_counter() - self.t_run0, m.timing,
-                                    period), file=sys.stderr, flush=True)
+                                    period, self.opt.eta), file=sys.stderr, flush=True)
                 t_print = time.monotonic()
         self.look()  # the last node to exit may have died between two looks: its death is news too
         t_end = time.monotonic() + DRAIN  # what is still in flight to the monitor
