@@ -257,6 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         clock = args.clock if args.command == 'run' else None if args.command == 'plan' else 'accelerated'
         configs = {m: case.run_config(m, duration=args.duration, clock=clock, settings=settings) for m in runs}
         etas: dict[str, Callable[[int, float], float]] = {}
+        planned: dict[str, list[str]] = {}
         if args.command in ('plan', 'run'):
             from rlt_bringup.plan import describe, plan_run
             for m, rc in configs.items():
@@ -270,8 +271,7 @@ def main(argv: list[str] | None = None) -> int:
                                   f'{case.path}: nodes.restart_node')
                 lines = describe(plan)
                 etas[m] = functools.partial(plan.eta, realtime=rc.clock == 'realtime')
-                for line in lines[:1] + (lines[-1:] if plan.stopped else []):
-                    print(f'rlt: {line}', file=sys.stderr, flush=True)
+                planned[m] = lines[:1] + (lines[-1:] if plan.stopped else [])  # said as the run starts
             if args.command == 'plan':
                 return 0
         first = next(iter(configs.values()))
@@ -308,6 +308,8 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             print(f'rlt: {args.command} {case.name} method={m} clock={rc.clock} '
                   f'({len(rc.ground_motion().acceleration)} steps) -> {out}', file=sys.stderr, flush=True)
+            for line in planned.get(m, []):
+                print(f'rlt: {line}', file=sys.stderr, flush=True)
             if args.command == 'run':
                 import shutil
 
