@@ -50,6 +50,7 @@ def test_a_windowed_run_records_its_run_ups_and_checks_and_equals_offline(tmp_pa
     measured = report['runs']['rlt-window']['timing']['test_duration_s']
     # the plan assumes every check passes: the widened window's reloads come on top of it
     assert float(planned.group(1)) == pytest.approx(measured, rel=0.5) and float(planned.group(1)) <= measured
+    assert 'restart_window.png' in report['report']['figures']  # W per step, the checks marked
     win = report['runs']['rlt-window']
     assert win['window']['checks_failed'] == offline['checks_failed'] and win['window']['final_window_s'] > 0.2
     assert win['window']['checks'] >= 1

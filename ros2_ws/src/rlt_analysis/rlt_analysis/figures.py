@@ -181,6 +181,13 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, St
     ax.legend(fontsize=8)
     save(fig, 'compute_time.png', 'Computation time of each step of the numerical substructure (measured in the '
          'numerical node, without the emulated delay); a conventional real-time test needs it below dt.')
+    windowed = [(lb, r) for lb, r in zip(labels, records) if any(w[0] > 0 for w in r.windows.values())]
+    if windowed:
+        _window_figure(plt, windowed)
+        save(plt.gcf(), 'restart_window.png',
+             'Restart window W of each step\'s force (0: a full restart from t = 0, while the history is shorter '
+             'than W and the run-up), the window checks made (circles) and those that disagreed and doubled W '
+             '(crosses).')
     timed = [(lb, r) for lb, r in zip(labels, records) if r.diagnostics.get(PLAYBACK_DIAG)]
     if timed:
         _timing_figure(plt, timed, Ts)
@@ -189,6 +196,21 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, St
              'playback clock (whole run); lateness p99 and maximum per report window; the look-ahead buffer level '
              '(lowest and highest per window, samples x Ts) with the cumulative underruns.')
     return figs
+
+
+def _window_figure(plt: Any, windowed: list[tuple[str, RunRecord]]) -> None:
+    fig, ax = plt.subplots(figsize=(9, 3.2))
+    for lb, r in windowed:
+        steps = np.array(sorted(r.windows))
+        w = np.array([r.windows[i][0] for i in steps])
+        line = ax.step(steps, w, where='post', lw=1, label=lb)[0]
+        checked = np.array([np.isfinite(r.windows[i][1]) for i in steps])
+        failed = np.array([r.windows[i][2] > 0 for i in steps])
+        ax.plot(steps[checked], w[checked], 'o', ms=4, mfc='none', color=line.get_color())
+        ax.plot(steps[failed], w[failed], 'x', ms=7, color='r')
+    ax.set_xlabel('step')
+    ax.set_ylabel('restart window W (s)')
+    ax.legend(fontsize=8)
 
 
 def _timing_figure(plt: Any, timed: list[tuple[str, RunRecord]], Ts: float) -> None:
