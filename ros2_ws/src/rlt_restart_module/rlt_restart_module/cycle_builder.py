@@ -22,7 +22,7 @@ from typing import Protocol
 import numpy as np
 
 from rlt_common.errors import ConfigError
-from rlt_restart_module.window import LoadSpan, runup
+from rlt_restart_module.window import LoadSpan, quintic_rise, runup
 
 
 class ResetProfile(Protocol):
@@ -40,7 +40,7 @@ def quadratic_reset(tau: np.ndarray) -> np.ndarray:
 def smooth_reset(tau: np.ndarray) -> np.ndarray:
     """The position part of the smooth reset, ``1 - h(tau)`` with the run-up's quintic h: no velocity or
     acceleration at either end; the end velocity of the load is carried by :func:`smooth_reset_velocity`."""
-    return 1.0 - tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+    return 1.0 - quintic_rise(tau)
 
 
 def smooth_reset_velocity(tau: np.ndarray) -> np.ndarray:

@@ -90,7 +90,7 @@ def runup(d0: float, x: float, v: float, samples: int, sample_period: float) -> 
         Shape ``(samples,)`` (m); the first is exactly d0.
     """
     tau = np.arange(samples) / samples
-    return d0 + (x - d0) * _h(tau) + v * samples * sample_period * _g(tau)
+    return d0 + (x - d0) * quintic_rise(tau) + v * samples * sample_period * _g(tau)
 
 
 def runup_state(d0: float, x: float, v: float, duration: float,
@@ -98,9 +98,9 @@ def runup_state(d0: float, x: float, v: float, duration: float,
     """Position (m), velocity (m/s) and acceleration (m/s^2) of the continuous run-up at ``tau`` in [0, 1]
     (any shape; the results have its shape)."""
     T, X = duration, x - d0
-    h = (10 * tau**3 - 15 * tau**4 + 6 * tau**5, (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / T,
+    h = (quintic_rise(tau), (30 * tau**2 - 60 * tau**3 + 30 * tau**4) / T,
          (60 * tau - 180 * tau**2 + 120 * tau**3) / T**2)
-    g = (-4 * tau**3 + 7 * tau**4 - 3 * tau**5, (-12 * tau**2 + 28 * tau**3 - 15 * tau**4) / T,
+    g = (_g(tau), (-12 * tau**2 + 28 * tau**3 - 15 * tau**4) / T,
          (-24 * tau + 84 * tau**2 - 60 * tau**3) / T**2)
     return d0 + X * h[0] + v * T * g[0], X * h[1] + v * T * g[1], X * h[2] + v * T * g[2]
 
@@ -113,7 +113,8 @@ def runup_peaks(d0: float, x: float, v: float, duration: float) -> tuple[float, 
     return float(np.max(np.abs(vel))), float(np.max(np.abs(acc)))
 
 
-def _h(tau: np.ndarray) -> np.ndarray:
+def quintic_rise(tau: np.ndarray) -> np.ndarray:
+    """h(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5: from 0 to 1 with no velocity or acceleration at either end."""
     return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
 
 
