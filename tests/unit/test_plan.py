@@ -5,7 +5,7 @@ import pytest
 
 from rlt_bringup.case import load_case
 from rlt_bringup.offline import run_offline
-from rlt_bringup.plan import describe, plan_run
+from rlt_bringup.plan import _PeakScan, describe, plan_run
 
 WINDOW = {'restart_window': 0.5, 'runup_duration': 0.5, 'window_check_every': 50, 'cycle_period': 0.0,
           'settle_time': 0.2}
@@ -51,3 +51,43 @@ def test_the_progress_eta_follows_the_plan():
     assert loaded100 < plan.load_samples / 5
     line = progress_line('rlt', 100, 300, 5.0, {}, 0.0, lambda s, e: plan.eta(s, e, realtime=False))
     assert f'ETA {_clock_text(plan.eta(100, 5.0, realtime=False))}' in line
+
+
+class _EveryBlock:
+    """The planner's scan without its shortcut: every streamed sample differentiated (the definition)."""
+
+    def __init__(self, history, d0, sample_period):
+        self._scan = _PeakScan(history, d0, sample_period)
+        self.peaks = self._scan.peaks
+
+    def block(self, sp, span):
+        cmd = np.full(min(sp.count, 2), sp.command[0]) if sp.held else np.asarray(sp.command, dtype=float)
+        self._scan._direct(sp.phase.name.lower(), cmd)
+
+
+@pytest.mark.parametrize('restart', [{}, WINDOW, {**WINDOW, 'reset_profile': 'smooth', 'reset_duration': 0.5},
+                                     {**WINDOW, 'restart_window': 0.2, 'window_check_every': 7}])
+def test_the_plans_peak_rates_are_those_of_every_sample_streamed(restart, monkeypatch):
+    import rlt_bringup.plan as plan
+    rc = load_case('paper-simulation').run_config('rlt', duration=3.0, settings={'restart_node': restart})
+    fast = plan_run(rc)
+    monkeypatch.setattr(plan, '_PeakScan', _EveryBlock)
+    slow = plan_run(rc)
+    assert fast.peaks.keys() == slow.peaks.keys() and 'load' in fast.peaks
+    for phase, (v, a) in slow.peaks.items():  # the same differences of the same samples: equal to rounding
+        assert fast.peaks[phase] == pytest.approx((v, a), rel=1e-12, abs=0.0), phase
+    assert (fast.test_time_s, fast.load_samples) == (slow.test_time_s, slow.load_samples)
+
+
+def test_a_load_the_history_does_not_give_is_differentiated_sample_by_sample():
+    from rlt_common.stream import Phase, Setpoints
+    from rlt_restart_module.window import LoadSpan
+    history = np.linspace(0.0, 0.01, 101)  # 1e-4 m per 1-ms sample: 0.1 m/s, no acceleration inside
+    scan = _PeakScan(history, 0.0, 0.001)
+    odd = history.copy()
+    odd[50] += 1e-4  # one sample off the history: 0.2 m/s into it, and 2e-4 m / Ts^2 = 200 m/s^2 after it
+    # (the start from rest is 100 m/s^2: 0.1 m/s in one sample)
+    scan.block(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=0, cycle_sample=0, count=101,
+                         command=odd), LoadSpan(0, 0, 100))
+    v, a = scan.peaks['load']
+    assert v == pytest.approx(0.2, rel=1e-9) and a == pytest.approx(200.0, rel=1e-9)

@@ -5,6 +5,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rlt_actuator_sim.actuator import SecondOrderActuator
 from rlt_actuator_sim.simulated import SimulatedHardware
@@ -36,8 +38,22 @@ def test_the_run_up_starts_at_rest_and_joins_the_command_in_position_velocity_an
 def test_run_up_peaks_are_those_of_the_quintic():
     # From rest to rest over T the quintic's peak speed is 1.875 X / T and its peak acceleration 5.7735 X / T^2.
     vmax, amax = runup_peaks(0.0, 0.02, 0.0, 0.5)
-    assert vmax == pytest.approx(1.875 * 0.02 / 0.5, rel=1e-6)
-    assert amax == pytest.approx(10.0 / math.sqrt(3.0) * 0.02 / 0.25, rel=1e-4)
+    assert vmax == pytest.approx(1.875 * 0.02 / 0.5, rel=1e-12)
+    assert amax == pytest.approx(10.0 / math.sqrt(3.0) * 0.02 / 0.25, rel=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(x=st.floats(-0.05, 0.05), v=st.floats(-0.2, 0.2), T=st.floats(0.05, 2.0))
+def test_run_up_peaks_bound_the_run_up_everywhere(x, v, T):
+    # the closed-form extrema against a dense grid: never below it, and above it only by the grid's error
+    vmax, amax = runup_peaks(0.001, x, v, T)
+    tau = np.linspace(0.0, 1.0, 200_001)
+    _p, vel, acc = runup_state(0.001, x, v, T, tau)
+    gv, ga = float(np.max(np.abs(vel))), float(np.max(np.abs(acc)))
+    assert gv <= vmax * (1 + 1e-12) + 1e-15 and ga <= amax * (1 + 1e-12) + 1e-15
+    # the grid misses a smooth extremum by O(h^2) of the curvature: (5e-6)^2 x |p''| <= 1e-9 of the scale
+    assert vmax - gv <= 1e-9 * (abs(x - 0.001) / T + abs(v)) + 1e-15
+    assert amax - ga <= 1e-9 * (abs(x - 0.001) / T**2 + abs(v) / T) + 1e-15
 
 
 def _targets(i: int) -> np.ndarray:
@@ -171,3 +187,16 @@ def test_a_reset_too_fast_for_the_actuator_is_refused_by_the_plan():
         'restart_node': {'reset_profile': 'smooth'}}))
     ok.check_limits(0.5, 500.0, 'case')
     assert ok.peaks['reset'][1] < 0.2 * plan.peaks['reset'][1]
+
+
+def test_successive_loads_share_their_history_and_equal_loads_built_afresh():
+    b = CycleBuilder(N, 100, 0.001)
+    d = _targets(400)
+    handed = [b.load(d[:i]) for i in (1, 2, 57, 58, 200, 400, 399, 400)]
+    for load, i in zip(handed, (1, 2, 57, 58, 200, 400, 399, 400)):
+        assert np.array_equal(load, CycleBuilder(N, 100, 0.001).load(d[:i])), i  # bit for bit
+        assert not load.flags.writeable
+    other = d.copy()
+    other[10] += 0.001  # another history: built again, the loads handed out unchanged
+    assert np.array_equal(b.load(other[:300]), CycleBuilder(N, 100, 0.001).load(other[:300]))
+    assert np.array_equal(handed[5], CycleBuilder(N, 100, 0.001).load(d))

@@ -259,11 +259,11 @@ def main(argv: list[str] | None = None) -> int:
         etas: dict[str, Callable[[int, float], float]] = {}
         planned: dict[str, list[str]] = {}
         if args.command in ('plan', 'run'):
-            from rlt_bringup.plan import describe, plan_run
-            for m, rc in configs.items():
-                if args.command == 'run' and rc.method != 'rlt':
-                    continue  # the conventional RTHT's lab time is its record's
-                plan = plan_run(rc)
+            from rlt_bringup.plan import describe, plan_runs
+            # the conventional RTHT's lab time is its record's: `rlt run` plans the restart runs only
+            plans = plan_runs({m: rc for m, rc in configs.items() if args.command == 'plan' or rc.method == 'rlt'})
+            for m, plan in plans.items():
+                rc = configs[m]
                 if args.command == 'plan':
                     print('\n'.join(describe(plan)), flush=True)
                     continue

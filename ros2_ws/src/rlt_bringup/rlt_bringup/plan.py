@@ -8,13 +8,20 @@ phase as in a run, so the plan's test time is a run's when no cycle is repeated 
 Repeats and widened windows cannot be foreseen: a run's summary shows them beside the plan.
 
 The peak command velocity and acceleration are the backward differences at the sample period over every
-sample streamed (as the actuator's interlocks compute them), run-ups and resets included.
+sample streamed (as the actuator's interlocks compute them), run-ups and resets included. A full restart
+streams the same history again and again (68.5 M load samples of a 37 001-sample history in the paper's case),
+so the planner differentiates the history's load once and counts each part of it once: a load block whose
+samples equal the history's (checked sample by sample) has the history's rates, except at its first two
+samples, which are differentiated with the commands streamed before them, as are run-ups, resets and waits.
 """
 
 from __future__ import annotations
 
 import math
+import multiprocessing
+import os
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,13 +29,19 @@ import numpy as np
 from rlt_bringup.budget import estimate_bag_bytes, human_bytes
 from rlt_bringup.case import RunConfig
 from rlt_common.errors import ConfigError, RltError
-from rlt_common.stream import Measurements
-from rlt_restart_module.core import ForceReady, config_from_params, make_core
+from rlt_common.stream import Measurements, Setpoints
+from rlt_restart_module.core import ForceReady, RestartLoadingCore, config_from_params, make_core
+from rlt_restart_module.window import LoadSpan
 
 #: The run-ups may use this much of the actuator's limits in the plan: a run's targets are not the reference's
 #: (they carry the loading system's error, 0.4 % of the displacement in the paper's case), and a run-up that
 #: would break a limit stops the test at rest when its cycle comes.
 PLAN_MARGIN = 0.9
+
+
+#: Samples per block of the planned stream. Accelerated, a block's size changes no sample count (waits and
+#: resets go out whole, loads are sliced), so the plan streams each load in one block, not in the run's.
+_PLAN_BLOCK = 1 << 22
 
 
 @dataclass(frozen=True)
@@ -107,6 +120,77 @@ class RunPlan:
                               f'acceleration_limit {acceleration_limit:g} m/s^2')
 
 
+class _PeakScan:
+    """The largest |command velocity| and |acceleration| streamed, by phase (backward differences at Ts).
+
+    Args:
+        history: The load through the whole history d_0 .. d_N, shape ``(n N + 1,)`` (m).
+        d0: The initial displacement, the two commands before the stream (m).
+        sample_period: Ts (s).
+    """
+
+    def __init__(self, history: np.ndarray, d0: float, sample_period: float) -> None:
+        self.history = history
+        self.Ts = sample_period
+        self._v = np.abs(np.diff(history)) / sample_period  # _v[h - 1]: the velocity at history sample h
+        self._a = np.abs(np.diff(history, 2)) / sample_period**2  # _a[h - 2]: its acceleration
+        self._covered = (0, 0)  # history samples [lo, hi) whose rates are counted in the loads' peaks
+        self.prev = np.array([d0, d0])
+        self.peaks: dict[str, tuple[float, float]] = {}
+
+    def _count(self, phase: str, v: float, a: float) -> None:
+        pv, pa = self.peaks.get(phase, (0.0, 0.0))
+        self.peaks[phase] = (max(pv, v), max(pa, a))
+
+    def _direct(self, phase: str, cmd: np.ndarray) -> None:
+        if len(cmd) <= 2:  # a hold, or a load's first two samples: floats are 20 times cheaper than arrays here
+            u0, u1 = float(self.prev[0]), float(self.prev[1])
+            vmax = amax = 0.0
+            for x in cmd.tolist():
+                v, a = (x - u1) / self.Ts, (x - 2 * u1 + u0) / self.Ts**2
+                vmax, amax, u0, u1 = max(vmax, abs(v)), max(amax, abs(a)), u1, x
+            self._count(phase, vmax, amax)
+            self.prev = np.array([u0, u1])
+            return
+        u = np.concatenate((self.prev, cmd))
+        v = np.diff(u) / self.Ts
+        self._count(phase, float(np.max(np.abs(v[1:]))), float(np.max(np.abs(np.diff(v)))) / self.Ts)
+        self.prev = u[-2:]
+
+    def _history(self, lo: int, hi: int) -> None:
+        """Count history samples [lo, hi) (lo >= 2), each part once."""
+        c_lo, c_hi = self._covered
+        if c_lo <= lo <= c_hi or c_lo <= hi <= c_hi:
+            parts = [(lo, min(hi, c_lo)), (max(lo, c_hi), hi)]
+            self._covered = (min(lo, c_lo), max(hi, c_hi))
+        else:  # disjoint from what is counted: count it all, and follow it from here
+            parts = [(lo, hi)]
+            self._covered = (lo, hi)
+        for a, b in parts:
+            if b > a:
+                self._count('load', float(np.max(self._v[a - 1:b - 1])), float(np.max(self._a[a - 2:b - 2])))
+
+    def block(self, sp: Setpoints, span: LoadSpan | None) -> None:
+        """Count one streamed block; ``span``: where its load sits on the history (``None``: not known)."""
+        phase = sp.phase.name.lower()
+        if sp.held:
+            self._direct(phase, np.full(min(sp.count, 2), sp.command[0]))
+            return
+        cmd = np.asarray(sp.command, dtype=float)
+        k, c = len(cmd), sp.cycle_sample
+        if phase != 'load' or span is None or k < 3:
+            self._direct(phase, cmd)
+            return
+        m = min(k, max(span.offset + 2, c + 2) - c)  # samples whose rates need what precedes them in the stream
+        h = span.start + c + m - span.offset  # the history index of block sample m
+        self._direct(phase, cmd[:m])
+        if m < k and h - 2 >= 0 and np.array_equal(cmd[m - 2:], self.history[h - 2:h + k - m]):
+            self._history(h, h + k - m)
+        elif m < k:  # not the history's samples (a load this planner does not know): differentiate them all
+            self._direct(phase, cmd[m:])
+        self.prev = cmd[-2:]
+
+
 def plan_run(rc: RunConfig, targets: np.ndarray | None = None) -> RunPlan:
     """Plan one run.
 
@@ -139,22 +223,19 @@ def plan_run(rc: RunConfig, targets: np.ndarray | None = None) -> RunPlan:
 
     give(1, delay)
     progress: list[tuple[float, int]] = []
-    prev = np.array([rp.initial_displacement, rp.initial_displacement])  # the two last commands
-    peaks: dict[str, tuple[float, float]] = {}
+    scan = _PeakScan(core.builder.load(targets), rp.initial_displacement, Ts)
+    restart = core if isinstance(core, RestartLoadingCore) else None
+    zero = np.zeros(0)
     while not core.finished:
-        sp = core.next_block(rp.block_size)
+        sp = core.next_block(_PLAN_BLOCK)
         if sp is None:
             raise RuntimeError(f'{rc.label}: the planned stream stalled at sample {core.sample_clock}')
-        cmd = np.full(min(sp.count, 2), sp.command[0]) if sp.held else np.asarray(sp.command, dtype=float)
-        u = np.concatenate((prev, cmd))
-        v = np.diff(u) / Ts
-        if len(v) > 1:
-            pv, pa = peaks.get(sp.phase.name.lower(), (0.0, 0.0))
-            peaks[sp.phase.name.lower()] = (max(pv, float(np.max(np.abs(v[1:])))),
-                                            max(pa, float(np.max(np.abs(np.diff(v)))) / Ts))
-        prev = u[-2:]
+        scan.block(sp, restart.load_span if restart is not None else None)
         k = 1 if sp.held else sp.count
-        zeros = np.zeros(k)
+        if len(zero) < k:  # one read-only buffer of zeros for all blocks: no allocation per block
+            zero = np.zeros(max(k, 2 * len(zero)))
+            zero.flags.writeable = False
+        zeros = zero[:k]
         meas = Measurements(setpoints=sp, displacement=np.asarray(sp.command, dtype=float)[-k:] if not sp.held
                             else np.full(1, sp.command[0]), velocity=zeros, force=zeros)
         for ev in core.on_measurements(meas):
@@ -162,7 +243,7 @@ def plan_run(rc: RunConfig, targets: np.ndarray | None = None) -> RunPlan:
                 progress.append((ev.test_time, core.stats.load_samples))
                 if ev.step < n_steps:
                     give(ev.step + 1, ev.test_time + delay)
-    st = core.stats
+    st, peaks = core.stats, scan.peaks
     runup, check_samples = st.runup_samples, st.check_samples
     loads = st.load_samples - runup - check_samples
     return RunPlan(rc.label, n_steps, st.attempts, st.samples * Ts, loads * Ts, runup * Ts, st.reset_samples * Ts,
@@ -170,6 +251,36 @@ def plan_run(rc: RunConfig, targets: np.ndarray | None = None) -> RunPlan:
                    max(v for v, _ in peaks.values()), max(a for _, a in peaks.values()), st.window_checks,
                    time.perf_counter() - t0, peaks, (st.runup_velocity, st.runup_acceleration), stopped,
                    tuple(progress))
+
+
+_PLANNED: dict[str, RunConfig] = {}  # the runs a forked planner process reads (set before the fork)
+
+
+def _plan_labelled(label: str) -> RunPlan | None:
+    try:
+        return plan_run(_PLANNED[label])
+    except Exception:  # noqa: BLE001 - planned again in the parent, which raises it as it is
+        return None
+
+
+def plan_runs(configs: Mapping[str, RunConfig]) -> dict[str, RunPlan]:
+    """Plan several runs, side by side in forked processes where there are cores for them.
+
+    Call it before ROS starts (it forks). The plans are those of :func:`plan_run`; a run whose plan fails in a
+    process is planned again here, so its error is raised as :func:`plan_run` raises it.
+    """
+    labels = list(configs)
+    workers = min(len(labels), os.cpu_count() or 1)
+    plans: dict[str, RunPlan | None] = dict.fromkeys(labels)
+    if workers > 1 and 'fork' in multiprocessing.get_all_start_methods():
+        _PLANNED.clear()
+        _PLANNED.update(configs)
+        try:
+            with multiprocessing.get_context('fork').Pool(workers) as pool:
+                plans.update(zip(labels, pool.map(_plan_labelled, labels, chunksize=1)))
+        finally:
+            _PLANNED.clear()
+    return {label: plans[label] or plan_run(configs[label]) for label in labels}
 
 
 def _hms(seconds: float) -> str:
@@ -190,4 +301,4 @@ def describe(p: RunPlan) -> list[str]:
             f'm/s^2; window checks {p.window_checks}'] + ([f'{p.label}:   {p.stopped}'] if p.stopped else [])
 
 
-__all__ = ['RunPlan', 'describe', 'plan_run']
+__all__ = ['RunPlan', 'describe', 'plan_run', 'plan_runs']

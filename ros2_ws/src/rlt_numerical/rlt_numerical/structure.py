@@ -23,7 +23,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy.optimize import brentq
 
 from rlt_common.errors import ConfigError, ModelError
 
@@ -216,6 +215,8 @@ def pure_numerical_reference(frame: SdofFrame, dt: float, ground_acceleration: n
                 h *= 2.0
                 x1 = x0 - math.copysign(h, g0)
             lo, hi = (x1, x0) if x1 < x0 else (x0, x1)
+            from scipy.optimize import brentq  # here: importing scipy.optimize costs 0.5 s to every CLI start
+
             d[i + 1] = brentq(g, lo, hi, xtol=1e-18, rtol=4 * np.finfo(float).eps, maxiter=200)
         r[i] = damper_force((d[i + 1] - d_im1) / (2 * dt))
     return d[: n + 1], r

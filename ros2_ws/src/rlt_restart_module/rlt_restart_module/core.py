@@ -81,6 +81,12 @@ class RestartLoadingCore(StreamCore):
         self.window_history: list[WindowChecked] = []
         self._check_redos = 0  # disturbed loads of the check under way
 
+    @property
+    def load_span(self) -> LoadSpan:
+        """Where the latest attempt's load sits on the history (one attempt is loaded at a time: the next one
+        starts after this one's judgment, so the load being streamed is this one)."""
+        return self._buf_span
+
     def _check_config(self, total_steps: int) -> None:
         check_period(self.config.cycle_period, total_steps, self.config.dt, self.config.reset_duration,
                      'restart_node')
@@ -95,7 +101,7 @@ class RestartLoadingCore(StreamCore):
         return max(0, w)
 
     def _start_attempt(self, cycle: int, attempt: int, window_steps: int | None = None, check: bool = False) -> None:
-        history = np.asarray(self.targets[:cycle])
+        history = self.history(cycle)
         ws = self._window_steps if window_steps is None else window_steps
         if ws > 0:
             load, span = self.builder.windowed_load(history, ws, self._runup_samples, self.config.sample_period)
@@ -342,7 +348,7 @@ class ConventionalCore(StreamCore):
             self._wait_cycle = self._step
             if self._step == self.total_steps:
                 self._queue.append(Segment(self._step, 1, Phase.RESET, -1, self.reset_samples,
-                                            self._reset_from(np.asarray(self.targets))))
+                                            self._reset_from(self.history(len(self.targets)))))
                 self._queue_end()
                 self._state = 'done'
                 return True

@@ -77,7 +77,12 @@ class CycleBuilder:
         self._profile = RESET_PROFILES[reset_profile]
         n = samples_per_step
         self._frac = np.arange(n) / n  # j / n for j = 0 .. n-1
-        self._tau = np.arange(1, reset_samples + 1) / reset_samples
+        tau = np.arange(1, reset_samples + 1) / reset_samples
+        self._shape = self._profile(tau)  # the reset's shapes, the same every cycle
+        self._velocity_shape = smooth_reset_velocity(tau) if self._profile is smooth_reset else None
+        # The loads of successive cycles share their history: the last full load is kept and extended.
+        self._load_targets = np.empty(0)  # d_1 .. d_m it was built through
+        self._load_buf = np.empty(0)  # its n m + 1 samples first (grown by doubling)
 
     def load_length(self, step: int) -> int:
         """Samples in the load stage of the cycle for target d_step: ``n * step + 1``."""
@@ -87,9 +92,32 @@ class CycleBuilder:
         """Load command through ``targets`` = d_1 .. d_i (shape ``(i,)``, m) from d_0.
 
         Returns:
-            Shape ``(n i + 1,)`` (m).
+            Shape ``(n i + 1,)`` (m), read-only: a view of the load kept for the next cycle, whose history
+            extends this one (each step's samples depend only on its two targets, so the new samples are
+            computed and the shared ones kept; a history that differs is built again).
         """
-        return self._through(np.concatenate(([self.initial_displacement], np.asarray(targets, dtype=float))))
+        d = np.asarray(targets, dtype=float)
+        i, m, n = len(d), len(self._load_targets), self.samples_per_step
+        end = n * i + 1
+        if i <= m and np.array_equal(d, self._load_targets[:i]):  # a repeat, or a shorter history
+            return self._view(end)
+        if not np.array_equal(d[:m], self._load_targets):  # another history: never write over a load handed out
+            m = 0
+            self._load_buf = np.empty(0)
+        if len(self._load_buf) < end:  # a new buffer; the loads handed out keep theirs
+            buf = np.empty(max(end, 2 * len(self._load_buf)))
+            buf[:n * m + 1] = self._load_buf[:n * m + 1] if m else self.initial_displacement
+            self._load_buf = buf
+        # Sample n m is d_m again (d_m + 0 (d_m+1 - d_m)): the loads handed out read the same value there.
+        prev = self._load_targets[-1] if m else self.initial_displacement
+        self._load_buf[n * m:end] = self._through(np.concatenate(([prev], d[m:])))
+        self._load_targets = d.copy()
+        return self._view(end)
+
+    def _view(self, end: int) -> np.ndarray:
+        view = self._load_buf[:end]
+        view.flags.writeable = False
+        return view
 
     def _through(self, d: np.ndarray) -> np.ndarray:
         """The linear interpolation through d[0] .. d[-1] at n samples per step, ending on d[-1]."""
@@ -148,9 +176,9 @@ class CycleBuilder:
             sample_period: Ts (s), for the smooth profile's duration N_r Ts.
         """
         d0 = self.initial_displacement
-        u = d0 + (d_from - d0) * self._profile(self._tau)
-        if self._profile is smooth_reset:
-            u += v_from * self.reset_samples * sample_period * smooth_reset_velocity(self._tau)
+        u = d0 + (d_from - d0) * self._shape
+        if self._velocity_shape is not None:
+            u += v_from * self.reset_samples * sample_period * self._velocity_shape
         u[-1] = d0
         return u
 

@@ -107,6 +107,7 @@ class StreamCore:
         self.builder = CycleBuilder(self.n, self.reset_samples, config.initial_displacement, config.reset_profile)
         self.d0 = config.initial_displacement
         self.targets: list[float] = []
+        self._history = np.empty(64)  # the targets again, as an array (grown by doubling): each cycle reads it
         self.available_at: list[float] = []
         self.total_steps: int | None = None
         self.stats = StreamStats()
@@ -159,8 +160,19 @@ class StreamCore:
                 raise ProtocolError(f'target reports total_steps = {total_steps}')
             self._check_config(total_steps)
             self.total_steps = total_steps
+        if len(self.targets) == len(self._history):
+            self._history = np.concatenate((self._history, np.empty(len(self._history))))
+        self._history[len(self.targets)] = displacement
         self.targets.append(float(displacement))
         self.available_at.append(float(available_at))
+
+    def history(self, steps: int) -> np.ndarray:
+        """d_1 .. d_steps (m), shape ``(steps,)``, without copying: a read-only view."""
+        if not 0 <= steps <= len(self.targets):
+            raise IndexError(f'history of {steps} steps asked for; {len(self.targets)} targets buffered')
+        view = self._history[:steps]
+        view.flags.writeable = False
+        return view
 
     def _check_config(self, total_steps: int) -> None:
         """Hook for method-specific checks once the test length is known."""

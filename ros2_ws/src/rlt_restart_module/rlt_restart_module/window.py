@@ -18,6 +18,7 @@ with X = x - d_0 and V the end velocity; h(1) = 1, g(1) = 0, h'(1) = 0, g'(1) = 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -89,8 +90,17 @@ def runup(d0: float, x: float, v: float, samples: int, sample_period: float) -> 
     Returns:
         Shape ``(samples,)`` (m); the first is exactly d0.
     """
+    h, g = _runup_shapes(samples)
+    return d0 + (x - d0) * h + v * samples * sample_period * g
+
+
+@functools.lru_cache(maxsize=8)
+def _runup_shapes(samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """h and g at tau = j / samples, j = 0 .. samples - 1, read-only: every windowed cycle's run-up uses them."""
     tau = np.arange(samples) / samples
-    return d0 + (x - d0) * quintic_rise(tau) + v * samples * sample_period * _g(tau)
+    h, g = quintic_rise(tau), _g(tau)
+    h.flags.writeable = g.flags.writeable = False
+    return h, g
 
 
 def runup_state(d0: float, x: float, v: float, duration: float,
@@ -106,11 +116,36 @@ def runup_state(d0: float, x: float, v: float, duration: float,
 
 
 def runup_peaks(d0: float, x: float, v: float, duration: float) -> tuple[float, float]:
-    """Largest |velocity| (m/s) and |acceleration| (m/s^2) of the continuous run-up (on a fine grid: the
-    extrema of a quartic and a cubic, sampled at 2001 points, then the end points)."""
-    tau = np.linspace(0.0, 1.0, 2001)
-    _p, vel, acc = runup_state(d0, x, v, duration, tau)
-    return float(np.max(np.abs(vel))), float(np.max(np.abs(acc)))
+    """Largest |velocity| (m/s) and |acceleration| (m/s^2) of the continuous run-up, exactly: the velocity is a
+    quartic in tau and the acceleration a cubic, so their extrema lie at the end points or where the next
+    derivative vanishes (the acceleration is tau times a quadratic, the jerk a quadratic)."""
+    X, vT = x - d0, v * duration
+    # acceleration T^2 = tau (a0 + a1 tau + a2 tau^2); jerk T^3 = b0 + b1 tau + b2 tau^2
+    acc_roots = _roots_in_unit(60 * X - 24 * vT, -180 * X + 84 * vT, 120 * X - 60 * vT)
+    jerk_roots = _roots_in_unit(60 * X - 24 * vT, -360 * X + 168 * vT, 360 * X - 180 * vT)
+    T = duration
+    # runup_state's velocity and acceleration, in floats: this runs once per windowed cycle
+    vel = max(abs(X * (30 * t**2 - 60 * t**3 + 30 * t**4) / T + vT * (-12 * t**2 + 28 * t**3 - 15 * t**4) / T)
+              for t in (0.0, 1.0, *acc_roots))
+    acc = max(abs(X * (60 * t - 180 * t**2 + 120 * t**3) / T**2 + vT * (-24 * t + 84 * t**2 - 60 * t**3) / T**2)
+              for t in (0.0, 1.0, *jerk_roots))
+    return vel, acc
+
+
+def _roots_in_unit(c0: float, c1: float, c2: float) -> list[float]:
+    """Real roots of c0 + c1 t + c2 t^2 in [0, 1]."""
+    scale = max(abs(c0), abs(c1), abs(c2))
+    if scale == 0.0:
+        return []
+    if abs(c2) <= 1e-12 * scale:
+        roots = [-c0 / c1] if abs(c1) > 1e-12 * scale else []
+    else:
+        disc = c1 * c1 - 4 * c2 * c0
+        if disc < 0:
+            return []
+        q = -0.5 * (c1 + math.copysign(math.sqrt(disc), c1))  # the stable form of the quadratic formula
+        roots = [q / c2] + ([c0 / q] if q != 0.0 else [])
+    return [r for r in roots if 0.0 <= r <= 1.0]
 
 
 def quintic_rise(tau: np.ndarray) -> np.ndarray:
