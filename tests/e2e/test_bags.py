@@ -108,7 +108,8 @@ def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path
     from rlt_analysis.run_metrics import comparisons
     runs = {'rlt': 'rlt', 'rtht': 'rtht', 'rlt-window': 'rlt'}
     h = {n: StepHistory.read_csv(out / 'histories' / f'{n}.csv') for n in (*runs, 'reference')}
-    monitor = comparisons([(n, m, h[n]) for n, m in runs.items()], {n: h['reference'] for n in runs})
+    monitor = comparisons([(n, m, h[n]) for n, m in runs.items()], {n: h['reference'] for n in runs},
+                          {'rlt-window'})
     assert list(monitor) == list(m['comparisons'])
     for name, comp in monitor.items():
         for sig in ('displacement', 'force'):

@@ -25,7 +25,7 @@ def test_graph_over_dds_equals_offline(tmp_path):
             scale = np.max(np.abs(b[col]))
             assert scale > 0 and np.max(np.abs(a[col] - b[col])) <= 1e-9 * scale, (method, col)
     m = json.loads((tmp_path / 'g' / 'metrics.json').read_text())
-    for key in ('rlt_vs_reference', 'rlt_vs_rtht', 'rtht_vs_reference', 'rlt_vs_rlt-window'):
+    for key in ('rlt_vs_reference', 'rlt_vs_rtht', 'rtht_vs_reference', 'rlt-window_vs_rlt', 'rlt-window_vs_reference'):
         for sig in ('displacement', 'force'):
             assert set(m['comparisons'][key][sig]) == {'amplitude_deviation_pct', 'nrmse_pct', 'correlation_pct'}
     assert m['wall_time_s'] > 0 and m['runs']['rlt']['exit_codes'] == {
@@ -38,6 +38,10 @@ def test_graph_over_dds_equals_offline(tmp_path):
         assert planned, g.stderr
         assert float(planned.group(1)) == pytest.approx(report['runs'][run]['timing']['test_duration_s'], abs=1e-3)
     assert re.search(r'^rlt-window +0:0\d:\d\d\.\d{3} ', g.stdout, re.M)  # the summary's test-time table
+    # the window check at step 100 is a load of its own, not a repeat: no load was repeated
+    win = report['runs']['rlt-window']
+    assert win['window']['checks'] == 1 and win['repeatability']['repeats'] == 0
+    assert win['repeatability']['attempts_total'] == win['completed_steps'] + win['window']['checks'] == 151
 
 
 def test_missing_ground_motion_is_one_line_error(tmp_path):

@@ -400,3 +400,48 @@ def test_abort_skips_the_buffered_stream_and_ramps_to_rest_at_once(how):
         assert act.exit_code == 1 and act.driver.player.abort_reason == 'numerical_node aborted: diverged'
     else:
         assert act.driver.player.abort_reason == 'actuator_node stopped (interrupted)'
+
+
+def test_windowed_graph_in_one_process_equals_offline():
+    """rlt-window (0.5-s window after a 0.5-s run-up, the check at the first windowed cycle) in one executor:
+    the forces are the offline run's, the windows and the check are on rlt/restoring_force, and the check is a
+    load of its own, not a repeat."""
+    rc = load_case(str(CASE)).run_config('rlt-window', duration=1.2)
+    rc.restart['block_size'] = 257  # a run-up and its window split over blocks
+    seen, restart = run_in_process(rc)
+    offline = run_offline(rc)
+    forces = seen['force']
+    assert [m.step for m in forces] == list(range(1, 121))
+    f = np.array([m.force for m in forces])
+    assert np.allclose(f, offline.force[1:], rtol=1e-9, atol=1e-9 * np.max(np.abs(f)))
+    assert np.max(np.abs(f)) > 10.0
+    # from step 100 on (10 i >= 500 + 500 samples) the forces come from the 0.5-s window
+    assert [m.window for m in forces] == [0.0] * 99 + [0.5] * 21
+    checked = [m.step for m in forces if not math.isnan(m.window_check_error)]
+    assert checked == [100] and forces[99].window_check_error <= rc.restart['repeat_tolerance']
+    assert [m.attempts for m in forces] == [1] * 99 + [2] + [1] * 20
+    assert all(m.repeats == 0 and m.window_checks_failed == 0 for m in forces)
+    st = restart.core.stats
+    assert st.runup_samples == 21 * 500 and st.window_checks == 1 and st.repeats == 0
+    assert seen['samples'] == offline.info['samples'] == st.samples
+    assert seen['status']['restart_node'].state == TestStatus.STATE_FINISHED
+    assert seen['status']['actuator_node'].state == TestStatus.STATE_FINISHED
+
+
+def test_a_run_up_over_the_limits_stops_the_windowed_test_at_rest():
+    """The first windowed cycle's run-up would be faster than the restart node's velocity limit: it is never
+    sent; the test stops there, at rest, with a one-line reason, and the actuator's interlocks never trip."""
+    from rlt_restart_module.window import runup_peaks
+    rc = load_case(str(CASE)).run_config('rlt-window', duration=1.2)
+    d = run_offline(load_case(str(CASE)).run_config('rlt', duration=1.2)).target  # d_0 .. d_120
+    x, v = float(d[50]), float(d[51] - d[50]) / 0.01  # cycle 100's window starts at d_50
+    vmax, _amax = runup_peaks(0.0, x, v, 0.5)
+    rc.restart['velocity_limit'] = 0.5 * vmax
+    seen, restart = run_in_process(rc)
+    st = seen['status']['restart_node']
+    assert st.state == TestStatus.STATE_ABORTED and '\n' not in st.message
+    assert 'cycle 100: the run-up' in st.message and 'lengthen runup_duration' in st.message, st.message
+    assert [m.step for m in seen['force']] == list(range(1, 100))  # the full restarts before it
+    act = seen['status']['actuator_node']
+    assert act.state == TestStatus.STATE_ABORTED and act.message.startswith(FOLLOWED), act.message
+    assert 'limit' not in act.message.split('(', 1)[0]

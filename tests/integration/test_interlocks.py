@@ -216,6 +216,45 @@ def test_operator_stop_is_a_controlled_abort_of_the_whole_graph():
     assert rig.status('numerical_node', TestStatus.STATE_ABORTED) and num.exit_code == 1
 
 
+def test_an_operator_stop_in_a_windowed_cycle_returns_within_the_abort_bounds():
+    """Stopped while a windowed cycle (run-up, window, reset) streams: the return starts from the last command
+    with its velocity and stays within abort_acceleration, slows to abort_velocity, and ends at d_0 at rest."""
+    rc = load_case(str(CASE)).run_config('rlt-window', duration=1.5)
+    rc.restart['block_size'] = 50  # the stop lands within a cycle, not at its end
+    rig = Rig()
+    sent = []
+    rig.probe.create_subscription(SetpointBlock, topics.SETPOINTS, sent.append, qos.STREAM)
+    try:
+        act = rig.add(ActuatorNode(context=rig.ctx, parameter_overrides=_params(rc, 'actuator_node')))
+        assert arm(act)
+        restart = rig.add(RestartNode(context=rig.ctx, parameter_overrides=_params(rc, 'restart_node')))
+        num = rig.add(NumericalNode(context=rig.ctx, parameter_overrides=_params(rc, 'numerical_node')))
+        rig.spin_until(lambda: restart._step >= 101 and restart.core.load_span.offset > 0, 60.0,
+                       'no windowed cycle reached')
+        res = restart._on_stop(Trigger.Request(), Trigger.Response())
+        assert res.success
+        rig.spin_until(lambda: restart.done.done() and act.done.done() and num.done.done(), 20.0,
+                       'the graph did not stop')
+        rig.spin_until(lambda: rig.status('actuator_node', TestStatus.STATE_ABORTED), 5.0, 'no ABORTED status')
+    finally:
+        rig.close()
+    blocks = sorted(sent, key=lambda b: b.sample_index)
+    first = next(i for i, b in enumerate(blocks) if b.aborted)
+    tail = blocks[first - 1:]  # the last block streamed before the stop, then the return and the end hold
+    assert not tail[0].held and tail[0].sample_count >= 2
+    assert all(b.sample_index == a.sample_index + a.sample_count for a, b in zip(tail, tail[1:]))  # none lost
+    ret = np.concatenate([np.asarray(tail[0].command)[-2:]] + [
+        np.full(min(b.sample_count, 2), b.command[0]) if b.held else np.asarray(b.command) for b in tail[1:]])
+    v, a = np.diff(ret) / TS, np.diff(ret, 2) / TS ** 2
+    p = rc.params['actuator_node']
+    assert np.abs(a).max() <= p['abort_acceleration'] * (1 + 1e-6)
+    assert np.abs(v).max() <= max(abs(v[0]), p['abort_velocity']) * (1 + 1e-9)  # it only slows down
+    assert ret[-1] == 0.0 and tail[-1].end_of_test and tail[-1].held and tail[-1].command[0] == 0.0  # held at d_0
+    assert abs(act.hw.actuator.state[0]) < 1e-3 and act.driver.limits.last_command == 0.0
+    act_st = rig.status('actuator_node', TestStatus.STATE_ABORTED)[-1].message
+    assert act_st.startswith(f"{FOLLOWED} (operator stop (rlt/stop))"), act_st
+
+
 def test_the_udp_actuator_does_not_arm_a_controller_that_is_not_at_rest():
     from rlt_actuator_sim.actuator import SecondOrderActuator
     from rlt_actuator_sim.channel import Channel

@@ -249,7 +249,7 @@ def test_the_report_never_calls_a_damaged_record_finished(tmp_path, ts):
     force = ts.types['rlt_msgs/msg/RestoringForce'](session=0, header=stamp, step=1, force=1.0, displacement=0.0,
                                                     velocity=0.0, command=0.0, attempts=1,
                                                     repeatability_error=float('nan'), flagged=False, window=0.0,
-                                                    window_check_error=float('nan'), window_checks_failed=0)
+                                                    window_check_error=float('nan'), window_checks_failed=0, repeats=0)
     rec.write('/rlt/restoring_force', 10**6, ts.serialize_cdr(force, 'rlt_msgs/msg/RestoringForce'))
     for node in ('numerical_node', 'restart_node', 'actuator_node'):
         st = ts.types['rlt_msgs/msg/TestStatus'](

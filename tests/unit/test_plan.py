@@ -69,8 +69,13 @@ class _EveryBlock:
                                      {**WINDOW, 'restart_window': 0.2, 'window_check_every': 7}])
 def test_the_plans_peak_rates_are_those_of_every_sample_streamed(restart, monkeypatch):
     import rlt_bringup.plan as plan
-    rc = load_case('paper-simulation').run_config('rlt', duration=3.0, settings={'restart_node': restart})
+    # 6 s: the full restarts' loads grow past the shortcut's 4096 samples
+    rc = load_case('paper-simulation').run_config('rlt', duration=6.0, settings={'restart_node': restart})
+    counted = []
+    history = _PeakScan._history
+    monkeypatch.setattr(_PeakScan, '_history', lambda self, lo, hi: (counted.append(hi - lo), history(self, lo, hi)))
     fast = plan_run(rc)
+    assert bool(counted) == (not restart)  # the shortcut serves the long loads of full restarts only
     monkeypatch.setattr(plan, '_PeakScan', _EveryBlock)
     slow = plan_run(rc)
     assert fast.peaks.keys() == slow.peaks.keys() and 'load' in fast.peaks
@@ -82,12 +87,12 @@ def test_the_plans_peak_rates_are_those_of_every_sample_streamed(restart, monkey
 def test_a_load_the_history_does_not_give_is_differentiated_sample_by_sample():
     from rlt_common.stream import Phase, Setpoints
     from rlt_restart_module.window import LoadSpan
-    history = np.linspace(0.0, 0.01, 101)  # 1e-4 m per 1-ms sample: 0.1 m/s, no acceleration inside
+    history = np.linspace(0.0, 0.5, 5001)  # 1e-4 m per 1-ms sample: 0.1 m/s, no acceleration inside
     scan = _PeakScan(history, 0.0, 0.001)
     odd = history.copy()
     odd[50] += 1e-4  # one sample off the history: 0.2 m/s into it, and 2e-4 m / Ts^2 = 200 m/s^2 after it
     # (the start from rest is 100 m/s^2: 0.1 m/s in one sample)
-    scan.block(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=0, cycle_sample=0, count=101,
-                         command=odd), LoadSpan(0, 0, 100))
+    scan.block(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=0, cycle_sample=0, count=5001,
+                         command=odd), LoadSpan(0, 0, 5000))
     v, a = scan.peaks['load']
     assert v == pytest.approx(0.2, rel=1e-9) and a == pytest.approx(200.0, rel=1e-9)

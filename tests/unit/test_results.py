@@ -49,8 +49,9 @@ def test_rlt_offline_reads_the_ground_motion_once(reads, tmp_path, own_handlers,
     assert main(['offline', 'paper-simulation', '--duration', '0.2', '--out', str(tmp_path / 'o'), '--quiet']) == 0
     assert len(reads) == 1, reads
     m = json.loads((tmp_path / 'o' / 'metrics.json').read_text())
-    assert list(m['comparisons']) == ['rlt_vs_reference', 'rlt-window_vs_reference', 'rlt_vs_rlt-window',
-                                      'rlt_vs_rtht', 'rlt-window_vs_rtht', 'rtht_vs_reference']
+    # the windowed run against its baseline, the full restart (whose RMS normalises the errors)
+    assert list(m['comparisons']) == ['rlt-window_vs_reference', 'rlt_vs_reference', 'rlt-window_vs_rlt',
+                                      'rlt-window_vs_rtht', 'rlt_vs_rtht', 'rtht_vs_reference']
     assert m['derived_from'] == '' and set(m['definitions']) == {'amplitude_deviation_pct', 'nrmse_pct',
                                                                  'correlation_pct', 'signals'}
     assert 'rlt_vs_reference' in capsys.readouterr().out
@@ -120,9 +121,14 @@ def test_one_comparison_rule_for_every_command():
     c = _history('rtht', np.sin(t), 1.02 * np.cos(t))
     c.force[6:] = np.nan  # stopped at step 5
     runs = [('rtht', 'rtht', c), ('rlt-2', 'rlt', b), ('rlt-1', 'rlt', a)]
-    comps = comparisons(runs, {'rlt-1': ref, 'rlt-2': ref, 'rtht': ref})
+    comps = comparisons(runs, {'rlt-1': ref, 'rlt-2': ref, 'rtht': ref}, ())
     assert list(comps) == ['rlt-1_vs_reference', 'rlt-2_vs_reference', 'rlt-1_vs_rlt-2', 'rlt-1_vs_rtht',
                            'rlt-2_vs_rtht', 'rtht_vs_reference']
+    # a windowed restart run comes first: its baseline is the full restart
+    comps = comparisons(runs, {'rlt-1': ref, 'rlt-2': ref, 'rtht': ref}, {'rlt-2'})
+    assert list(comps) == ['rlt-2_vs_reference', 'rlt-1_vs_reference', 'rlt-2_vs_rlt-1', 'rlt-2_vs_rtht',
+                           'rlt-1_vs_rtht', 'rtht_vs_reference']
+    assert comps['rlt-2_vs_rlt-1']['displacement']['amplitude_deviation_pct'] == pytest.approx(1.0)
     assert comps['rlt-1_vs_reference']['displacement']['nrmse_pct'] == 0.0
     assert comps['rlt-2_vs_reference']['displacement']['amplitude_deviation_pct'] == pytest.approx(1.0)
     assert comps['rtht_vs_reference']['steps_compared'] == 5

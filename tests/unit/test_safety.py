@@ -136,6 +136,19 @@ def test_peer_watch_rearms_after_a_late_check_of_its_own():
     assert w.lost(5.8)[0][0] == 'numerical_node'  # still silent one timeout after the late check
 
 
+def test_an_excused_peer_may_be_silent_longer_and_only_while_excused():
+    # the numerical node computing a step with a model that holds the GIL (2 s here) cannot heartbeat
+    w = PeerWatch(('numerical_node',), timeout=1.0)
+    w.observe('numerical_node', 0.0)
+    w.excuse('numerical_node', 10.0)
+    assert all(w.lost(t) == [] for t in np.arange(0.3, 11.0, 0.3))  # within 1 + 10 s of its last heartbeat
+    assert w.lost(11.1) == [('numerical_node', pytest.approx(11.1))]  # a hang is still found
+    w.observe('numerical_node', 11.2)
+    w.excuse('numerical_node', 0.0)  # its target arrived: the plain timeout again
+    assert w.lost(11.5) == [] and w.lost(11.8) == [] and w.lost(12.1) == []
+    assert w.lost(12.4) == [('numerical_node', pytest.approx(1.2))]
+
+
 def test_core_abort_returns_within_its_bounds_from_a_moving_load():
     cfg = StreamConfig(reset_duration=0.05, abort_velocity=0.02, abort_acceleration=3.0)
     core = RestartLoadingCore(cfg, paced=False)

@@ -123,6 +123,9 @@ class RunRecord:
     #: What the specimen went through over every streamed sample with a measurement: ``stroke_m`` (sum of
     #: |change| of the measured displacement) and ``energy_j`` (sum of force x velocity x Ts).
     exposure: dict[str, float] = field(default_factory=dict)
+    #: Per step: the loads the repeatability judgment repeated (``rlt/restoring_force``'s ``repeats``);
+    #: ``None`` for bags whose message has no such field (their attempts count the window checks' loads too).
+    repeats: dict[int, int] | None = None
 
     @property
     def label(self) -> str:
@@ -173,6 +176,7 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
     statuses: dict[str, tuple[int, str, int, float]] = {}
     aborts: list[tuple[str, str]] = []
     windows: dict[int, tuple[float, float, int]] = {}
+    repeats: dict[int, int] | None = {}
     # Pass 1: per-step topics and status.
     diagnostics: dict[str, list[tuple[float, dict[str, str]]]] = {}
     for topic, ts, m in bag.messages(_SMALL):
@@ -205,6 +209,12 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
             steps.command[i] = m.command
             windows[i] = (float(getattr(m, 'window', 0.0)), float(getattr(m, 'window_check_error', math.nan)),
                           int(getattr(m, 'window_checks_failed', 0)))
+            if repeats is not None:
+                r = getattr(m, 'repeats', None)
+                if r is None:
+                    repeats = None
+                else:
+                    repeats[i] = int(r)
         else:
             for k, v in (('d', m.displacement), ('v', m.velocity), ('a', m.acceleration),
                          ('ag', m.ground_acceleration), ('R', m.restoring_force)):
@@ -311,7 +321,7 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
         kept[key] = CycleSamples(*(np.concatenate([p[j] for p in ps]) for j in range(6)))
 
     rec = RunRecord(bag, config, method, clock, total, steps, state, cycles, kept, statuses, aborts,
-                    sample_period, total_samples, '', '', diagnostics, windows, exposure)
+                    sample_period, total_samples, '', '', diagnostics, windows, exposure, repeats)
     rec.ended, rec.stop = _ending(rec)
     return rec
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -28,6 +28,9 @@ DEFINITIONS = {
                         'cycle (RLT) or the whole load stream (RTHT); positive = the actuator lags',
     'repeatability.error': 'normalised RMS force difference between a cycle and the previous one over the common '
                            'history (the judgment); max and mean over the judged cycles',
+    'repeatability.repeats': 'loads the judgment repeated (a repeat: the error above the tolerance); the window '
+                             "checks' loads and the reloads with a longer window are not repeats (window.*); "
+                             'attempts_total counts every load',
     'timing.test_duration_s': 'samples streamed x sample period: the test time from the first to the last sample',
     'timing.time_lost_waiting_s': 'samples in wait phases x sample period (the specimen held at its initial state)',
     'timing.compute_time_mean_s': "mean of the numerical node's measured computation time per step (compute_time "
@@ -149,7 +152,7 @@ def run_metrics(rec: RunRecord) -> dict[str, Any]:
             'mean_error': float(np.mean(judged)) if len(judged) else math.nan,
             'tolerance': rp.get('repeat_tolerance', math.nan),
             'attempts_total': int(np.nansum(att)), 'max_attempts': int(np.nanmax(att)) if len(att) else 0,
-            'repeats': int(np.nansum(att) - np.count_nonzero(np.isfinite(att))),
+            'repeats': _repeats(rec, att),
             'flagged_steps': int(np.nansum(st.flagged[1:done + 1]))},
         'timing': {
             'sample_period_s': Ts, 'samples': rec.total_samples, 'test_duration_s': test_duration,
@@ -167,6 +170,14 @@ def run_metrics(rec: RunRecord) -> dict[str, Any]:
         'window': window_metrics(rec),
         'exposure': exposure_metrics(rec),
     }
+
+
+def _repeats(rec: RunRecord, attempts: np.ndarray) -> int:
+    """Loads the repeatability judgment repeated: as the restart node counted them; for older bags the
+    attempts beyond one per step (which there also count the window checks' loads)."""
+    if rec.repeats is not None:
+        return int(sum(r for i, r in rec.repeats.items() if 1 <= i <= rec.completed_steps))
+    return int(np.nansum(attempts) - np.count_nonzero(np.isfinite(attempts)))
 
 
 def window_metrics(rec: RunRecord) -> dict[str, Any] | None:
@@ -247,23 +258,26 @@ def _compare(a: StepHistory, b: StepHistory) -> dict[str, Any] | None:
             'force': compare(a.force[1:n + 1], b.force[1:n + 1]), 'steps_compared': n}
 
 
-def comparisons(runs: Sequence[tuple[str, str, StepHistory]],
-                references: Mapping[str, StepHistory]) -> dict[str, dict[str, Any]]:
+def comparisons(runs: Sequence[tuple[str, str, StepHistory]], references: Mapping[str, StepHistory],
+                windowed: Collection[str]) -> dict[str, dict[str, Any]]:
     """The comparisons of a set of runs, the one rule for ``rlt run``, ``rlt offline`` and the report.
 
-    Every restart-loading run against its reference, every pair of runs (restart loading first, then by
-    label), and every conventional run against its reference, each named ``<a>_vs_<b>``.
+    Every restart-loading run against its reference, every pair of runs, and every conventional run against
+    its reference, each named ``<a>_vs_<b>``: b is the baseline, whose RMS normalises the errors. In a pair,
+    windowed restart loading comes first (the full restart, the paper's method, is its baseline), then full
+    restarts, then conventional runs; by label within each.
 
     Args:
         runs: ``(label, method, history)`` of each run.
         references: The pure-numerical reference of each run, by label (a run without one is compared with
             the other runs only).
+        windowed: Labels of the restart-loading runs with a restart window.
 
     Returns:
         ``{name: {'displacement': metrics, 'force': metrics, 'steps_compared': n}}`` (percent, see
         :data:`DEFINITIONS`); a pair with fewer than two steps in common is left out.
     """
-    order = sorted(runs, key=lambda r: (r[1] != 'rlt', r[0]))
+    order = sorted(runs, key=lambda r: (r[1] != 'rlt', r[0] not in windowed, r[0]))
     pairs = [(la, ha, references[la], 'reference') for la, m, ha in order if m == 'rlt' and la in references]
     pairs += [(la, ha, hb, lb) for i, (la, _, ha) in enumerate(order) for lb, _, hb in order[i + 1:]]
     pairs += [(la, ha, references[la], 'reference') for la, m, ha in order if m != 'rlt' and la in references]
@@ -314,7 +328,9 @@ def compute_metrics(records: list[RunRecord], references: Iterable[StepHistory] 
                 known[key] = reference_from_config(r.config)
             refs[label] = known[key]
     runs = {label: run_metrics(r) for label, r in zip(labels, records)}
-    comps = comparisons([(label, r.method, r.steps) for label, r in zip(labels, records)], refs)
+    windowed = {label for label, r in zip(labels, records)
+                if float((r.config or {}).get('parameters', {}).get('restart_node', {}).get('restart_window') or 0) > 0}
+    comps = comparisons([(label, r.method, r.steps) for label, r in zip(labels, records)], refs, windowed)
     metrics = {'report': {'created_utc': _dt.datetime.now(_dt.UTC).isoformat(timespec='seconds'),
                           'bags': [str(r.bag.path) for r in records], 'runs': labels,
                           'reference': source},

@@ -42,6 +42,9 @@ PLAN_MARGIN = 0.9
 #: Samples per block of the planned stream. Accelerated, a block's size changes no sample count (waits and
 #: resets go out whole, loads are sliced), so the plan streams each load in one block, not in the run's.
 _PLAN_BLOCK = 1 << 22
+#: Loads shorter than this are differentiated sample by sample: below it, comparing a load with the history
+#: costs more than differentiating it (a windowed cycle's 1001 samples).
+_SHORTCUT = 4096
 
 
 @dataclass(frozen=True)
@@ -178,7 +181,7 @@ class _PeakScan:
             return
         cmd = np.asarray(sp.command, dtype=float)
         k, c = len(cmd), sp.cycle_sample
-        if phase != 'load' or span is None or k < 3:
+        if phase != 'load' or span is None or k < _SHORTCUT:
             self._direct(phase, cmd)
             return
         m = min(k, max(span.offset + 2, c + 2) - c)  # samples whose rates need what precedes them in the stream

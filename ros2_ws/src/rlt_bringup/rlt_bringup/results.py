@@ -131,7 +131,8 @@ def write_results(command: str, case_name: str, case_file: str, configs: Mapping
         comps = rep['comparisons'] if rep else {}
         peaks = {m: rep['runs'][m]['peaks'] for m in histories if rep and m in rep['runs']}
     else:
-        comps = comparisons([(m, configs[m].method, h) for m, h in histories.items()], refs)
+        comps = comparisons([(m, configs[m].method, h) for m, h in histories.items()], refs,
+                            {m for m in histories if configs[m].restart_params.restart_window > 0})
         peaks = {m: h.peaks() for m, h in histories.items()}
     if ref is not None:
         peaks['reference'] = ref.peaks()

@@ -44,6 +44,7 @@ class Heartbeats:
         self._msg.source = node.get_name()
         self.session = int(session if session is not None else ledger.session if ledger is not None else 0)
         self._msg.session = self.session
+        self._busy = 0.0
         self._pub = (ledger.publisher(Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT) if ledger is not None
                      else node.create_publisher(Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT))
         self.watch = PeerWatch(tuple(peers), timeout)
@@ -62,6 +63,7 @@ class Heartbeats:
             m = self._msg
             m.header.stamp = to_time(time.time())
             m.state = int(self._state())
+            m.busy_for = self._busy
             self._pub.publish(m)
             m.sequence += 1
 
@@ -78,12 +80,21 @@ class Heartbeats:
         if msg.session != self.session:
             return  # another run's node of the same name must not keep a lost peer alive
         self.watch.observe(msg.source, time.monotonic(), finished=msg.state >= self._finished)  # or aborted
+        self.watch.excuse(msg.source, float(getattr(msg, 'busy_for', 0.0)))
 
     def _check(self) -> None:
         lost = self.watch.lost(time.monotonic())
         if lost and not self._reported:
             self._reported = True
             self._on_lost(*lost[0])
+
+    def busy(self, seconds: float) -> None:
+        """Say, at once, that this node may be silent for ``seconds`` from now on (its heartbeats carry it until
+        ``busy(0)``): call it before a computation that can hold Python's GIL, so that the heartbeat thread cannot
+        run. Its peers add it to their timeout (:meth:`rlt_common.liveness.PeerWatch.excuse`)."""
+        self._busy = max(0.0, float(seconds))
+        if self._busy and not self._stop.is_set() and self._node.context.ok():
+            self._publish()
 
     def stop(self) -> None:
         """Stop the heartbeat, sending a last one with the node's current state (a node calls this when its

@@ -3,7 +3,9 @@
 
 A peer counts once its first heartbeat has arrived (a peer that never appears is the connection logic's
 business: nothing moves before it is there). From then on, silence longer than ``timeout`` means it is
-lost (crashed, hung, its host or network gone), unless it said it had finished.
+lost (crashed, hung, its host or network gone), unless it said it had finished, or it has been excused for
+longer: a peer known to be busy in a way that silences it (the numerical node computing a step with a model
+that holds Python's GIL) may be silent for ``timeout`` plus its excuse.
 
 A watcher whose own executor stalled cannot tell a silent peer from heartbeats still queued for it, so a
 check that comes late (more than ``timeout / 2`` after the previous one) only re-arms.
@@ -27,7 +29,15 @@ class PeerWatch:
     timeout: float
     last_seen: dict[str, float] = field(default_factory=dict)
     finished: set[str] = field(default_factory=set)
+    excused: dict[str, float] = field(default_factory=dict)
     _last_check: float | None = None
+
+    def excuse(self, name: str, seconds: float) -> None:
+        """Allow ``name`` ``seconds`` of silence beyond ``timeout`` from now on (0: none)."""
+        if seconds > 0.0:
+            self.excused[name] = seconds
+        else:
+            self.excused.pop(name, None)
 
     def observe(self, name: str, now: float, finished: bool = False) -> None:
         """A heartbeat of ``name`` arrived at ``now`` (s, monotonic); ``finished``: its last."""
@@ -46,4 +56,4 @@ class PeerWatch:
                 self.last_seen[name] = max(self.last_seen[name], now - 0.5 * self.timeout)
             return []
         return [(n, now - t) for n, t in self.last_seen.items()
-                if n not in self.finished and now - t > self.timeout]
+                if n not in self.finished and now - t > self.timeout + self.excused.get(n, 0.0)]

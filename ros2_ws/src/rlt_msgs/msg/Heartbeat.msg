@@ -7,3 +7,5 @@ std_msgs/Header header      # stamp: wall-clock time of sending
 string source               # name of the publishing node
 uint64 sequence             # 0, 1, 2, ... per node
 uint8 state                 # the node's TestStatus.STATE_*; a node that has finished says so last
+float64 busy_for            # s this node may be silent from now on: it starts a computation that can hold Python's GIL
+                            # (an OpenSeesPy step), so its heartbeat thread cannot run; 0: none

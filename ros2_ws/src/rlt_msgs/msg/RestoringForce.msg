@@ -13,3 +13,5 @@ bool flagged                # attempts were exhausted and the force was accepted
 float64 window              # restart window W of the load that gave the force (s); 0: a full restart from t = 0
 float64 window_check_error  # this step's window check: |R_W - R_longer| / max(|R_longer|, F_floor) (-); NaN: none
 uint32 window_checks_failed # window checks at this step that disagreed (each doubled the window)
+uint32 repeats              # loads of this step the repeatability judgment repeated (attempts - 1, less the window
+                            # checks' loads and the reloads with a longer window)

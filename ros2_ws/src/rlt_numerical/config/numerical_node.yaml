@@ -29,6 +29,7 @@ numerical_node:
     wait_for_start: false                       # Wait for a call of the start service before computing the first target (the rlt command uses it to start once every recorder is connected).
     heartbeat_period: 0.1                       # Period of this node's heartbeat on rlt/heartbeat. [s] (>= 0.01, <= 10.0)
     heartbeat_timeout: 2.0                      # Silence of the restart node (after its first heartbeat) that ends the test here. [s] (>= 0.05, <= 3600.0)
+    step_timeout: 600.0                         # Silence this node announces on rlt/heartbeat before a step's computation, in which a model that holds Python's GIL (OpenSeesPy) keeps its heartbeat thread from running: the first step announces this much, later ones 3 x the slowest step so far (at least 1 s, at most this); the restart node adds it to its heartbeat_timeout. 0: announce nothing. [s] (>= 0.0, <= 86400.0)
     exit_on_finish: true                        # Exit once the test has finished or aborted.
     peer_timeout: 60.0                          # Give up if the restart node does not connect within this time. [s] (> 0.0, <= 86400.0)
     session: 0                                  # The run's session id (rlt run draws a random one): every rlt_msgs message this node publishes carries it, and messages of another session (another run in the same ROS domain, or stale samples of an earlier one) are dropped and counted. 0: a graph started by hand. (>= 0, <= 9223372036854775807)

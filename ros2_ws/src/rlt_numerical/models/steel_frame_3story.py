@@ -21,6 +21,7 @@ COLUMN = (0.356, 0.368, 0.018, 0.011)   # about W14x90
 BEAM = (0.603, 0.179, 0.015, 0.011)     # about W24x62
 N_FIBRES_FLANGE, N_FIBRES_WEB = 4, 8
 INTEGRATION_POINTS = 5
+ELEMENTS_PER_MEMBER = 1  # elements along each column and beam (a finer mesh: bench/slow_model.py's heavy frame)
 DAMPING_RATIO = 0.02
 
 
@@ -54,12 +55,25 @@ def build(ops):
     ops.beamIntegration('Lobatto', 2, 2, INTEGRATION_POINTS)
     ops.geomTransf('Linear', 1)
     tag = 1
-    for floor in range(1, len(y)):
-        for col in (1, 2):
-            ops.element('dispBeamColumn', tag, 10 * (floor - 1) + col, 10 * floor + col, 1, 1)
+    inner = 1000  # tags of the nodes inside members (a finer mesh)
+
+    def member(i: int, j: int, xi: tuple[float, float], xj: tuple[float, float], transf: int, integ: int) -> None:
+        nonlocal tag, inner
+        chain = [i]
+        for k in range(1, ELEMENTS_PER_MEMBER):
+            f = k / ELEMENTS_PER_MEMBER
+            ops.node(inner, xi[0] + f * (xj[0] - xi[0]), xi[1] + f * (xj[1] - xi[1]))
+            chain.append(inner)
+            inner += 1
+        chain.append(j)
+        for a, b in zip(chain[:-1], chain[1:]):
+            ops.element('dispBeamColumn', tag, a, b, transf, integ)
             tag += 1
-        ops.element('dispBeamColumn', tag, 10 * floor + 1, 10 * floor + 2, 1, 2)
-        tag += 1
+
+    for floor in range(1, len(y)):
+        for col, x in ((1, 0.0), (2, BAY)):
+            member(10 * (floor - 1) + col, 10 * floor + col, (x, y[floor - 1]), (x, y[floor]), 1, 1)
+        member(10 * floor + 1, 10 * floor + 2, (0.0, y[floor]), (BAY, y[floor]), 1, 2)
     w2 = ops.eigen('-fullGenLapack', 3)
     w1, w3 = w2[0] ** 0.5, w2[2] ** 0.5
     a0 = 2 * DAMPING_RATIO * w1 * w3 / (w1 + w3)

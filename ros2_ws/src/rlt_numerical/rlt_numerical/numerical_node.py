@@ -60,6 +60,7 @@ class NumericalNode(Node):
         self._t_test0 = 0.0
         self._stopping = ''
         self.session = p.session
+        self._slowest: float | None = None  # the longest step's computation so far (s)
 
         self.ledger = PublicationLedger(self, p.session, p.recorded)
         self.status = StatusReporter(self, '', p.clock, self.ledger)
@@ -69,7 +70,7 @@ class NumericalNode(Node):
         self.srv_start = self.create_service(Trigger, topics.START, self._on_start)
         self.sub_status = self.ledger.subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
         self._timer = self.create_timer(0.02, self._poll_start)
-        # From a thread of its own: a step that computes for seconds does not silence it.
+        # From a thread of its own; a step whose model holds the GIL announces its silence first (_compute).
         self.heartbeats = Heartbeats(self, lambda: self.status.state, ('restart_node',), p.heartbeat_period,
                                      p.heartbeat_timeout, self._on_peer_lost, session=self.session)
         self.status.publish(TestStatus.STATE_STARTING, total_steps=self.total,
@@ -100,7 +101,7 @@ class NumericalNode(Node):
             self._timer.cancel()
             self._t_wall0 = time.monotonic()
             self.status.publish(TestStatus.STATE_RUNNING, total_steps=self.total, message='started')
-            self._compute(lambda: self.cd.start(), t_force=0.0)
+            self._compute(lambda: self.cd.start(), t_force=0.0, step=False)
         elif time.monotonic() - self._t_wall0 > self.p.peer_timeout:
             self._finish(False, f'restart node did not connect within peer_timeout = {self.p.peer_timeout} s')
 
@@ -162,14 +163,27 @@ class NumericalNode(Node):
         except RltError as exc:
             self._finish(False, str(exc))
 
-    def _compute(self, fn, t_force: float) -> None:
+    def _compute(self, fn, t_force: float, step: bool = True) -> None:
+        # The step may hold the GIL (OpenSeesPy does) and so silence the heartbeat thread: announce how long,
+        # from experience (until a step has been timed: step_timeout; the start, which computes d_1 from rest,
+        # says nothing about a step), unless the steps so far are far shorter than a beat.
+        p = self.p
+        busy = p.step_timeout if self._slowest is None else min(p.step_timeout, max(1.0, 3.0 * self._slowest))
+        announce = busy > 0 and (self._slowest is None or self._slowest > p.heartbeat_period)
+        if announce:
+            self.heartbeats.busy(busy)
         t0 = time.perf_counter()
         try:
             d_next = fn()
         except RltError as exc:
             self._finish(False, str(exc))
             return
+        finally:
+            if announce:
+                self.heartbeats.busy(0.0)
         compute = time.perf_counter() - t0
+        if step:
+            self._slowest = max(compute, self._slowest or 0.0)
         delay = self.p.compute_delay
         if self.realtime and delay > compute:
             time.sleep(delay - compute)  # the emulated slow model really takes this long

@@ -88,6 +88,11 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('heartbeat_period', float, 0.1, "Period of this node's heartbeat on rlt/heartbeat.", 's', 0.01, 10.0),
     ParamSpec('heartbeat_timeout', float, 2.0, 'Silence of the restart node (after its first heartbeat) that ends '
               'the test here.', 's', 0.05, 3600.0),
+    ParamSpec('step_timeout', float, 600.0, 'Silence this node announces on rlt/heartbeat before a step\'s '
+              'computation, in which a model that holds Python\'s GIL (OpenSeesPy) keeps its heartbeat thread from '
+              'running: the first step announces this much, later ones 3 x the slowest step so far (at least 1 s, at '
+              'most this); the restart node adds it to its heartbeat_timeout. 0: announce nothing.', 's', 0.0,
+              86400.0),
     ParamSpec('exit_on_finish', bool, True, 'Exit once the test has finished or aborted.'),
     ParamSpec('peer_timeout', float, 60.0, 'Give up if the restart node does not connect within this time.',
               's', 0.0, 86400.0, exclusive_minimum=True),
@@ -129,6 +134,7 @@ class NumericalParams(Params):
     wait_for_start: bool
     heartbeat_period: float  # s
     heartbeat_timeout: float  # s
+    step_timeout: float  # s
     exit_on_finish: bool
     peer_timeout: float  # s
     session: int

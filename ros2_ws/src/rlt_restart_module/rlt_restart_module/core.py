@@ -33,6 +33,7 @@ from rlt_common.errors import ConfigError
 from rlt_common.modes import Method
 from rlt_common.stream import Measurements, Phase
 from rlt_common.timebase import samples_until, seconds_to_samples
+from rlt_restart_module.conventional import ConventionalCore
 from rlt_restart_module.cycle_builder import check_period, fixed_period_wait
 from rlt_restart_module.events import CycleJudged, Event, ForceReady, StreamStats, TestEnded, WindowChecked
 from rlt_restart_module.judgment import Decision, JudgmentConfig, decide, repeatability_error
@@ -76,6 +77,8 @@ class RestartLoadingCore(StreamCore):
         self._previous_span = LoadSpan(0, 0, 0)
         self._previous_window = 0  # the previous accepted load's window as loaded (steps; 0: from t = 0)
         self._widened = 0  # attempts of this cycle repeated with a longer window (not counted by the judgment)
+        self._widening = False  # the REPEAT awaiting _plan is a reload with a longer window, not the judgment's
+        self._repeats = 0  # this cycle's loads repeated by the judgment
         self._check_due: int | None = None  # window (steps, 0: full) of the check attempt to run next
         self._pending: ForceReady | None = None  # the windowed force awaiting its check
         self.window_history: list[WindowChecked] = []
@@ -152,7 +155,7 @@ class RestartLoadingCore(StreamCore):
             if len(self.targets) <= k:
                 return False
             self._queue_wait(self._wait_samples(self.available_at[k]))
-            self._widened = 0
+            self._widened = self._repeats = 0
             self._start_attempt(k + 1, 1)
             return True
         if self._state == 'await_judgment':
@@ -160,7 +163,10 @@ class RestartLoadingCore(StreamCore):
             if decision is None:
                 return False
             if decision is Decision.REPEAT:
-                self.stats.repeats += 1
+                if not self._widening:
+                    self.stats.repeats += 1
+                    self._repeats += 1
+                self._widening = False
                 self._queue_wait(self._wait_samples(None))
                 self._start_attempt(self._cycle, self._attempt + 1)
                 return True
@@ -209,6 +215,7 @@ class RestartLoadingCore(StreamCore):
                 cycle, attempt, self._buf_window * self.config.dt, self._previous_window * self.config.dt,
                 float(m.force[-1]), math.nan, error, False), 2 * self._buf_nominal))
             self._widened += 1
+            self._widening = True
             self._decisions[(cycle, attempt)] = Decision.REPEAT
             # Which of the two forgot too much is not known: the longer load is judged against the next cycle.
             self._previous_force = None
@@ -228,7 +235,8 @@ class RestartLoadingCore(StreamCore):
         idx = sp.sample_index + sp.count - 1
         ready = ForceReady(cycle, float(m.force[-1]), self._buf_last[0], self._buf_last[1], float(sp.command[-1]),
                            attempt, error, flagged, idx, idx * self.config.sample_period,
-                           window=self._buf_window * self.config.dt, window_checks_failed=self._failed_at(cycle))
+                           window=self._buf_window * self.config.dt, window_checks_failed=self._failed_at(cycle),
+                           repeats=self._repeats)
         if self._buf_window and self._windowed_accepted % self.config.window.check_every == 0:
             self._pending, self._check_due = ready, 2 * self._buf_nominal  # a longer loading first
             return events
@@ -301,7 +309,8 @@ class RestartLoadingCore(StreamCore):
             idx = sp.sample_index + sp.count - 1
             pending = ForceReady(sp.cycle, check_force, self._buf_last[0], self._buf_last[1],
                                  float(sp.command[-1]), sp.attempt, pending.repeatability_error, pending.flagged,
-                                 idx, idx * self.config.sample_period, window=self._buf_window * dt)
+                                 idx, idx * self.config.sample_period, window=self._buf_window * dt,
+                                 repeats=self._repeats)
             if self._buf_window:
                 self._pending, self._check_due = pending, 2 * self._buf_nominal
                 return events
@@ -311,68 +320,6 @@ class RestartLoadingCore(StreamCore):
         events.append(dataclasses.replace(pending, attempts=sp.attempt, window_check_error=error,
                                           window_checks_failed=self._failed_at(sp.cycle)))
         return events
-
-
-class ConventionalCore(StreamCore):
-    """Conventional RTHT: each target is ramped over one step, continuing from the last; when the next
-    target is late the actuator holds (pause and go). The test ends with a reset to the initial state."""
-
-    method = 'rtht'
-
-    def __init__(self, config: StreamConfig, paced: bool) -> None:
-        super().__init__(config, paced)
-        self._state = 'await_target'
-        self._step = 0
-        self._ramp_filled = 0
-        self._ramp_disturbed = 0
-
-    def _plan(self) -> bool:
-        if self._state == 'await_target':
-            k = self._step
-            if len(self.targets) <= k:
-                return False
-            w = 0 if self.paced else samples_until(self.available_at[k], self.test_time, self.config.sample_period)
-            if k == 0 and self._clock == 0:
-                w = max(w, 1)  # sample 0 sits at d_0, as in a restart cycle, so the force samples align
-            if w > 0:
-                self._queue.append(Segment(k, 1, Phase.WAIT, -1, w, None, self._last_command))
-            d_from = self.targets[k - 1] if k > 0 else self.d0
-            ramp = self.builder.ramp(d_from, self.targets[k])
-            self._queue.append(Segment(k + 1, 1, Phase.LOAD, 0, len(ramp), ramp, end_of_cycle=True))
-            self._state = 'await_force'
-            self._ramp_filled = 0
-            self._ramp_disturbed = 0
-            return True
-        if self._state == 'advance':
-            self._step += 1
-            self._wait_cycle = self._step
-            if self._step == self.total_steps:
-                self._queue.append(Segment(self._step, 1, Phase.RESET, -1, self.reset_samples,
-                                            self._reset_from(self.history(len(self.targets)))))
-                self._queue_end()
-                self._state = 'done'
-                return True
-            self._state = 'await_target'
-            return self._plan()
-        return False
-
-    def _on_load(self, m: Measurements) -> list[Event]:
-        sp = m.setpoints
-        if sp.cycle != self._step + 1:
-            return []
-        self._ramp_filled += sp.count
-        if m.underruns and sp.cycle_sample > 0:
-            self._ramp_disturbed += m.underruns  # paused mid-ramp (a pause before a ramp is the RTHT's own)
-        if self._ramp_filled < self.n:
-            return []
-        self.stats.attempts += 1
-        flagged = self._ramp_disturbed > 0
-        self.stats.flagged += int(flagged)
-        self.stats.disturbed += int(flagged)
-        self._state = 'advance'
-        idx = sp.sample_index + sp.count - 1
-        return [ForceReady(sp.cycle, float(m.force[-1]), float(m.displacement[-1]), float(m.velocity[-1]),
-                           float(sp.command[-1]), 1, math.nan, flagged, idx, idx * self.config.sample_period)]
 
 
 def config_from_params(p: RestartParams) -> StreamConfig:

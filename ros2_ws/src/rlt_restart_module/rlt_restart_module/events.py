@@ -29,6 +29,7 @@ class ForceReady:
     window: float = 0.0  #: W of the load that gave the force (s); 0: a full restart
     window_check_error: float = float('nan')  #: the window check's error at this step; NaN: not checked
     window_checks_failed: int = 0  #: checks at this step that disagreed (each made the window longer)
+    repeats: int = 0  #: loads of this step that the repeatability judgment asked for again (not the window's)
 
 
 @dataclass(frozen=True)

@@ -184,7 +184,10 @@ class RestartNode(Node):
         self._stopping = self._stopping or reason
 
     def _on_peer_lost(self, peer: str, silence: float) -> None:
-        why = f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout {self.p.heartbeat_timeout} s)'
+        busy = self.heartbeats.watch.excused.get(peer, 0.0)
+        limit = f'heartbeat_timeout {self.p.heartbeat_timeout} s' + (
+            f' + the {busy:.3g} s it announced for a computation' if busy else '')
+        why = f'{peer} lost: no heartbeat for {silence:.2f} s ({limit})'
         with self._lock:
             if self.done.done() or self.core.finished:
                 return
@@ -328,6 +331,7 @@ class RestartNode(Node):
             m.attempts, m.repeatability_error, m.flagged = ev.attempts, ev.repeatability_error, ev.flagged
             m.window, m.window_check_error, m.window_checks_failed = (ev.window, ev.window_check_error,
                                                                       ev.window_checks_failed)
+            m.repeats = ev.repeats
             self.pub_force.publish(m)
             self._step = ev.step
             if ev.step % 100 == 0 or ev.step == self.core.total_steps:
