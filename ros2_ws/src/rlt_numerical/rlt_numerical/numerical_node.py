@@ -101,7 +101,7 @@ class NumericalNode(Node):
             self._timer.cancel()
             self._t_wall0 = time.monotonic()
             self.status.publish(TestStatus.STATE_RUNNING, total_steps=self.total, message='started')
-            self._compute(lambda: self.cd.start(), t_force=0.0, step=False)
+            self._compute(lambda: self.cd.start(), t_force=0.0, timed=False)
         elif time.monotonic() - self._t_wall0 > self.p.peer_timeout:
             self._finish(False, f'restart node did not connect within peer_timeout = {self.p.peer_timeout} s')
 
@@ -163,7 +163,7 @@ class NumericalNode(Node):
         except RltError as exc:
             self._finish(False, str(exc))
 
-    def _compute(self, fn, t_force: float, step: bool = True) -> None:
+    def _compute(self, fn, t_force: float, timed: bool = True) -> None:
         # The step may hold the GIL (OpenSeesPy does) and so silence the heartbeat thread: announce how long,
         # from experience (until a step has been timed: step_timeout; the start, which computes d_1 from rest,
         # says nothing about a step), unless the steps so far are far shorter than a beat.
@@ -182,7 +182,7 @@ class NumericalNode(Node):
             if announce:
                 self.heartbeats.busy(0.0)
         compute = time.perf_counter() - t0
-        if step:
+        if timed:
             self._slowest = max(compute, self._slowest or 0.0)
         delay = self.p.compute_delay
         if self.realtime and delay > compute:
