@@ -281,7 +281,7 @@ def test_the_udp_actuator_does_not_arm_a_controller_that_is_not_at_rest():
         th.join(timeout=5)
         ch.close()
     msg = rig.status('actuator_node', TestStatus.STATE_ABORTED)[-1].message
-    assert msg.startswith('cannot arm: controller 127.0.0.1:') and 'refused the session (not at rest' in msg
+    assert msg.startswith('cannot arm: controller 127.0.0.1:') and 'refused the session: not at rest (the actuator' in msg
     assert act.exit_code == 2 and not act.armed and core.stats.samples_played == 0
 
 

@@ -68,14 +68,14 @@ def _raw(t, count, flags=0, payload=b'', magic=b'RLTB', version=1):
 @pytest.mark.parametrize('data, message', [
     (b'RLTB\x01\x03', 'shorter than the 24-byte header'),
     (_raw(3, 1, payload=struct.pack('<d', 0.0), magic=b'XXXX'), "magic b'XXXX'"),
-    (_raw(3, 1, payload=struct.pack('<d', 0.0), version=2), 'protocol version 2 is not supported'),
+    (_raw(3, 1, payload=struct.pack('<d', 0.0), version=3), 'protocol version 3 is not supported'),
     (_raw(99, 0), 'unknown message type 99'),
     (_raw(3, 2, payload=struct.pack('<d', 0.0)), 'COMMAND datagram of 32 bytes; count 2 needs 40'),
     (_raw(3, 0), 'COMMAND at sample 0 carries no samples'),
     (_raw(3, 1, payload=struct.pack('<d', float('nan'))), 'non-finite command'),
     (_raw(4, 1, payload=struct.pack('<3d', 0.0, float('inf'), 0.0)), 'non-finite measurement'),
     (_raw(5, 1, payload=struct.pack('<IIId', 1, 2, 2, 0.0)), 'UPLOAD block 2 of a 2-block trajectory'),
-    (_raw(1, 0, payload=struct.pack('<d', -1.0)), 'sample period -1.0 must be'),
+    (_raw(1, 0, payload=struct.pack('<d', -1.0)), 'HELLO: periods .-1.0. must be finite numbers > 0'),
 ], ids=['short', 'magic', 'version', 'type', 'length', 'empty', 'nan-command', 'inf-feedback', 'block', 'period'])
 def test_malformed_datagrams_are_refused_with_a_precise_error(data, message):
     with pytest.raises(ProtocolError, match=message.replace('(', r'\(').replace(')', r'\)')):
@@ -266,7 +266,7 @@ def test_bridge_refuses_what_must_not_leave_and_a_controller_that_is_not_there()
     finally:
         link.close()
     nobody = open_bridge('127.0.0.1', port, 'stream', TS, 0.25, timeout=0.01, max_retries=3)
-    with pytest.raises(SafetyError, match=r'no controller answers at 127.0.0.1:\d+ \(HELLO sent 4 times\)'):
+    with pytest.raises(SafetyError, match=r'no controller answers at 127.0.0.1:\d+ \(HELLO version 1 sent 4 times\)'):
         nobody.activate()
 
 
@@ -284,7 +284,7 @@ def test_a_controller_that_stops_answering_mid_test_is_lost_after_max_retries(mo
         link.thread.join(timeout=5)
         t0 = time.monotonic()
         what = 'commands of samples 4096..8191' if mode == 'stream' else 'upload of trajectory 2 (samples 4096..)'
-        with pytest.raises(SafetyError, match=rf'did not answer the {re.escape(what)} after 5 resends \(10 ms each\)'):
+        with pytest.raises(SafetyError, match=rf'did not answer the {re.escape(what)} after 5 resends \(10 ms each; actuator_node'):
             play_block(link.bridge, blocks[1])
         assert time.monotonic() - t0 < 2.0
         assert link.core.stats.samples_played == 4096  # nothing of the second block was played

@@ -21,6 +21,8 @@ setup(
         'console_scripts': [
             'actuator_node = rlt_actuator_sim.actuator_node:main',
             'controller_emulator = rlt_actuator_sim.emulator:main',
+            'controller_test = rlt_actuator_sim.controller_test:main',
+            'keygen = rlt_actuator_sim.linkauth:main',
         ],
     },
 )

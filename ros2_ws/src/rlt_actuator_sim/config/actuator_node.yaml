@@ -11,6 +11,11 @@ actuator_node:
     controller_heartbeat_period: 0.1            # udp: heartbeat to the controller when nothing else is sent. [s] (>= 0.001, <= 10.0)
     controller_heartbeat_timeout: 1.0           # udp: the controller's silence that aborts the test (the controller returns to rest on its own after the same silence of the bridge). [s] (> 0.0, <= 60.0)
     max_datagram: 1472                          # udp: largest datagram sent (1472: one Ethernet frame; loopback allows 65507). [B] (>= 64, <= 65507)
+    controller_key_file: ""                     # udp: the lab key (rlt keygen, mode 0600): protocol version 2, every datagram authenticated. Empty: version 1, unauthenticated, to a controller on loopback only.
+    controller_allow_v1: false                  # udp: allow version 1 (unauthenticated) to a controller that is not on loopback.
+    controller_refusal_limit: 0.5               # udp: share of the datagrams received over a second (at least 20 refused) that may be refused before the test aborts. (> 0.0, <= 1.0)
+    controller_timing_check: true               # udp: check the controller's feedback timing from the data during the test (docs/controller_protocol.md section 3.3).
+    initial_position: 0.0                       # udp: the case's initial displacement d_0 (rlt run sets it from restart_node.initial_displacement): the controller must rest there, within 0.1 mm, to arm. [m] (>= -10.0, <= 10.0)
     sample_period: 0.001                        # Setpoint sample period (1 kHz). [s] (> 0.0, <= 1.0)
     natural_frequency: 100.0                    # Actuator natural circular frequency wn of G(s). [rad/s] (> 0.0, <= 100000.0)
     damping_ratio: 0.8                          # Actuator damping ratio zeta of G(s). (> 0.0, <= 100.0)

@@ -22,7 +22,7 @@ from rlt_actuator_sim.driver import Driver
 from rlt_actuator_sim.drivers import make_driver
 from rlt_actuator_sim.hardware import HardwareInterface
 from rlt_actuator_sim.outputs import ActuatorOutputs
-from rlt_actuator_sim.params import PARAMETERS, ActuatorParams, check_abort_bounds
+from rlt_actuator_sim.params import PARAMETERS, ActuatorParams, HardwareKind, check_abort_bounds
 from rlt_common import qos, topics
 from rlt_common.convert import setpoints_from_msg
 from rlt_common.errors import ProtocolError, RltError
@@ -55,7 +55,7 @@ class ActuatorNode(LifecycleNode):
         self._stream_abort = ''  # the restart node's cause, once its controlled stop has begun
         self.ledger = PublicationLedger(self, p.session, p.recorded)
         self.status = StatusReporter(self, '', p.clock, self.ledger)
-        self.out = ActuatorOutputs(self, self.ledger, p.clock, p.session, self.Ts)
+        self.out = ActuatorOutputs(self, self.ledger, p.clock, p.session, self.Ts, p.hardware is HardwareKind.UDP)
         self.sub_sp: Any = None
         self.sub_status = self.ledger.subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
         self.heartbeats = Heartbeats(self, lambda: self.status.state, ('restart_node',), p.heartbeat_period,
@@ -92,14 +92,14 @@ class ActuatorNode(LifecycleNode):
             hw.activate()  # at rest at the initial state, or refused
             self.driver = make_driver(hw, p, self.out.emit, lambda: self._stream_abort)
         except RltError as exc:
+            hw.deactivate()  # nothing was armed: a bridge closes its socket
             self._refuse(f'cannot arm: {exc}')
             return TransitionCallbackReturn.FAILURE
         self.armed = True
         self.driver.begin()
         self._armed_timers.append(self.create_timer(0.05, self._service))
-        if self.realtime:
-            self._armed_timers += [self.create_timer(p.diagnostics_period, self._publish_diagnostics),
-                             self.create_timer(0.02, self._check_outcome)]
+        self._armed_timers.append(self.create_timer(p.diagnostics_period, self._publish_diagnostics))
+        self._armed_timers += [self.create_timer(0.02, self._check_outcome)] if self.realtime else []
         # Only this session's blocks are ever played: another run's (or a stale one's) are dropped unread.
         self.sub_sp = self.ledger.subscription(SetpointBlock, topics.SETPOINTS, self._on_setpoints, qos.stream(p.clock))
         self.status.publish(TestStatus.STATE_READY, message=f'armed: {p.hardware} hardware active, at rest at '
@@ -117,9 +117,10 @@ class ActuatorNode(LifecycleNode):
         return self._disarm('shut down')
 
     def _refuse(self, message: str) -> None:
-        """A configuration or arming error: one line, ABORTED, exit code 2; nothing has moved."""
+        """A configuration or arming error: one line, ABORTED, heartbeats stopped, exit code 2; nothing moved."""
         self.get_logger().error(message)
         self.status.publish(TestStatus.STATE_ABORTED, message=message)
+        self.heartbeats.stop()  # the last one says ABORTED; no thread of this node publishes while it ends
         self.exit_code = 2
         if not self.done.done():
             self.done.set_result(False)
@@ -183,9 +184,8 @@ class ActuatorNode(LifecycleNode):
         self._finish(*d.outcome)
 
     def _publish_diagnostics(self) -> None:
-        self.out.diagnose(self.driver.diagnostics() if self.driver is not None else None)
+        self.out.diagnose(self.driver, self.hardware)
 
-    # -- stopping -------------------------------------------------------------------------------------
     def request_stop(self, reason: str) -> None:
         """Controlled stop (a signal, the supervisor's death): a controlled abort with ``reason``, then the node
         ends whatever ``exit_on_finish`` says. Unarmed, nothing has moved: it only says so."""

@@ -9,9 +9,12 @@ to :data:`BACKENDS` and nothing else changes.
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 from rlt_actuator_sim.actuator import SecondOrderActuator
 from rlt_actuator_sim.hardware import HardwareInterface
+from rlt_actuator_sim.link_account import LinkOptions
+from rlt_actuator_sim.linkauth import LinkKey, read_key_file
 from rlt_actuator_sim.params import ActuatorParams, HardwareKind, SpecimenKind
 from rlt_actuator_sim.simulated import SimulatedHardware
 from rlt_actuator_sim.specimen import BoucWenSpecimen, MaxwellDamper, Specimen, ViscousDamper
@@ -38,10 +41,17 @@ def specimen_from_params(p: ActuatorParams) -> Specimen:
 
 
 def udp_from_params(p: ActuatorParams) -> UdpStreamHardware | UdpUploadHardware:
-    """The UDP bridge from the actuator node's parameters."""
+    """The UDP bridge from the actuator node's parameters.
+
+    Raises:
+        ConfigError: A key file that cannot be used (naming it), or version 1 to a remote controller unasked.
+    """
+    key = LinkKey(read_key_file(Path(p.controller_key_file).expanduser())) if p.controller_key_file else None
+    options = LinkOptions(key=key, allow_v1=p.controller_allow_v1, initial_position=p.initial_position,
+                          refusal_limit=p.controller_refusal_limit, timing_check=p.controller_timing_check)
     return open_bridge(p.controller_host, p.controller_port, p.bridge_mode.value, p.sample_period, p.stroke_limit,
                        p.bridge_timeout, p.bridge_retries, p.controller_heartbeat_period,
-                       p.controller_heartbeat_timeout, p.max_datagram)
+                       p.controller_heartbeat_timeout, p.max_datagram, options=options)
 
 
 #: Hardware backends by the value of the ``hardware`` parameter.

@@ -20,11 +20,12 @@ runs it on a socket.
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 
 import numpy as np
 
 from rlt_actuator_sim import protocol as pr
-from rlt_actuator_sim.controller_store import MAX_TRAJECTORIES, ControllerStats, FeedbackHistory, Trajectory
+from rlt_actuator_sim.controller_store import MAX_TRAJECTORIES, ControllerStats, Defect, FeedbackHistory, Trajectory
 from rlt_actuator_sim.hardware import check_stroke
 from rlt_actuator_sim.playback import Player
 from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
@@ -52,12 +53,15 @@ class ControllerCore:
             ``buffer_depth`` is the same in seconds).
         starvation_ticks: Real time: ticks the queue may stay empty while playing before aborting (the
             actuator node's ``starvation_limit`` in seconds).
+        defect: A deliberate violation of the protocol (:class:`~rlt_actuator_sim.controller_store.Defect`), to
+            show that the conformance kit and the bridge's checks catch it; ``NONE`` for a conforming controller.
     """
 
     def __init__(self, hardware: SimulatedHardware, clock: str = 'accelerated', heartbeat_timeout: float = 1.0,
                  heartbeat_period: float = 0.1, abort_velocity: float = 0.05, abort_acceleration: float = 10.0,
                  settle_time: float = SETTLE_TIME, max_datagram: int = pr.DEFAULT_MAX_DATAGRAM,
-                 history: int = 1 << 20, buffer_samples: int = 1 << 22, starvation_ticks: int = 1000) -> None:
+                 history: int = 1 << 20, buffer_samples: int = 1 << 22, starvation_ticks: int = 1000,
+                 defect: Defect = Defect.NONE) -> None:
         if clock not in ('accelerated', 'realtime'):
             raise ConfigError('controller_emulator', 'clock', f'{clock!r} is not accelerated or realtime')
         self.hw = hardware
@@ -66,7 +70,8 @@ class ControllerCore:
         self.heartbeat_period = heartbeat_period
         Ts = hardware.actuator.sample_period
         self.rest = ReturnToRest(hardware.initial_position, abort_velocity, abort_acceleration, Ts, settle_time)
-        self.fb_cap = pr.feedback_capacity(max_datagram)
+        self.max_datagram = max_datagram
+        self.fb_cap = pr.feedback_capacity(max_datagram)  # version 2 (tagged) sessions: ControllerLink sets it
         self.buffer_samples = buffer_samples
         self.starvation_ticks = starvation_ticks
         self.stats = ControllerStats()
@@ -87,6 +92,7 @@ class ControllerCore:
         self.underrun = False
         self._player_end = 0  # stream index after the last sample queued on the clock
         self.refuse_sessions = False  # the emulator is stopping: no new session
+        self.defect = defect
 
     # -- helpers ------------------------------------------------------------------------------------
     def _dg(self, t: MessageType, **kw) -> Datagram:
@@ -110,12 +116,19 @@ class ControllerCore:
             f |= Flag.LIMIT
         return int(f)
 
-    def _nack(self, reason: NackReason) -> list[Datagram]:
+    def _nack(self, reason: NackReason, detail: float = 0.0) -> list[Datagram]:
         self.stats.nacks += 1
         self.stats.nack_reasons[reason.name] = self.stats.nack_reasons.get(reason.name, 0) + 1
-        return [self._dg(MessageType.NACK, sample_index=self.next_sample, reason=int(reason), flags=self.status)]
+        return [self._dg(MessageType.NACK, sample_index=self.next_sample, reason=int(reason), flags=self.status,
+                         detail=detail)]
 
     def _store(self, m: Measurements) -> None:
+        if self.defect is Defect.FEEDBACK_AFTER_COMMAND and not m.setpoints.held:
+            # deliberately wrong: sample k is what was measured once command k had acted (one sample late)
+            d_end, v_end = (float(x) for x in self.hw.actuator.state)
+            f_end = float(self.hw.damper.respond(np.array([d_end]), np.array([v_end]))[-1])
+            m = replace(m, displacement=np.append(m.displacement[1:], d_end), velocity=np.append(m.velocity[1:], v_end),
+                        force=np.append(m.force[1:], f_end))
         self._history.store(m)
 
     def _feedback(self, first: int, count: int) -> list[Datagram]:
@@ -126,7 +139,13 @@ class ControllerCore:
 
     def _block_feedback(self, first: int, count: int, held: bool) -> list[Datagram]:
         """The feedback of a block of ``count`` samples from ``first``: its last sample only if held."""
-        return self._feedback(first + count - 1, 1) if held else self._feedback(first, count)
+        if not held:
+            return self._feedback(first, count)
+        out = self._feedback(first + count - 1, 1)
+        if self.defect is Defect.HOLD_FIRST_SAMPLE:  # deliberately wrong: the held command's first sample, HOLD set
+            for d in out:
+                d.sample_index, d.flags = first, d.flags | int(Flag.HOLD)
+        return out
 
     def _play_now(self, sp: Setpoints) -> list[Datagram]:
         """Play a block at once (streaming, or an accelerated trajectory) and return its feedback."""
@@ -141,12 +160,17 @@ class ControllerCore:
 
     # -- input --------------------------------------------------------------------------------------
     def handle(self, data: bytes, now: float) -> list[Datagram]:
-        """Act on one received datagram; return the datagrams to send back."""
+        """Act on one received version 1 datagram; return the datagrams to send back (without the checks of
+        :class:`~rlt_actuator_sim.controller_link.ControllerLink`, which serves a socket)."""
         try:
             d = pr.decode(data)
         except ProtocolError:
             self.stats.malformed += 1
             return []
+        return self.dispatch(d, now)
+
+    def dispatch(self, d: Datagram, now: float) -> list[Datagram]:
+        """Act on one accepted datagram; return the datagrams to send back."""
         self._last_heard = now
         t = d.type
         if t is MessageType.HELLO:
@@ -179,8 +203,7 @@ class ControllerCore:
     def _hello(self, d: Datagram, now: float) -> list[Datagram]:
         Ts = float(d.values[0])
         if abs(Ts - self.hw.actuator.sample_period) > 1e-12:
-            self.stats.nacks += 1
-            return [self._dg(MessageType.NACK, reason=int(NackReason.NOT_ACTIVE), flags=self.status)]
+            return self._nack(NackReason.WRONG_PERIOD, self.hw.actuator.sample_period)
         if self._ramp is not None or (self._player is not None and not self._player.stopped) or self.refuse_sessions:
             return self._nack(NackReason.BUSY)  # still moving (or stopping): a new session starts from rest only
         d0, v0 = (float(x) for x in self.hw.actuator.state)
@@ -341,7 +364,7 @@ class ControllerCore:
         if not self.aborted and now - self._last_heard > self.heartbeat_timeout:
             self.abort(f'no datagram from the bridge for {now - self._last_heard:.3f} s (heartbeat_timeout '
                        f'{self.heartbeat_timeout} s)', now)
-        if now - self._last_beat >= self.heartbeat_period:
+        if now - self._last_beat >= self.heartbeat_period and self.defect is not Defect.NO_HEARTBEAT:
             self._last_beat = now
             out.append(self._dg(MessageType.HEARTBEAT, sample_index=self.next_sample, flags=self.status))
         return out

@@ -4,6 +4,7 @@ it played (to answer a repeated command or a RESEND from its store)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum
 
 import numpy as np
 
@@ -12,6 +13,16 @@ from rlt_common.stream import Measurements
 
 #: Trajectories the emulator keeps uploaded and not yet started (a whole second of 10-ms blocks, and more).
 MAX_TRAJECTORIES = 4096
+
+
+class Defect(Enum):
+    """Deliberate violations of the protocol an emulator can be started with (``--defect``), each one a mistake a
+    controller's implementer can make: the conformance kit and the bridge's checks must catch them."""
+
+    NONE = 'none'
+    FEEDBACK_AFTER_COMMAND = 'feedback-after-command'  # sample k measured after command k acted (section 3)
+    HOLD_FIRST_SAMPLE = 'hold-first-sample'            # a HOLD's feedback at its first sample, HOLD set (7.3)
+    NO_HEARTBEAT = 'no-heartbeat'                      # no HEARTBEAT from the controller (section 5.2)
 
 
 @dataclass
@@ -29,6 +40,7 @@ class ControllerStats:
     aborts: int = 0
     underruns: int = 0
     nack_reasons: dict = field(default_factory=dict)
+    refused: dict = field(default_factory=dict)  # datagrams refused by reason (ControllerLink)
 
 
 class Trajectory:

@@ -19,20 +19,35 @@ from rlt_actuator_sim import protocol as pr
 from rlt_actuator_sim.backends import simulated_from_params
 from rlt_actuator_sim.channel import Channel, Faults
 from rlt_actuator_sim.controller import ControllerCore, ControllerStats
+from rlt_actuator_sim.controller_link import ControllerLink, Hostile
+from rlt_actuator_sim.controller_store import Defect
+from rlt_actuator_sim.linkauth import LinkKey, read_key_file
 from rlt_actuator_sim.params import ActuatorParams
-from rlt_actuator_sim.protocol import MessageType
 from rlt_common.errors import ConfigError, RltError
 
 __all__ = ['ControllerCore', 'ControllerStats', 'main', 'parse_options', 'serve']
 
 
 def serve(core: ControllerCore, channel: Channel, stop: Callable[[], bool] = lambda: False,
-          once: bool = False) -> None:
+          once: bool = False, link: ControllerLink | None = None, hostile: float = 0.0) -> None:
     """Run ``core`` on ``channel`` until ``stop()`` (or, with ``once``, until a session has ended).
 
     Real time: ticks at ``t0 + k Ts`` while a trajectory or ramp plays (late ticks run back to back);
-    datagrams are handled between ticks.
+    datagrams are handled between ticks. ``link`` checks and authenticates what comes (default: version 1
+    from loopback only, no key); ``hostile`` is :class:`~rlt_actuator_sim.controller_link.Hostile`'s probability.
     """
+    link = link or ControllerLink(core)
+    bad = Hostile(hostile, link)
+
+    def send(out: list[tuple[bytes, tuple[str, int]]]) -> None:
+        for data, to in out:
+            channel.peer = to
+            channel.send(data)
+            for extra in bad.extra(data):
+                channel.send(extra)
+        if link.peer is not None:
+            channel.peer = link.peer
+
     Ts = core.hw.actuator.sample_period
     next_tick = time.monotonic()
     had_session = False
@@ -46,19 +61,13 @@ def serve(core: ControllerCore, channel: Channel, stop: Callable[[], bool] = lam
         got = channel.receive(wait)
         now = time.monotonic()
         if got is not None:
-            data, sender = got
-            if data[5:6] == bytes([MessageType.HELLO]):
-                channel.peer = sender  # the bridge that opened the session is the one answered
-            for r in core.handle(data, now):
-                channel.send(pr.encode(r))
+            send(link.receive(got[0], got[1], now))
         if core.clock == 'realtime':
             while core.moving and now >= next_tick:
-                for r in core.tick(now):
-                    channel.send(pr.encode(r))
+                send(link.outgoing(core.tick(now)))
                 next_tick += Ts
                 now = time.monotonic()
-        for r in core.watchdog(now):
-            channel.send(pr.encode(r))
+        send(link.outgoing(core.watchdog(now)))
         channel.release_held()
         had_session = had_session or core.active
         if once and had_session and not core.active and not core.moving:
@@ -111,6 +120,15 @@ def parse_options(argv: list[str], prog: str = 'controller_emulator') -> argpars
     ap.add_argument('--reorder', type=float, default=0.0, help='fault injection: probability of reordering one')
     ap.add_argument('--delay', type=float, default=0.0, help='fault injection: added latency (s)')
     ap.add_argument('--fault-seed', type=int, default=0, help='seed of the fault pattern')
+    ap.add_argument('--hostile', type=float, default=0.0,
+                    help='fault injection: probability per datagram of also sending a truncated, a non-finite '
+                         '(feedback), a forged and a replayed copy (the bridge must refuse and count them)')
+    ap.add_argument('--key-file', type=Path, default=None,
+                    help='the lab key (rlt keygen): speak protocol version 2, every datagram authenticated')
+    ap.add_argument('--allow-v1', action='store_true',
+                    help='accept unauthenticated version 1 from any address (default: from loopback only)')
+    ap.add_argument('--defect', choices=[d.value for d in Defect], default='none',
+                    help='break the protocol on purpose (to see the conformance kit and the bridge catch it)')
     ap.add_argument('--once', action='store_true', help='exit when the first session has ended')
     ap.add_argument('--port-file', type=Path, default=None, help='write the bound port here once listening')
     ap.add_argument('--stop-grace', type=float, default=10.0,
@@ -120,6 +138,7 @@ def parse_options(argv: list[str], prog: str = 'controller_emulator') -> argpars
     checks = (('--port', 0 <= args.port <= 65535), ('--heartbeat-timeout', 0 < args.heartbeat_timeout <= 3600),
               ('--max-datagram', 64 <= args.max_datagram <= 65507), ('--stop-grace', 0 <= args.stop_grace <= 3600),
               ('--abort-velocity', args.abort_velocity is None or 0 < args.abort_velocity <= 10),
+              ('--hostile', 0 <= args.hostile < 1),
               ('--abort-acceleration', args.abort_acceleration is None or 0 < args.abort_acceleration <= 1e4))
     for name, ok in checks:
         if not ok:
@@ -149,7 +168,9 @@ def main(argv: list[str] | None = None, prog: str = 'controller_emulator') -> in
         core = ControllerCore(simulated_from_params(p), args.clock or p.clock.value, args.heartbeat_timeout,
                               abort_velocity=args.abort_velocity or p.abort_velocity,
                               abort_acceleration=args.abort_acceleration or p.abort_acceleration,
-                              max_datagram=args.max_datagram)
+                              max_datagram=args.max_datagram, defect=Defect(args.defect))
+        key = LinkKey(read_key_file(args.key_file)) if args.key_file is not None else None
+        link = ControllerLink(core, key, args.allow_v1, prog)
         ch = Channel((args.bind, args.port), faults=args.faults)
     except RltError as exc:
         print(f'{prog}: error: {exc}', file=sys.stderr)
@@ -160,8 +181,10 @@ def main(argv: list[str] | None = None, prog: str = 'controller_emulator') -> in
     host, port = ch.address
     if args.port_file is not None:
         args.port_file.write_text(f'{port}\n')
-    print(f'{prog}: listening on {host}:{port} (clock {core.clock}, model wn {p.natural_frequency} rad/s, '
-          f'c {p.damper_coefficient}, alpha {p.damper_exponent})', file=sys.stderr, flush=True)
+    print(f'{prog}: listening on {host}:{port} (protocol version {"2 with key " + str(args.key_file) if key else 1}, '
+          f'clock {core.clock}, model wn {p.natural_frequency} rad/s, c {p.damper_coefficient}, alpha '
+          f'{p.damper_exponent}{", DEFECT " + args.defect if core.defect is not Defect.NONE else ""})',
+          file=sys.stderr, flush=True)
     stop_by: list[float] = []
 
     def stop() -> bool:
@@ -184,7 +207,7 @@ def main(argv: list[str] | None = None, prog: str = 'controller_emulator') -> in
         return False
 
     try:
-        serve(core, ch, stop=stop, once=args.once)
+        serve(core, ch, stop=stop, once=args.once, link=link, hostile=args.hostile)
     finally:
         # never leave the model moving: finish an abort ramp that is under way
         while core.moving and core.clock == 'realtime':
@@ -193,7 +216,7 @@ def main(argv: list[str] | None = None, prog: str = 'controller_emulator') -> in
         s = core.stats
         print(f'{prog}: {s.sessions} sessions, {s.samples_played} samples played, {s.trajectories} trajectories, '
               f'{s.duplicates} duplicates, {s.nacks} nacks{" " + str(s.nack_reasons) if s.nack_reasons else ""}, '
-              f'{s.resends} resends, {s.malformed} malformed, '
+              f'{s.resends} resends, {s.malformed} malformed, refused {s.refused or "none"}, '
               f'{s.aborts} aborts' + (f' (last: {core.abort_reason})' if core.abort_reason else ''),
               file=sys.stderr, flush=True)
     return 1 if core.aborted else 0  # a signal is how an emulator is ended: 0 unless a session aborted

@@ -54,6 +54,17 @@ PARAMETERS: tuple[ParamSpec, ...] = (
               exclusive_minimum=True),
     ParamSpec('max_datagram', int, 1472, 'udp: largest datagram sent (1472: one Ethernet frame; loopback allows '
               '65507).', 'B', 64, 65507),
+    ParamSpec('controller_key_file', str, '', 'udp: the lab key (rlt keygen, mode 0600): protocol version 2, every '
+              'datagram authenticated. Empty: version 1, unauthenticated, to a controller on loopback only.'),
+    ParamSpec('controller_allow_v1', bool, False, 'udp: allow version 1 (unauthenticated) to a controller that is '
+              'not on loopback.'),
+    ParamSpec('controller_refusal_limit', float, 0.5, 'udp: share of the datagrams received over a second (at least '
+              '20 refused) that may be refused before the test aborts.', '', 0.0, 1.0, exclusive_minimum=True),
+    ParamSpec('controller_timing_check', bool, True, "udp: check the controller's feedback timing from the data "
+              'during the test (docs/controller_protocol.md section 3.3).'),
+    ParamSpec('initial_position', float, 0.0, "udp: the case's initial displacement d_0 (rlt run sets it from "
+              'restart_node.initial_displacement): the controller must rest there, within 0.1 mm, to arm.', 'm',
+              -10.0, 10.0),
     ParamSpec('sample_period', float, 0.001, 'Setpoint sample period (1 kHz).', 's', 0.0, 1.0,
               exclusive_minimum=True),
     ParamSpec('natural_frequency', float, 100.0, 'Actuator natural circular frequency wn of G(s).', 'rad/s',
@@ -154,6 +165,11 @@ class ActuatorParams(Params):
     controller_heartbeat_period: float  # s
     controller_heartbeat_timeout: float  # s
     max_datagram: int  # B
+    controller_key_file: str
+    controller_allow_v1: bool
+    controller_refusal_limit: float
+    controller_timing_check: bool
+    initial_position: float  # m
     sample_period: float  # s
     natural_frequency: float  # rad/s
     damping_ratio: float

@@ -24,18 +24,19 @@ from __future__ import annotations
 
 from rlt_actuator_sim import protocol as pr
 from rlt_actuator_sim.channel import Faults
-from rlt_actuator_sim.udp_link import BridgeStats
+from rlt_actuator_sim.link_account import BridgeStats, LinkOptions
 from rlt_actuator_sim.udp_stream import UdpStreamHardware
 from rlt_actuator_sim.udp_upload import UdpUploadHardware
 from rlt_common.errors import ProtocolError
 
-__all__ = ['BridgeStats', 'UdpStreamHardware', 'UdpUploadHardware', 'open_bridge']
+__all__ = ['BridgeStats', 'LinkOptions', 'UdpStreamHardware', 'UdpUploadHardware', 'open_bridge']
 
 
 def open_bridge(host: str, port: int, mode: str, sample_period: float, stroke_limit: float, timeout: float = 0.02,
                 max_retries: int = 50, heartbeat_period: float = 0.1, heartbeat_timeout: float = 1.0,
                 max_datagram: int = pr.DEFAULT_MAX_DATAGRAM, faults: Faults | None = None,
-                bind_host: str = '0.0.0.0') -> UdpStreamHardware | UdpUploadHardware:
+                bind_host: str = '0.0.0.0',
+                options: LinkOptions | None = None) -> UdpStreamHardware | UdpUploadHardware:
     """The bridge backend for ``mode`` (``'stream'`` or ``'upload'``); the other arguments are
     :class:`~rlt_actuator_sim.udp_link.UdpLink`'s.
 
@@ -46,4 +47,4 @@ def open_bridge(host: str, port: int, mode: str, sample_period: float, stroke_li
         raise ProtocolError(f'bridge_mode {mode!r} is not stream or upload')
     cls = UdpStreamHardware if mode == 'stream' else UdpUploadHardware
     return cls(host, port, sample_period, stroke_limit, timeout, max_retries, heartbeat_period, heartbeat_timeout,
-               max_datagram, faults, bind_host)
+               max_datagram, faults, bind_host, options)

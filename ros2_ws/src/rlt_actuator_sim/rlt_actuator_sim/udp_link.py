@@ -11,42 +11,22 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
 from rlt_actuator_sim import protocol as pr
 from rlt_actuator_sim.channel import Channel, Faults
-from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
-from rlt_common.errors import ProtocolError, SafetyError
+from rlt_actuator_sim.link_account import BridgeStats, LinkOptions, RefusalLog
+from rlt_actuator_sim.linkauth import ReplayWindow, new_nonce
+from rlt_actuator_sim.protocol import Datagram, DatagramError, FeedbackTiming, Flag, MessageType, NackReason
+from rlt_actuator_sim.timing_check import TimingCheck, verdict
+from rlt_common.errors import ConfigError, SafetyError
 from rlt_common.stream import Measurements, Setpoints
 
+__all__ = ['BridgeStats', 'LinkOptions', 'UdpLink', 'is_loopback', 'nack_reason']
 
-@dataclass
-class BridgeStats:
-    """Link counters of one bridge (both directions).
-
-    Attributes:
-        sent: Datagrams sent. received: datagrams received (well-formed). malformed: refused on decode.
-        resent: Commands, upload blocks or feedback requests sent again. duplicates: feedback samples
-        received twice. stale: feedback for samples outside the block awaited. reordered / seq_gaps: from
-        the controller's sequence numbers. nacks: refusals received. timeouts: waits that ran out.
-        trajectories: uploads started. round_trip_max_s: longest time from a block's write to its last
-        feedback (s).
-    """
-
-    sent: int = 0
-    received: int = 0
-    malformed: int = 0
-    resent: int = 0
-    duplicates: int = 0
-    stale: int = 0
-    reordered: int = 0
-    seq_gaps: int = 0
-    nacks: int = 0
-    timeouts: int = 0
-    trajectories: int = 0
-    round_trip_max_s: float = 0.0
+#: NACK reasons the bridge acts on itself (the others end the exchange with the reason named).
+_HANDLED_NACKS = (NackReason.GAP, NackReason.UNKNOWN_TRAJECTORY)
 
 
 class UdpLink:
@@ -63,12 +43,22 @@ class UdpLink:
         max_datagram: Largest datagram sent (bytes).
         faults: Faults injected on what the bridge sends (tests, demonstrations).
         bind_host: Local address to bind (port chosen by the system).
+        options: Authentication and the checks (:class:`LinkOptions`).
+
+    Raises:
+        ConfigError: Version 1 (no key) to a controller that is not on loopback, without ``allow_v1``.
     """
 
     def __init__(self, host: str, port: int, sample_period: float, stroke_limit: float,
                  timeout: float = 0.02, max_retries: int = 50, heartbeat_period: float = 0.1,
                  heartbeat_timeout: float = 1.0, max_datagram: int = pr.DEFAULT_MAX_DATAGRAM,
-                 faults: Faults | None = None, bind_host: str = '0.0.0.0') -> None:
+                 faults: Faults | None = None, bind_host: str = '0.0.0.0', options: LinkOptions | None = None) -> None:
+        self.o = o = options or LinkOptions()
+        if o.key is None and not (is_loopback(host) or o.allow_v1):
+            raise ConfigError('actuator_node', 'controller_key_file', f'needed for the controller at {host} (not '
+                              'loopback): make a key with rlt keygen, or set controller_allow_v1 to link '
+                              'unauthenticated')
+        self.version = 1 if o.key is None else 2
         self.Ts = sample_period
         self.stroke_limit = stroke_limit
         self.timeout = timeout
@@ -77,46 +67,78 @@ class UdpLink:
         self.heartbeat_timeout = heartbeat_timeout
         self.max_datagram = max_datagram
         self.address = (host, port)
-        self.ch = Channel((bind_host if host not in ('127.0.0.1', 'localhost') else '127.0.0.1', 0),
-                          (host, port), faults)
+        self.ch = Channel((bind_host if not is_loopback(host) else '127.0.0.1', 0), (host, port), faults)
         self.stats = BridgeStats()
+        self.refusals = RefusalLog(self.stats, o, self.where)
         self.seq = pr.SequenceMonitor()
+        self.replay = ReplayWindow()
+        self.timing = TimingCheck()
+        self._timing_strikes = 0
         self._lock = threading.RLock()  # the executor (heartbeats) and the playback thread share the socket
         self._seq = 0
         self._next_sample = 0
         self._initial = math.nan
         self._active = False
+        self._handshake = b''  # the bridge's nonce while a HELLO waits for its answer
         self._last_sent = 0.0
         self._last_heard = 0.0
         self.controller_status = 0
+        self.controller_watchdog = math.nan  # s, as WELCOME declared it (version 2)
 
     # -- datagrams ----------------------------------------------------------------------------------
     def _send(self, d: Datagram) -> None:
         self._seq += 1
         d.sequence = self._seq
-        self.ch.send(pr.encode(d))
+        self.ch.send(pr.encode(d, self.o.key))
         self.stats.sent += 1
         self._last_sent = time.monotonic()
 
+    def _decode(self, data: bytes) -> Datagram | None:
+        """The datagram, or None once refused and counted (section 6.2)."""
+        try:
+            if self.version == 2 and pr.peek_version(data) == 1:
+                d = pr.decode(data)
+                if self._handshake and d.type is MessageType.NACK:
+                    return d  # a controller that cannot authenticate says why (it has no key, or speaks v1)
+                raise DatagramError('unauthenticated', f'{d.type.name}: an unauthenticated (version 1) datagram '
+                                                       'in an authenticated session')
+            d = pr.decode(data, self.o.key)
+        except DatagramError as exc:
+            self.stats.malformed += exc.reason not in ('bad_tag', 'no_key', 'unauthenticated')
+            self.refusals.refuse(exc.reason, str(exc))
+            return None
+        if d.type in (MessageType.HELLO, MessageType.COMMAND, MessageType.UPLOAD, MessageType.RESEND,
+                      MessageType.ABORT):
+            self.refusals.refuse('direction', f'{d.type.name} is a bridge-to-controller message')
+            return None
+        if self.version == 2 and not d.flags & Flag.HANDSHAKE:
+            kind = self.replay.accept(d.sequence)
+            if kind != 'new':
+                self.refusals.refuse(kind, f'{d.type.name} datagram {d.sequence} was seen before, or is older than '
+                                           'the replay window')
+                return None
+        return d
+
     def _receive(self, timeout: float) -> Datagram | None:
-        """One well-formed datagram from the controller, or None after ``timeout`` s.
+        """One accepted datagram from the controller, or None after ``timeout`` s.
 
         Raises:
-            SafetyError: If the controller reports an abort while the session is active.
+            SafetyError: If the controller reports an abort while the session is active, or the refusals pass
+                the limit.
         """
         deadline = time.monotonic() + timeout
         while True:
             got = self.ch.receive(max(0.0, deadline - time.monotonic()))
             if got is None:
                 self.ch.release_held()
+                self.refusals.check(time.monotonic())
                 return None
             data, sender = got
-            if sender[1] != self.address[1]:
-                continue  # not from the controller's port
-            try:
-                d = pr.decode(data)
-            except ProtocolError:
-                self.stats.malformed += 1
+            if sender[1] != self.address[1] or (sender[0] != self.address[0] and not is_loopback(sender[0])):
+                self.refusals.refuse('stranger', f'a datagram from {sender[0]}:{sender[1]}, not the controller')
+                continue
+            d = self._decode(data)
+            if d is None:
                 continue
             self.stats.received += 1
             self._last_heard = time.monotonic()
@@ -127,6 +149,10 @@ class UdpLink:
             if d.type in (MessageType.HEARTBEAT, MessageType.FEEDBACK, MessageType.NACK, MessageType.START,
                           MessageType.UPLOAD_ACK, MessageType.WELCOME, MessageType.BYE):
                 self.controller_status = d.flags
+            if d.type is MessageType.NACK:
+                self.stats.nacks += 1
+                name = nack_reason(d.reason).replace(' ', '_')
+                self.stats.nack_reasons[name] = self.stats.nack_reasons.get(name, 0) + 1
             if self._active and d.flags & (Flag.ABORTED | Flag.ABORTING) and d.type is not MessageType.WELCOME:
                 raise SafetyError(f'controller {self.where} reports an abort (status 0x{d.flags:04x}); it returns '
                                   'the specimen to the initial state itself')
@@ -152,7 +178,7 @@ class UdpLink:
 
     def _lost(self, what: str) -> SafetyError:
         return SafetyError(f'controller {self.where} did not answer {what} after {self.max_retries} resends '
-                           f'({self.timeout * 1e3:.0f} ms each)')
+                           f'({self.timeout * 1e3:.0f} ms each; actuator_node.bridge_timeout, bridge_retries)')
 
     def _check_alive(self) -> None:
         """Raise SafetyError when the controller has been silent for longer than ``heartbeat_timeout``."""
@@ -160,6 +186,34 @@ class UdpLink:
         if silent > self.heartbeat_timeout:
             raise SafetyError(f'controller {self.where} silent for {silent:.3f} s (heartbeat_timeout '
                               f'{self.heartbeat_timeout} s)')
+
+    def _observe(self, m: Measurements) -> None:
+        """One measured block for the feedback-timing check (a copy; judged by :meth:`check_timing`)."""
+        if self.o.timing_check and not m.setpoints.held:
+            self.timing.feed(m.setpoints.sample_index, m.setpoints.command, m.displacement)
+
+    def check_timing(self) -> None:
+        """Judge the complete windows of the feedback-timing check (section 3.3), outside the link's lock.
+
+        Raises:
+            SafetyError: When ``timing_windows`` windows in a row find feedback that answers its own command.
+        """
+        st = self.stats
+        for rho, z, last in self.timing.evaluate():
+            st.timing_windows += 1
+            st.timing_rho, st.timing_z = rho, z
+            v = verdict(rho, z)
+            if v == 'ok':
+                self._timing_strikes = 0
+                continue
+            st.timing_suspect += 1
+            self._timing_strikes = self._timing_strikes + 1 if v == 'abort' else 0
+            what = (f'controller {self.where}: its feedback answers the command of the same sample (z {z:.1f}, '
+                    f'step share {rho:.2f}, window to sample {last}): it measures after the command acts, not '
+                    'before as it declared (docs/controller_protocol.md section 3)')
+            if self._timing_strikes >= self.o.timing_windows:
+                raise SafetyError(what)
+            self.o.log(f'warning: {what}')
 
     # -- lifecycle ----------------------------------------------------------------------------------
     @property
@@ -170,32 +224,82 @@ class UdpLink:
     def samples_played(self) -> int:
         return self._next_sample
 
+    def _hello(self) -> Datagram:
+        if self.version == 1:
+            return Datagram(MessageType.HELLO, values=np.array([self.Ts]))
+        return Datagram(MessageType.HELLO, flags=int(Flag.HANDSHAKE), nonce=self._handshake,
+                        values=np.array([self.Ts, self.heartbeat_period, self.heartbeat_timeout]))
+
     def activate(self) -> None:
         """Open a session (HELLO -> WELCOME): the controller is at rest at its initial position.
 
         Raises:
-            SafetyError: If the controller does not answer or refuses (another sample period, still moving).
+            SafetyError: If the controller does not answer or refuses (another sample period, still moving, not
+                at the case's initial position, another feedback timing, no common key).
         """
         with self._lock:
-            for _ in range(self.max_retries + 1):
-                self._send(Datagram(MessageType.HELLO, values=np.array([self.Ts])))
-                t_end = time.monotonic() + max(self.timeout, 0.05)
-                while time.monotonic() < t_end:
-                    d = self._receive(t_end - time.monotonic())
-                    if d is None:
-                        break
-                    if d.type is MessageType.WELCOME:
-                        Ts, d0 = float(d.values[0]), float(d.values[1])
-                        if abs(Ts - self.Ts) > 1e-12:
-                            raise SafetyError(f'controller {self.where} runs at {Ts} s, not sample_period {self.Ts} s')
-                        self._initial, self._next_sample, self._active = d0, 0, True
-                        self._last_heard = time.monotonic()
-                        return
-                    if d.type is MessageType.NACK:
-                        raise SafetyError(f'controller {self.where} refused the session '
-                                          f'({nack_reason(d.reason)}; status 0x{d.flags:04x})')
-            raise SafetyError(f'no controller answers at {self.where} (HELLO sent {self.max_retries + 1} times); '
-                              'start it first (rlt emulator, or the lab controller)')
+            self._handshake = new_nonce()
+            try:
+                for _ in range(self.max_retries + 1):
+                    self._send(self._hello())
+                    t_end = time.monotonic() + max(self.timeout, 0.05)
+                    while time.monotonic() < t_end:
+                        d = self._receive(t_end - time.monotonic())
+                        if d is None:
+                            break
+                        if d.type is MessageType.WELCOME and self._welcome(d):
+                            return
+                        if d.type is MessageType.NACK and (d.version == 1 or d.nonce == self._handshake):
+                            raise SafetyError(self._refusal(d))
+            finally:
+                self._handshake = b''
+            raise SafetyError(f'no controller answers at {self.where} (HELLO version {self.version} sent '
+                              f'{self.max_retries + 1} times); start it first (rlt emulator, or the lab controller)'
+                              + ('; a controller that speaks only version 1 ignores version 2' if self.version == 2
+                                 else ''))
+
+    def _refusal(self, d: Datagram) -> str:
+        """The message for a controller's refusal of HELLO (section 6)."""
+        why: dict[int, str] = {
+            NackReason.WRONG_PERIOD: f'it runs at sample period {d.detail:g} s, the test at {self.Ts:g} s',
+            NackReason.NOT_AT_REST: 'the actuator is not at rest at its initial position',
+            NackReason.BUSY: 'it is still moving or has a session in use',
+            NackReason.AUTH: f'no common authentication: the keys differ, or one side has no key (version '
+                             f'{self.version} offered)'}
+        text = why.get(int(d.reason))
+        return (f'controller {self.where} refused the session: {nack_reason(d.reason)}'
+                + (f' ({text})' if text else '') + f'; status 0x{d.flags:04x}')
+
+    def _welcome(self, d: Datagram) -> bool:
+        """Check WELCOME's declarations and open the session; False for a WELCOME to another HELLO."""
+        Ts, d0 = float(d.values[0]), float(d.values[1])
+        if self.version == 2:
+            if d.version != 2 or d.nonce != self._handshake:
+                self.refusals.refuse('replayed', 'a WELCOME that answers another HELLO')
+                return False
+            if d.timing != FeedbackTiming.BEFORE_COMMAND:
+                raise SafetyError(f'controller {self.where} declares feedback timing {d.timing}; this bridge needs '
+                                  f'{int(FeedbackTiming.BEFORE_COMMAND)} (sample k measured before command k acts; '
+                                  'docs/controller_protocol.md section 3)')
+            self.controller_watchdog = float(d.values[2])
+            if not 2 * self.heartbeat_period < self.controller_watchdog <= 60.0:
+                raise SafetyError(f"controller {self.where} declares a watchdog of {self.controller_watchdog:g} s; it "
+                                  f'must be above twice the heartbeat period ({self.heartbeat_period:g} s) and at most '
+                                  '60 s (section 5.3)')
+        if abs(Ts - self.Ts) > 1e-12:
+            raise SafetyError(f'controller {self.where} runs at {Ts} s, not sample_period {self.Ts} s')
+        want = self.o.initial_position
+        if math.isfinite(want) and abs(d0 - want) > self.o.initial_tolerance:
+            raise SafetyError(f"controller {self.where} rests at {d0:.6g} m; the case's initial displacement is "
+                              f'{want:.6g} m (actuator_node.initial_position, tolerance {self.o.initial_tolerance:g} '
+                              'm): set the controller\'s initial position, or the case\'s')
+        if self.o.key is not None:
+            self.o.key.start_session(self._handshake, d.peer_nonce)
+            self.replay.reset()
+        self._initial, self._next_sample, self._active = d0, 0, True
+        self.stats.version = self.version
+        self._last_heard = time.monotonic()
+        return True
 
     def deactivate(self) -> None:
         """End the session with BYE (the test ended at rest); an aborted one was ended by :meth:`abort`."""
@@ -226,19 +330,20 @@ class UdpLink:
         """Heartbeat when idle, read what the controller sent, and check it is alive.
 
         Raises:
-            SafetyError: On the controller's silence for ``heartbeat_timeout`` or its abort.
+            SafetyError: On the controller's silence for ``heartbeat_timeout``, its abort, or sustained refusals.
         """
         with self._lock:
             if not self._active:
                 return
             self._beat_if_idle()
-            while (d := self._receive(0.0)) is not None:
-                self._route(d)
             try:
+                while (d := self._receive(0.0)) is not None:
+                    self._route(d)
                 self._check_alive()
             except SafetyError:
                 self._active = False
                 raise
+        self.check_timing()  # a fit outside the lock: the 1 kHz loop never waits for it
 
     def _route(self, d: Datagram) -> None:
         """A datagram that came between exchanges (a mode with an asynchronous exchange acts on it)."""
@@ -252,63 +357,9 @@ class UdpLink:
         return [(block.sample_index + j, min(cap, block.count - j), cmd[j:j + cap]) for j in range(0, block.count, cap)]
 
 
-class Awaited:
-    """The feedback awaited for one block (its last sample only if held): what has come so far.
-
-    Attributes:
-        first: Stream index of the first sample awaited.
-        vals: Shape ``(n, 3)``: d, v, f per sample awaited (NaN until it comes).
-        have: Shape ``(n,)``: which have come.
-        held: Feedback datagrams for it that report a controller hold before its samples (an underrun).
-        since: When the block was written (monotonic s), for the round trip.
-    """
-
-    def __init__(self, block: Setpoints) -> None:
-        self.block = block
-        self.first, n = ((block.sample_index + block.count - 1, 1) if block.held else (block.sample_index, block.count))
-        self.vals = np.full((n, 3), np.nan)
-        self.have = np.zeros(n, dtype=bool)
-        self.held = 0
-        self.since = time.monotonic()
-
-    @property
-    def complete(self) -> bool:
-        return bool(self.have.all())
-
-    def overlaps(self, d: Datagram) -> bool:
-        return self.first <= d.sample_index + d.count - 1 and d.sample_index < self.first + len(self.have)
-
-    def take(self, d: Datagram, stats: BridgeStats) -> int:
-        """Enter one FEEDBACK datagram's samples that belong here; return how many were new."""
-        idx = d.sample_index + np.arange(d.count) - self.first
-        inside = (idx >= 0) & (idx < len(self.have))
-        if d.flags & Flag.UNDERRUN and inside.any():
-            self.held += 1  # the controller held before this block's samples: it was disturbed
-        stats.stale += int(np.count_nonzero(~inside))
-        j = idx[inside]
-        dup = self.have[j]
-        stats.duplicates += int(np.count_nonzero(dup))
-        j_new = j[~dup]
-        self.vals[j_new] = d.values[inside][~dup]
-        self.have[j_new] = True
-        if len(j_new) and self.complete:
-            stats.round_trip_max_s = max(stats.round_trip_max_s, time.monotonic() - self.since)
-        return len(j_new)
-
-    def missing(self) -> list[tuple[int, int]]:
-        """``(first sample, count)`` of each run of samples still awaited."""
-        pos = np.flatnonzero(~self.have)
-        if not len(pos):
-            return []
-        breaks = np.flatnonzero(np.diff(pos) != 1) + 1
-        return [(self.first + int(r[0]), len(r)) for r in np.split(pos, breaks)]
-
-    def measurements(self) -> Measurements:
-        """The block's measurements, with the controller's holds before it reported as underruns (the restart
-        core repeats a load disturbed this way)."""
-        v = self.vals
-        return Measurements(setpoints=self.block, displacement=v[:, 0].copy(), velocity=v[:, 1].copy(),
-                            force=v[:, 2].copy(), underruns=self.held)
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` is this machine's loopback (where version 1 needs no flag)."""
+    return host == 'localhost' or host.startswith('127.')
 
 
 def nack_reason(code: int) -> str:

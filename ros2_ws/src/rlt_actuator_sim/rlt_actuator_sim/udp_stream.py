@@ -15,10 +15,12 @@ import time
 import numpy as np
 
 from rlt_actuator_sim import protocol as pr
+from rlt_actuator_sim.awaited import Awaited
 from rlt_actuator_sim.channel import Faults
 from rlt_actuator_sim.hardware import TickedHardware, admit
+from rlt_actuator_sim.link_account import LinkOptions
 from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
-from rlt_actuator_sim.udp_link import Awaited, UdpLink, nack_reason
+from rlt_actuator_sim.udp_link import UdpLink, nack_reason
 from rlt_common.errors import SafetyError
 from rlt_common.stream import Measurements, Phase, Setpoints
 
@@ -29,10 +31,10 @@ class UdpStreamHardware(UdpLink, TickedHardware):
     def __init__(self, host: str, port: int, sample_period: float, stroke_limit: float, timeout: float = 0.02,
                  max_retries: int = 50, heartbeat_period: float = 0.1, heartbeat_timeout: float = 1.0,
                  max_datagram: int = pr.DEFAULT_MAX_DATAGRAM, faults: Faults | None = None,
-                 bind_host: str = '0.0.0.0') -> None:
+                 bind_host: str = '0.0.0.0', options: LinkOptions | None = None) -> None:
         super().__init__(host, port, sample_period, stroke_limit, timeout, max_retries, heartbeat_period,
-                         heartbeat_timeout, max_datagram, faults, bind_host)
-        self.cmd_cap = pr.command_capacity(max_datagram, upload=False)
+                         heartbeat_timeout, max_datagram, faults, bind_host, options)
+        self.cmd_cap = pr.command_capacity(max_datagram, upload=False, version=self.version)
         self._measured: list[Measurements] = []
 
     def write(self, block: Setpoints) -> None:
@@ -42,6 +44,7 @@ class UdpStreamHardware(UdpLink, TickedHardware):
             m = self._exchange(block)
             self._next_sample += block.count
             self._measured.append(m)
+            self._observe(m)
 
     def read(self, timeout: float = 0.0) -> list[Measurements]:
         """The feedback of the blocks :meth:`write` sent (never waits: write waited for it)."""
@@ -58,6 +61,7 @@ class UdpStreamHardware(UdpLink, TickedHardware):
                            command=np.array([command]))
             m = self._exchange(sp)
             self._next_sample = k + 1
+            self._observe(m)
             return float(m.displacement[0]), float(m.velocity[0]), float(m.force[0])
 
     def _exchange(self, block: Setpoints) -> Measurements:
@@ -92,7 +96,6 @@ class UdpStreamHardware(UdpLink, TickedHardware):
                 if fb.take(d, self.stats):
                     retries = 0
             elif d.type is MessageType.NACK:
-                self.stats.nacks += 1
                 if d.reason != NackReason.GAP:
                     raise SafetyError(f'controller {self.where} refused sample {block.sample_index}: '
                                       f'{nack_reason(d.reason)}')

@@ -28,10 +28,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from rlt_actuator_sim import protocol as pr
+from rlt_actuator_sim.awaited import Awaited
 from rlt_actuator_sim.channel import Faults
 from rlt_actuator_sim.hardware import QueuedHardware, admit
+from rlt_actuator_sim.link_account import LinkOptions
 from rlt_actuator_sim.protocol import Datagram, Flag, MessageType, NackReason
-from rlt_actuator_sim.udp_link import Awaited, UdpLink, nack_reason
+from rlt_actuator_sim.udp_link import UdpLink, nack_reason
 from rlt_common.errors import SafetyError
 from rlt_common.stream import Measurements, Setpoints
 
@@ -62,10 +64,10 @@ class UdpUploadHardware(UdpLink, QueuedHardware):
     def __init__(self, host: str, port: int, sample_period: float, stroke_limit: float, timeout: float = 0.02,
                  max_retries: int = 50, heartbeat_period: float = 0.1, heartbeat_timeout: float = 1.0,
                  max_datagram: int = pr.DEFAULT_MAX_DATAGRAM, faults: Faults | None = None,
-                 bind_host: str = '0.0.0.0') -> None:
+                 bind_host: str = '0.0.0.0', options: LinkOptions | None = None) -> None:
         super().__init__(host, port, sample_period, stroke_limit, timeout, max_retries, heartbeat_period,
-                         heartbeat_timeout, max_datagram, faults, bind_host)
-        self.up_cap = pr.command_capacity(max_datagram, upload=True)
+                         heartbeat_timeout, max_datagram, faults, bind_host, options)
+        self.up_cap = pr.command_capacity(max_datagram, upload=True, version=self.version)
         self._trajectory = 0
         self._pending: list[_Pending] = []  # trajectories not yet measured in full, in stream order
         self._go = False                    # trajectories start as they are written
@@ -111,6 +113,7 @@ class UdpUploadHardware(UdpLink, QueuedHardware):
             out: list[Measurements] = []
             while self._pending and self._pending[0].fb.complete:
                 out.append(self._pending.pop(0).fb.measurements())
+                self._observe(out[-1])
             return out
 
     # -- the exchange -------------------------------------------------------------------------------
@@ -178,7 +181,6 @@ class UdpUploadHardware(UdpLink, QueuedHardware):
             if self._go and not pend.started and self._is_next(pend):
                 self._send_start(pend)
         elif d.type is MessageType.NACK:
-            self.stats.nacks += 1
             if d.reason == NackReason.GAP:  # a START overtook an earlier one: it is retried after that one
                 for p in self._pending:
                     if not p.started and p.fb.block.sample_index > d.sample_index:

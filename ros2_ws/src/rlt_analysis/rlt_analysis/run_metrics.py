@@ -64,6 +64,8 @@ DEFINITIONS = {
 COMPARISON_TERMS = ('amplitude_deviation_pct', 'nrmse_pct', 'correlation_pct', 'signals')
 #: /diagnostics status names of the two real-time loops.
 STREAM_DIAG, PLAYBACK_DIAG = 'restart_node: setpoint stream', 'actuator_node: playback'
+#: /diagnostics status name of the controller link (UDP bridge).
+LINK_DIAG = 'actuator_node: controller link'
 
 
 # -- metrics ----------------------------------------------------------------------------------------------
@@ -167,6 +169,7 @@ def run_metrics(rec: RunRecord) -> dict[str, Any]:
         'peaks': {'displacement_m': float(np.nanmax(np.abs(st.target[:done + 1]))),
                   'force_n': float(np.nanmax(np.abs(st.force[:done + 1])))},
         'realtime': realtime_metrics(rec),
+        'controller_link': link_metrics(rec),
         'window': window_metrics(rec),
         'exposure': exposure_metrics(rec),
     }
@@ -247,6 +250,17 @@ def realtime_metrics(rec: RunRecord) -> dict[str, Any] | None:
             d['buffer_capacity_s'] = d.pop('buffer_capacity_samples', math.nan) * Ts
         out[part] = d
     return out or None
+
+
+def link_metrics(rec: RunRecord) -> dict[str, Any] | None:
+    """The controller link's statistics (UDP bridge), from its last ``/diagnostics``: datagrams, refusals by
+    reason (``refused_<reason>``), NACKs by reason, the feedback-timing check; ``None`` without a link."""
+    series = rec.diagnostics.get(LINK_DIAG)
+    if not series:
+        return None
+    out: dict[str, Any] = {k: diag_number(v) for k, v in series[-1][1].items()}
+    out['reports'] = len(series)
+    return out
 
 
 def _compare(a: StepHistory, b: StepHistory) -> dict[str, Any] | None:

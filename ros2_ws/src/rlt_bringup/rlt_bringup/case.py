@@ -216,6 +216,7 @@ class Case:
         params = {node: validate(specs, raw.get(node), f'{src}: nodes.{node}') for node, specs in NODE_SPECS.items()}
         for limit in ('velocity_limit', 'acceleration_limit'):  # the restart node's run-ups stay within them
             params['restart_node'][limit] = params['actuator_node'][limit]
+        params['actuator_node']['initial_position'] = params['restart_node']['initial_displacement']  # WELCOME's
         mf = str(params['numerical_node']['model_file'])
         if mf and not mf.startswith('package://') and not Path(mf).expanduser().is_absolute():
             # The nodes run elsewhere: a path relative to the case file is made absolute here.

@@ -8,6 +8,8 @@
     rlt report BAG [BAG ...] [--out DIR] [--step I]
     rlt emulator [--port P] [--params-file F] [--clock C] [--drop P --duplicate P --reorder P --delay S]
     rlt stop                 operator stop of the running test (rlt/stop): a controlled abort
+    rlt controller-test HOST:PORT [--mode stream|upload] [--key-file F]   the controller protocol's conformance kit
+    rlt keygen FILE          a new key of the controller link (mode 0600)
 
 ``run`` starts the three node processes over DDS for each method (``--backend udp``: the actuator node
 bridges to a controller over UDP, by default the controller emulator started on a free loopback port);
@@ -41,6 +43,11 @@ if TYPE_CHECKING:
     from rlt_analysis.history import StepHistory
     from rlt_bringup.case import RunConfig
 
+#: Commands that are programs of their own, by module (``main(argv, prog)``).
+_OWN_OPTIONS = {'emulator': 'rlt_actuator_sim.emulator', 'controller-test': 'rlt_actuator_sim.controller_test',
+                'keygen': 'rlt_actuator_sim.linkauth'}
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='rlt', description='Real-time hybrid testing with restart loading.')
     sub = ap.add_subparsers(dest='command', required=True)
@@ -69,9 +76,11 @@ def _parser() -> argparse.ArgumentParser:
                            help='udp: a running controller to bridge to (default: start the emulator)')
             p.add_argument('--emulator-args', default='', metavar='ARGS',
                            help="udp: extra arguments of the emulator, e.g. '--drop 0.05 --reorder 0.05'")
-    p = sub.add_parser('emulator', help='the controller emulator: a UDP actuator controller running the model',
-                       add_help=False)
-    p.add_argument('args', nargs=argparse.REMAINDER)
+    for name, helptext in (('emulator', 'the controller emulator: a UDP actuator controller running the model'),
+                           ('controller-test', "the conformance kit of a lab's controller: rlt controller-test "
+                                               'HOST:PORT [--mode stream|upload] [--key-file F]'),
+                           ('keygen', 'a new key of the controller link (protocol version 2): rlt keygen FILE')):
+        sub.add_parser(name, help=helptext, add_help=False).add_argument('args', nargs=argparse.REMAINDER)
     p = sub.add_parser('stop', help='operator stop of the running test (rlt/stop): a controlled abort')
     p.add_argument('--timeout', type=float, default=10.0, help='wait this long for the restart node (s)')
     p.add_argument('--out', type=Path, default=None,
@@ -89,59 +98,6 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--out', type=Path, default=Path('report'), help='output folder (default ./report)')
     p.add_argument('--step', type=int, default=None, help='step shown in Figs. 5-6 (default: peak displacement)')
     return ap
-
-
-def _operator_stop(timeout: float, out: Path | None) -> int:
-    """Call ``rlt/stop`` in the graph of the run found on this host (or in ``ROS_DOMAIN_ID``'s domain)."""
-    import os
-
-    from rlt_bringup.isolation import live_runs
-    env = os.environ.get('ROS_DOMAIN_ID', '').strip()
-    runs = live_runs()
-    if out is not None:
-        runs = [r for r in runs if Path(str(r.get('out', ''))).resolve() == out.resolve()]
-    if env:
-        domain = int(env) if env.isdigit() else -1
-        if domain < 0:
-            print(f'rlt stop: error: ROS_DOMAIN_ID={env!r} is not a domain number', file=sys.stderr)
-            return 2
-    elif len(runs) == 1:
-        domain = int(runs[0]['domain'])
-    elif not runs:
-        where = f' writing {out}' if out is not None else ''
-        print(f'rlt stop: error: no rlt run{where} is running on this host', file=sys.stderr)
-        return 2
-    else:
-        names = '; '.join(f'domain {r["domain"]}: {r.get("case", "?")} -> {r.get("out", "?")}' for r in runs)
-        print(f'rlt stop: error: {len(runs)} runs on this host ({names}): name one with --out DIR', file=sys.stderr)
-        return 2
-    import rclpy
-    from std_srvs.srv import Trigger
-
-    from rlt_common import topics
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain)
-    node = rclpy.create_node('rlt_stop', context=ctx)
-    try:
-        client = node.create_client(Trigger, topics.STOP)
-        if not client.wait_for_service(timeout_sec=timeout):
-            print(f'rlt stop: error: no restart node offers {topics.STOP} in ROS domain {domain} (is a test '
-                  'running there?)', file=sys.stderr)
-            return 2
-        fut = client.call_async(Trigger.Request())
-        from rclpy.executors import SingleThreadedExecutor
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        ex.spin_until_future_complete(fut, timeout_sec=timeout)
-        if not fut.done():
-            print('rlt stop: error: the restart node did not answer', file=sys.stderr)
-            return 2
-        res = fut.result()
-        print(f'rlt stop: domain {domain}: {res.message}', file=sys.stderr)
-        return 0 if res.success else 1
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
 
 
 def _emulator_args(text: str) -> tuple[str, ...]:
@@ -197,9 +153,9 @@ def _check_space(out: Path, configs: dict[str, RunConfig], storage: str) -> dict
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv[:1] == ['emulator']:  # its options are the emulator's own (argparse would take them as rlt's)
-        from rlt_actuator_sim.emulator import main as emulator_main
-        return emulator_main(argv[1:], prog='rlt emulator')
+    if argv[:1] and argv[0] in _OWN_OPTIONS:  # their options are their own (argparse would take them as rlt's)
+        import importlib
+        return int(importlib.import_module(_OWN_OPTIONS[argv[0]]).main(argv[1:], prog=f'rlt {argv[0]}'))
     args = _parser().parse_args(argv)
     if args.command in ('run', 'stop'):
         import os
@@ -207,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
         from rlt_bringup.graph import dds_environment
         os.environ.update(dds_environment())  # before any participant: the run's own DDS settings
     if args.command == 'stop':
-        return _operator_stop(args.timeout, args.out)
+        from rlt_bringup.operator_stop import operator_stop
+        return operator_stop(args.timeout, args.out)
     if args.command == 'model':
         from rlt_bringup.model_check import main as model_main
         return model_main(args)

@@ -88,6 +88,22 @@ def graph_parameters(rc: RunConfig, *, session: int = 0, record: bool = True, ba
     return params
 
 
+def emulated_controller(rc: RunConfig, params_dir: Path) -> dict[str, object]:
+    """The actuator node's settings for the controller emulator ``rlt run`` starts (``hardware: udp``): a free
+    loopback port and, unless the case names a key, a key of this run's own (``params/<run>.key``, 0600), so the
+    link is authenticated (protocol version 2) as a lab's is. Empty for another hardware."""
+    if rc.actuator.get('hardware') != 'udp':
+        return {}
+    from rlt_actuator_sim.linkauth import generate_key_file
+    from rlt_bringup.dds import free_udp_port
+    out: dict[str, object] = {'controller_host': '127.0.0.1', 'controller_port': free_udp_port()}
+    if not rc.actuator.get('controller_key_file'):
+        key = params_dir / f'{rc.label}.key'
+        generate_key_file(key, force=True)
+        out['controller_key_file'] = str(key)
+    return out
+
+
 def graph_plan(rc: RunConfig, *, bag: Path, params_file: Path, run_config_file: Path, record: bool = True,
                storage: str = 'mcap', session: int = 0, actuator: dict[str, Any] | None = None,
                emulator: bool = True, emulator_args: tuple[str, ...] = (),
@@ -110,8 +126,9 @@ def graph_plan(rc: RunConfig, *, bag: Path, params_file: Path, run_config_file: 
     act = params['actuator_node']['ros__parameters']
     procs: list[Process] = []
     if emulator and act.get('hardware') == 'udp':
+        key = ('--key-file', str(act['controller_key_file'])) if act.get('controller_key_file') else ()
         procs.append(Process(EMULATOR.package, EMULATOR.executable, ('--port', str(act['controller_port']),
-                                                                     '--params-file', str(params_file),
+                                                                     '--params-file', str(params_file), *key,
                                                                      *emulator_args), parameters=False))
     procs += [*((RECORDER,) if record else ()), *NODES]
     if gate is not None:

@@ -145,6 +145,9 @@ def write_results(command: str, case_name: str, case_file: str, configs: Mapping
         'runs': {**{m: h.info for m, h in histories.items()}, **({'reference': ref.info} if ref else {})},
         'not_run': [m for m in configs if m not in histories],
         'peaks': peaks,
+        # the UDP bridge's link statistics (refusals by reason, the feedback-timing check), from the bags
+        'controller_link': {m: rep['runs'][m]['controller_link'] for m in histories
+                            if rep and rep['runs'].get(m, {}).get('controller_link')},
         'wall_time_s': time.perf_counter() - t0,
     }
     writing(out / 'metrics.json', write_json, out / 'metrics.json', metrics)

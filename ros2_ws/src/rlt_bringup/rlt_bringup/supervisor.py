@@ -14,10 +14,10 @@ from typing import Any
 
 from rlt_analysis.history import StepHistory
 from rlt_bringup.case import RunConfig
-from rlt_bringup.dds import explicit_domain, free_udp_port, node_environment
+from rlt_bringup.dds import explicit_domain, node_environment
 from rlt_bringup.gate import ARM_GRACE, actuator_recorded, arm, ready_to_release
 from rlt_bringup.isolation import DomainClaim, claim_domain, new_session
-from rlt_bringup.launch_plan import GraphPlan, graph_plan, stop_bound
+from rlt_bringup.launch_plan import GraphPlan, emulated_controller, graph_plan, stop_bound
 from rlt_bringup.monitor import Monitor, cause_first, progress_line, root_cause
 from rlt_bringup.processes import Launcher, Proc, ShmJanitor, end_emulator, end_nodes, end_recorder, stragglers
 from rlt_bringup.topology import ACTUATOR, EMULATOR, RECORDER_NAME
@@ -149,9 +149,7 @@ class Supervisor:
             if self.bag.exists():
                 raise RltError(f'{self.bag}: exists already; a bag is never overwritten')
             self.bag.parent.mkdir(parents=True, exist_ok=True)
-        actuator = {}
-        if self.opt.emulate_controller and rc.actuator.get('hardware') == 'udp':
-            actuator = {'controller_host': '127.0.0.1', 'controller_port': free_udp_port()}
+        actuator = emulated_controller(rc, pdir) if self.opt.emulate_controller else {}
         plan = graph_plan(rc, bag=self.bag, params_file=pdir / f'{rc.label}.yaml',
                           run_config_file=pdir / f'{rc.label}.run_config.json', record=self.opt.record,
                           storage=self.opt.storage, session=self.session, actuator=actuator,

@@ -1,0 +1,59 @@
+"""``rlt stop``: the operator stop of the running test, through ``rlt/stop`` (a controlled abort)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def operator_stop(timeout: float, out: Path | None) -> int:
+    """Call ``rlt/stop`` in the graph of the run found on this host (or in ``ROS_DOMAIN_ID``'s domain)."""
+    import os
+
+    from rlt_bringup.isolation import live_runs
+    env = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    runs = live_runs()
+    if out is not None:
+        runs = [r for r in runs if Path(str(r.get('out', ''))).resolve() == out.resolve()]
+    if env:
+        domain = int(env) if env.isdigit() else -1
+        if domain < 0:
+            print(f'rlt stop: error: ROS_DOMAIN_ID={env!r} is not a domain number', file=sys.stderr)
+            return 2
+    elif len(runs) == 1:
+        domain = int(runs[0]['domain'])
+    elif not runs:
+        where = f' writing {out}' if out is not None else ''
+        print(f'rlt stop: error: no rlt run{where} is running on this host', file=sys.stderr)
+        return 2
+    else:
+        names = '; '.join(f'domain {r["domain"]}: {r.get("case", "?")} -> {r.get("out", "?")}' for r in runs)
+        print(f'rlt stop: error: {len(runs)} runs on this host ({names}): name one with --out DIR', file=sys.stderr)
+        return 2
+    import rclpy
+    from std_srvs.srv import Trigger
+
+    from rlt_common import topics
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('rlt_stop', context=ctx)
+    try:
+        client = node.create_client(Trigger, topics.STOP)
+        if not client.wait_for_service(timeout_sec=timeout):
+            print(f'rlt stop: error: no restart node offers {topics.STOP} in ROS domain {domain} (is a test '
+                  'running there?)', file=sys.stderr)
+            return 2
+        fut = client.call_async(Trigger.Request())
+        from rclpy.executors import SingleThreadedExecutor
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.spin_until_future_complete(fut, timeout_sec=timeout)
+        if not fut.done():
+            print('rlt stop: error: the restart node did not answer', file=sys.stderr)
+            return 2
+        res = fut.result()
+        print(f'rlt stop: domain {domain}: {res.message}', file=sys.stderr)
+        return 0 if res.success else 1
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
