@@ -175,7 +175,7 @@ def test_no_controller_is_a_one_line_error_and_nothing_moves(tmp_path):
     assert r.returncode == 2, r.stderr
     err = [line for line in r.stderr.splitlines() if 'error' in line]
     assert err == [f'rlt: error: actuator_node: cannot arm: no controller answers at 127.0.0.1:{port} '
-                   '(HELLO sent 4 times); start it first (rlt emulator, or the lab controller)'], r.stderr
+                   '(HELLO version 1 sent 4 times); start it first (rlt emulator, or the lab controller)'], r.stderr
 
 
 def test_rlt_emulator_takes_its_own_options(tmp_path):

@@ -335,8 +335,9 @@ def test_silent_bridge_makes_the_controller_return_to_rest_within_bounds_then_re
     a = np.diff(v) / TS
     assert u[-1] == 0.0 and np.abs(a).max() <= 2.0 * (1 + 1e-6)
     assert np.abs(v).max() <= max(0.05, abs(v[0])) * (1 + 1e-9)  # brakes first from 0.1 m/s, then <= 0.05
-    hb = core.watchdog(10.0)[0]
+    hb = core.watchdog(1.05)[0]
     assert hb.flags & Flag.ABORTED and not hb.flags & Flag.ABORTING
+    assert core.watchdog(10.0) == [] and not core.active  # the bridge is gone: the aborted session ends
     # at rest at d_0 now: a new session is accepted, from rest
     _session(core, 11.0)
     assert not core.aborted and core.next_sample == 0

@@ -158,9 +158,31 @@ def test_the_controller_opens_an_authenticated_session_and_refuses_forgeries_rep
     v1 = pr.encode(Datagram(MessageType.COMMAND, 3, 3, 1, values=np.array([1e-4])))
     assert link.receive(v1, BRIDGE, 0.03) == [] and core.next_sample == 3
     assert core.stats.refused == {'bad_tag': 1, 'stranger': 1, 'repeated': 1, 'unauthenticated': 1}
-    stale_hello = link.receive(_hello(LinkKey(KEY), nonce=b'x' * 16)[1], BRIDGE, 0.04)
-    replayed = link.receive(_hello(LinkKey(KEY), nonce=b'x' * 16)[1], BRIDGE, 0.05)
-    assert stale_hello and replayed == [] and core.stats.refused['replayed'] == 1  # a HELLO seen before
+    (n, _), = link.receive(_hello(LinkKey(KEY), nonce=b'x' * 16)[1], BRIDGE, 0.04)  # displaced: refused
+    assert pr.decode(n, LinkKey(KEY)).reason == NackReason.NOT_AT_REST and core.next_sample == 3
+    assert link.receive(_hello(LinkKey(KEY), nonce=b'x' * 16)[1], BRIDGE, 0.05)  # a refused nonce: answered afresh
+    (n, _), = link.receive(pr.encode(Datagram(MessageType.HELLO, 9, values=np.array([TS]))), BRIDGE, 0.06)
+    assert pr.decode(n).reason == NackReason.AUTH and link.version == 2  # no downgrade to version 1
+
+
+def test_a_hello_that_opened_a_session_cannot_open_another_and_a_refused_one_changes_nothing():
+    core, link = _link()
+    first = _hello(LinkKey(KEY))[1]
+    second = _hello(LinkKey(KEY))[1]
+    (w1, _), = link.receive(first, BRIDGE, 0.0)
+    (w2, _), = link.receive(second, ('127.0.0.1', 40002), 0.1)  # at rest: a restarted bridge takes it over
+    assert link.peer == ('127.0.0.1', 40002) and w1 != w2
+    assert link.receive(first, BRIDGE, 0.2) == [] and core.stats.refused == {'replayed': 1}
+    assert link.receive(second, ('127.0.0.1', 40002), 0.3) == [(w2, ('127.0.0.1', 40002))]  # its WELCOME lost
+    core.hw.actuator.state[:] = [1e-3, 0.0]
+    heard, period = core._last_heard, core.heartbeat_period
+    hello = Datagram(MessageType.HELLO, 5, flags=int(Flag.HANDSHAKE), nonce=new_nonce(), values=np.array([TS, 0.02,
+                                                                                                            1.0]))
+    (n, to), = link.receive(pr.encode(hello, LinkKey(KEY)), ('127.0.0.1', 40009), 5.0)
+    assert to == ('127.0.0.1', 40009) and pr.decode(n, LinkKey(KEY)).reason == NackReason.NOT_AT_REST
+    assert (core._last_heard, core.heartbeat_period) == (heard, period)  # the refused HELLO disturbed nothing
+    fb = pr.encode(Datagram(MessageType.FEEDBACK, 6, 0, 1, values=np.zeros((1, 3))))
+    assert link.receive(fb, ('127.0.0.1', 40002), 5.0) == [] and core.stats.refused['direction'] == 1
 
 
 def test_a_hello_the_controller_cannot_authenticate_is_refused_with_an_unauthenticated_nack_auth():

@@ -238,7 +238,7 @@ class Kit:
         out, _ = c.feedback(n0, 400, 2.0 + 400 * c.Ts)
         c.next_sample = n0 + 400
         echo2 = c.ask(start, lambda d: d.type is MessageType.START)
-        self.check('U5', '9.3', 'START is echoed (trajectory, its first sample, count 0); a repeated START is '
+        self.check('U5', '7.7', 'START is echoed (trajectory, its first sample, count 0); a repeated START is '
                    'echoed again and not played twice', echo is not None and echo.trajectory == tid
                    and echo.sample_index == n0 and echo.count == 0 and echo2 is not None
                    and bool(np.all(np.isfinite(out))) and c.controller_next(self.hold, 1.0) == n0 + 400, _said(echo))
@@ -316,7 +316,7 @@ class Kit:
         self.check('R15', '4.4', 'a replayed datagram (the same bytes again) is dropped: not answered', quiet)
         v1 = pr.encode(Datagram(MessageType.RESEND, sequence=c.seq + 1, sample_index=max(0, n - 10), count=10))
         quiet, _ = self._quiet([v1])
-        self.check('R16', '4.1', 'an unauthenticated version 1 datagram in a version 2 session is dropped', quiet)
+        self.check('R16', '2.3', 'an unauthenticated version 1 datagram in a version 2 session is dropped', quiet)
 
     def _operator_stop(self) -> None:
         c = self.c

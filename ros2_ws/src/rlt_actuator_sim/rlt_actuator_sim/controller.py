@@ -179,15 +179,15 @@ class ControllerCore:
             return []
         if t is MessageType.BYE:
             ok = self.active and self._ramp is None and (self._player is None or self._player.stopped)
-            if ok:
-                self.active = False
+            if ok:  # the session ends, an aborted one too: IDLE, nothing of the abort left in the status
+                self.active, self.aborted, self.abort_reason = False, False, ''
             return [self._dg(MessageType.BYE, sample_index=self.next_sample, flags=self.status)]
         if t is MessageType.ABORT:
             self.abort('the bridge asked for an abort', now)
             return [self._dg(MessageType.HEARTBEAT, sample_index=self.next_sample, flags=self.status)]
         if t is MessageType.RESEND:
             self.stats.resends += 1
-            return self._feedback(d.sample_index, d.count)
+            return self._feedback(d.sample_index, min(d.count, self._history.size))
         if self.aborted:
             return self._nack(NackReason.ABORTED)
         if not self.active:
@@ -263,7 +263,7 @@ class ControllerCore:
         return []
 
     def _ack(self, number: int, tr: Trajectory) -> Datagram:
-        missing = tr.missing
+        missing = tr.missing[:(self.max_datagram - pr.HEADER_SIZE - 12 - 32) // 4]  # what fits; the bridge asks on
         return self._dg(MessageType.UPLOAD_ACK, trajectory=number, block=len(tr.parts), count=len(missing),
                         flags=self.status, values=np.array(missing, dtype=np.int64))
 
@@ -364,6 +364,9 @@ class ControllerCore:
         if not self.aborted and now - self._last_heard > self.heartbeat_timeout:
             self.abort(f'no datagram from the bridge for {now - self._last_heard:.3f} s (heartbeat_timeout '
                        f'{self.heartbeat_timeout} s)', now)
+        elif self.aborted and not self.moving and now - self._last_heard > 2 * self.heartbeat_timeout:
+            self.active = False  # back at rest and the bridge gone: the aborted session ends, heartbeats stop
+            return out
         if now - self._last_beat >= self.heartbeat_period and self.defect is not Defect.NO_HEARTBEAT:
             self._last_beat = now
             out.append(self._dg(MessageType.HEARTBEAT, sample_index=self.next_sample, flags=self.status))

@@ -25,12 +25,15 @@ import numpy as np
 
 from rlt_actuator_sim import protocol as pr
 from rlt_actuator_sim.controller import ControllerCore
+from rlt_actuator_sim.controller_store import MAX_BLOCKS
 from rlt_actuator_sim.linkauth import TAG_SIZE, LinkKey, ReplayWindow, new_nonce
 from rlt_actuator_sim.protocol import Datagram, DatagramError, FeedbackTiming, Flag, MessageType, NackReason
 from rlt_actuator_sim.udp_link import is_loopback
 
 Address = tuple[str, int]
-_NONCES_KEPT = 4096  # HELLO nonces remembered to refuse a replayed HELLO
+_NONCES_KEPT = 4096  # nonces of the HELLOs that opened a session, remembered to refuse a replayed one
+#: Controller-to-bridge types: a controller never acts on them (section 2.3).
+_TO_BRIDGE = frozenset({MessageType.WELCOME, MessageType.FEEDBACK, MessageType.UPLOAD_ACK, MessageType.NACK})
 
 
 class ControllerLink:
@@ -105,7 +108,14 @@ class ControllerLink:
             self.core.stats.malformed += exc.reason not in ('bad_tag', 'no_key')
             return self._refuse(exc.reason, str(exc))
         if d.type is MessageType.HELLO:
+            if d.version == 1 and self.key is not None and self.core.active and self.version == 2:
+                return self._auth_nack(sender, 'a version 1 HELLO while a version 2 session is open (no downgrade)',
+                                       'unauthenticated')
             return self._hello(d, sender, now)
+        if d.type in _TO_BRIDGE:
+            return self._refuse('direction', f'{d.type.name} is a controller-to-bridge message')
+        if d.type is MessageType.UPLOAD and d.blocks > MAX_BLOCKS:
+            return self._refuse('block', f'UPLOAD of a {d.blocks}-block trajectory (at most {MAX_BLOCKS})')
         if self.core.active and sender != self.peer:
             return self._refuse('stranger', f'{d.type.name} from {sender[0]}:{sender[1]}, not the session\'s bridge')
         if self.core.active and d.version != self.version:
@@ -113,24 +123,28 @@ class ControllerLink:
                                 f'a version {d.version} {d.type.name} in a version {self.version} session')
         if d.version == 2 and (kind := self.replay.accept(d.sequence)) != 'new':
             return self._refuse(kind, f'{d.type.name} datagram {d.sequence} seen before, or too old')
-        to = self.peer or sender
-        return [(self.encode(r), to) for r in self.core.dispatch(d, now)]
+        if self.core.active:
+            return [(self.encode(r), self.peer or sender) for r in self.core.dispatch(d, now)]
+        # outside a session: answered to its sender, in its version
+        key = self.key if d.version == 2 else None
+        return [(pr.encode(r, key), sender) for r in self.core.dispatch(d, now)]
 
     def _hello(self, d: Datagram, sender: Address, now: float) -> list[tuple[bytes, Address]]:
         if d.version == 2:
-            if d.nonce == self._session_nonce and self.core.active and sender == self.peer:
+            if d.nonce == self._session_nonce and sender == self.peer:
                 return [(self._welcome, sender)]  # its WELCOME was lost: the same answer again
-            if d.nonce in self._nonces:
+            if d.nonce in self._nonces:  # a HELLO that opened a session before: a replay
                 return self._refuse('replayed', f'a HELLO seen before (from {sender[0]}:{sender[1]})')
-            self._nonces[d.nonce] = None
-            if len(self._nonces) > _NONCES_KEPT:
-                self._nonces.popitem(last=False)
         core = self.core
-        core.heartbeat_period = min(self._own_period, float(d.values[1])) if d.version == 2 else self._own_period
+        heard, period = core._last_heard, core.heartbeat_period  # a refused HELLO changes neither
         replies = core.dispatch(d, now)
         out: list[tuple[bytes, Address]] = []
+        if not any(r.type is MessageType.WELCOME for r in replies):
+            core._last_heard, core.heartbeat_period = heard, period
         for r in replies:
             if r.type is MessageType.WELCOME:
+                core.heartbeat_period = min(self._own_period, float(d.values[1])) if d.version == 2 \
+                    else self._own_period
                 self._open(d, r, sender)
                 out.append((self._welcome, sender))
             elif d.version == 2:  # a refusal of this HELLO, under the lab key
@@ -161,6 +175,9 @@ class ControllerLink:
         self._welcome = pr.encode(welcome, self.key)
         self.key.start_session(hello.nonce, mine)
         self._session_nonce = hello.nonce
+        self._nonces[hello.nonce] = None
+        if len(self._nonces) > _NONCES_KEPT:
+            self._nonces.popitem(last=False)
         self.replay.reset()
 
 

@@ -13,6 +13,8 @@ from rlt_common.stream import Measurements
 
 #: Trajectories the emulator keeps uploaded and not yet started (a whole second of 10-ms blocks, and more).
 MAX_TRAJECTORIES = 4096
+#: Blocks a trajectory may have (the bridge's largest, a 65 536-sample load, has 375).
+MAX_BLOCKS = 4096
 
 
 class Defect(Enum):

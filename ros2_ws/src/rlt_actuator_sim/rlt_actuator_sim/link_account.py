@@ -19,7 +19,7 @@ from rlt_actuator_sim.linkauth import LinkKey
 from rlt_common.errors import SafetyError
 
 #: Refusal reasons the bridge counts (``DatagramError.reason`` and the link's own).
-REFUSALS = ('short', 'magic', 'version', 'type', 'length', 'empty', 'block', 'non_finite', 'no_key', 'bad_tag',
+REFUSALS = ('short', 'magic', 'version', 'type', 'length', 'empty', 'block', 'non_finite', 'flags', 'no_key', 'bad_tag',
             'unauthenticated', 'replayed', 'stranger', 'direction', 'repeated')
 #: Dropped as the protocol expects (a network duplicate, or a replay within the window: harmless either way):
 #: counted, never logged, never part of the refusal rate.

@@ -105,7 +105,7 @@ class FeedbackTiming(IntEnum):
 
 class DatagramError(ProtocolError):
     """A refused datagram; ``reason`` is its class for the counts (``short``, ``magic``, ``version``, ``type``,
-    ``length``, ``empty``, ``block``, ``non_finite``, ``no_key``, ``bad_tag``, ``unauthenticated``)."""
+    ``length``, ``empty``, ``block``, ``non_finite``, ``flags``, ``no_key``, ``bad_tag``, ``unauthenticated``)."""
 
     def __init__(self, reason: str, message: str) -> None:
         super().__init__(message)
@@ -286,6 +286,10 @@ def decode(data: bytes, key: LinkKey | None = None) -> Datagram:
     if version == 2:
         if key is None:
             raise DatagramError('no_key', f'{t.name}: an authenticated (version 2) datagram, and this side has no key')
+        shake = bool(flags & Flag.HANDSHAKE)
+        if shake != (t in (MessageType.HELLO, MessageType.WELCOME)) and t is not MessageType.NACK:
+            raise DatagramError('flags', f'{t.name}: HANDSHAKE must be set on HELLO and WELCOME (and a HELLO\'s '
+                                         'NACK) and on nothing else (section 2.1)')
         if not key.verify(data[:-TAG_SIZE], data[-TAG_SIZE:], bool(flags & Flag.HANDSHAKE)):
             raise DatagramError('bad_tag', f'{t.name} datagram {seq}: its tag does not authenticate it (another key, '
                                            'another session, or altered)')

@@ -111,6 +111,9 @@ class UdpLink:
                       MessageType.ABORT):
             self.refusals.refuse('direction', f'{d.type.name} is a bridge-to-controller message')
             return None
+        if self.version == 2 and d.flags & Flag.HANDSHAKE and (not self._handshake or d.nonce != self._handshake):
+            self.refusals.refuse('replayed', f'a {d.type.name} that answers no HELLO of this bridge (a replay)')
+            return None
         if self.version == 2 and not d.flags & Flag.HANDSHAKE:
             kind = self.replay.accept(d.sequence)
             if kind != 'new':
@@ -261,7 +264,8 @@ class UdpLink:
     def _refusal(self, d: Datagram) -> str:
         """The message for a controller's refusal of HELLO (section 6)."""
         why: dict[int, str] = {
-            NackReason.WRONG_PERIOD: f'it runs at sample period {d.detail:g} s, the test at {self.Ts:g} s',
+            NackReason.WRONG_PERIOD: (f'it runs at sample period {d.detail:g} s, ' if d.version == 2 else
+                                      'it runs at another sample period; ') + f'the test at {self.Ts:g} s',
             NackReason.NOT_AT_REST: 'the actuator is not at rest at its initial position',
             NackReason.BUSY: 'it is still moving or has a session in use',
             NackReason.AUTH: f'no common authentication: the keys differ, or one side has no key (version '
