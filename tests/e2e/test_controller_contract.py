@@ -86,6 +86,9 @@ def test_a_hostile_links_datagrams_are_refused_counted_in_metrics_and_change_not
     out = tmp_path / 'hostile'
     r = rlt(*BASE, '--duration', '1', '--out', str(out), '--backend', 'udp', '--emulator-args', '--hostile 0.02')
     assert r.returncode == 0, r.stderr
+    assert re.search(r'^rlt: rlt: controller link, protocol version 2: \d+ datagrams accepted, \d+ refused \(bad_tag '
+                     r'\d+, length \d+, non_finite \d+, replayed \d+\); feedback timing: 0 of \d+ windows suspect$',
+                     r.stderr, re.M), r.stderr
     clean, got = _history(tmp_path / 'clean'), _history(out)
     np.testing.assert_array_equal(got['target'], clean['target'])
     np.testing.assert_array_equal(got['force'], clean['force'])

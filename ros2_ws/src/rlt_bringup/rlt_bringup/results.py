@@ -155,7 +155,21 @@ def write_results(command: str, case_name: str, case_file: str, configs: Mapping
         print(summary_table(comps))
     if rep:
         print(test_time_table({m: rep['runs'][m]['timing'] for m in histories if m in rep['runs']}))
+    for m, link in metrics['controller_link'].items():
+        print(link_line(m, link), file=sys.stderr)
     return metrics, failure
+
+
+def link_line(run: str, link: Mapping[str, Any]) -> str:
+    """The controller link of one run in one line (the refusals by reason and the feedback-timing check)."""
+    reasons = ', '.join(f'{k[8:]} {int(v)}' for k, v in sorted(link.items())
+                        if k.startswith('refused_') and k != 'refused_repeated' and v)
+    repeated = int(link.get('refused_repeated', 0))
+    return (f'rlt: {run}: controller link, protocol version {int(link.get("protocol_version", 0))}: '
+            f'{int(link.get("datagrams_received", 0))} datagrams accepted, {int(link.get("refused", 0))} refused'
+            + (f' ({reasons})' if reasons else '') + (f', {repeated} repeated (dropped)' if repeated else '')
+            + f'; feedback timing: {int(link.get("timing_suspect", 0))} of '
+            f'{int(link.get("timing_windows", 0))} windows suspect')
 
 
 def test_time_table(timing: Mapping[str, Mapping[str, Any]]) -> str:
