@@ -168,12 +168,14 @@ def test_the_controller_opens_an_authenticated_session_and_refuses_forgeries_rep
 def test_a_hello_that_opened_a_session_cannot_open_another_and_a_refused_one_changes_nothing():
     core, link = _link()
     first = _hello(LinkKey(KEY))[1]
-    second = _hello(LinkKey(KEY))[1]
+    h2, second = _hello(LinkKey(KEY))
     (w1, _), = link.receive(first, BRIDGE, 0.0)
-    (w2, _), = link.receive(second, ('127.0.0.1', 40002), 0.1)  # at rest: a restarted bridge takes it over
+    (n, _), = link.receive(second, ('127.0.0.1', 40002), 0.5)  # the session's bridge is alive: in use
+    assert pr.decode(n, LinkKey(KEY)).reason == NackReason.BUSY and link.peer == BRIDGE
+    (w2, _), = link.receive(second, ('127.0.0.1', 40002), 1.5)  # silent past the watchdog: a new bridge takes over
     assert link.peer == ('127.0.0.1', 40002) and w1 != w2
-    assert link.receive(first, BRIDGE, 0.2) == [] and core.stats.refused == {'replayed': 1}
-    assert link.receive(second, ('127.0.0.1', 40002), 0.3) == [(w2, ('127.0.0.1', 40002))]  # its WELCOME lost
+    assert link.receive(first, BRIDGE, 1.6) == [] and core.stats.refused == {'in_use': 1, 'replayed': 1}
+    assert link.receive(second, ('127.0.0.1', 40002), 1.7) == [(w2, ('127.0.0.1', 40002))]  # its WELCOME lost
     core.hw.actuator.state[:] = [1e-3, 0.0]
     heard, period = core._last_heard, core.heartbeat_period
     hello = Datagram(MessageType.HELLO, 5, flags=int(Flag.HANDSHAKE), nonce=new_nonce(), values=np.array([TS, 0.02,
@@ -181,7 +183,9 @@ def test_a_hello_that_opened_a_session_cannot_open_another_and_a_refused_one_cha
     (n, to), = link.receive(pr.encode(hello, LinkKey(KEY)), ('127.0.0.1', 40009), 5.0)
     assert to == ('127.0.0.1', 40009) and pr.decode(n, LinkKey(KEY)).reason == NackReason.NOT_AT_REST
     assert (core._last_heard, core.heartbeat_period) == (heard, period)  # the refused HELLO disturbed nothing
-    fb = pr.encode(Datagram(MessageType.FEEDBACK, 6, 0, 1, values=np.zeros((1, 3))))
+    bk = LinkKey(KEY)
+    bk.start_session(h2.nonce, pr.decode(w2, bk).peer_nonce)
+    fb = pr.encode(Datagram(MessageType.FEEDBACK, 6, 0, 1, values=np.zeros((1, 3))), bk)
     assert link.receive(fb, ('127.0.0.1', 40002), 5.0) == [] and core.stats.refused['direction'] == 1
 
 
@@ -196,8 +200,11 @@ def test_a_hello_the_controller_cannot_authenticate_is_refused_with_an_unauthent
     v1_hello = pr.encode(Datagram(MessageType.HELLO, 1, values=np.array([TS])))
     (n, _), = link.receive(v1_hello, ('10.1.2.3', 40000), 0.0)  # version 1 from another host: refused
     assert pr.decode(n).reason == NackReason.AUTH and not core.active
-    (w, _), = link.receive(v1_hello, BRIDGE, 0.0)  # from loopback it is allowed
+    (w, _), = link.receive(v1_hello, BRIDGE, 0.0)  # from loopback, to a controller without a key, it is allowed
     assert pr.decode(w).type is MessageType.WELCOME and core.active
+    core, link = _link()
+    (n, _), = link.receive(v1_hello, BRIDGE, 0.0)  # a controller with a key speaks version 2 only
+    assert pr.decode(n).reason == NackReason.AUTH and not core.active
 
 
 def test_a_wrong_period_is_refused_naming_the_controllers_period():

@@ -72,8 +72,9 @@ class Channel:
         self.peer = peer
         self.faults = faults or Faults()
         self._rng = random.Random(self.faults.seed)
-        self._held: bytes | None = None           # a datagram held back to be reordered
-        self._delayed: list[tuple[float, int, bytes]] = []
+        # datagrams held back (reordered) or delayed keep the address they were sent to
+        self._held: tuple[bytes, tuple[str, int]] | None = None
+        self._delayed: list[tuple[float, int, bytes, tuple[str, int]]] = []
         self._n = 0
         self.sent = 0
         self.dropped = 0
@@ -92,8 +93,9 @@ class Channel:
         if self.peer is None:
             return
         f = self.faults
+        to = self.peer
         if not f.any:
-            self._raw(data)
+            self._raw(data, to)
             return
         r = self._rng
         if f.drop and r.random() < f.drop:
@@ -103,39 +105,40 @@ class Channel:
         self.duplicated += copies - 1
         for _ in range(copies):
             if self._held is None and f.reorder and r.random() < f.reorder:
-                self._held = data
+                self._held = (data, to)
                 self.reordered += 1
                 continue
-            self._out(data)
+            self._out(data, to)
             if self._held is not None:
                 held, self._held = self._held, None
-                self._out(held)
+                self._out(*held)
 
-    def _out(self, data: bytes) -> None:
+    def _out(self, data: bytes, to: tuple[str, int]) -> None:
         if self.faults.delay:
             self._n += 1
-            heapq.heappush(self._delayed, (time.monotonic() + self.faults.delay, self._n, data))
+            heapq.heappush(self._delayed, (time.monotonic() + self.faults.delay, self._n, data, to))
             self.flush()
         else:
-            self._raw(data)
+            self._raw(data, to)
 
     def flush(self) -> None:
         """Send the delayed datagrams that are due, and a held-back one that waited long enough."""
         now = time.monotonic()
         while self._delayed and self._delayed[0][0] <= now:
-            self._raw(heapq.heappop(self._delayed)[2])
+            _, _, data, to = heapq.heappop(self._delayed)
+            self._raw(data, to)
 
     def release_held(self) -> None:
         """Send a datagram held back for reordering now (nothing followed it)."""
         if self._held is not None:
             held, self._held = self._held, None
-            self._out(held)
+            self._out(*held)
 
-    def _raw(self, data: bytes) -> None:
-        if self.peer is None:  # send() refuses before a peer is known; a held datagram keeps its peer
+    def _raw(self, data: bytes, to: tuple[str, int] | None) -> None:
+        if to is None:  # send() refuses before a peer is known
             return
         try:
-            self.sock.sendto(data, self.peer)
+            self.sock.sendto(data, to)
             self.sent += 1
         except (BlockingIOError, InterruptedError):
             # The kernel buffer is full: the datagram is lost, as it would be on the wire; the protocol

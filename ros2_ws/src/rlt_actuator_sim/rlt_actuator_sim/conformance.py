@@ -142,6 +142,8 @@ class Kit:
         """Every check; a controller that opens no session fails the first and stops the kit."""
         c = self.c
         nack = c.hello(c.Ts * 2.0)
+        if nack is not None and nack.type is MessageType.WELCOME:  # the controller runs at 2 Ts: close that session
+            c.ask(Datagram(MessageType.BYE, sample_index=0), lambda d: d.type is MessageType.BYE)
         self.check('R2', '5.1', 'HELLO at another sample period is refused with NACK WRONG_PERIOD',
                    nack is not None and nack.type is MessageType.NACK and nack.reason == NackReason.WRONG_PERIOD
                    and (self.v == 1 or abs(nack.detail - c.Ts) < 1e-12),
@@ -183,6 +185,13 @@ class Kit:
     def _session(self, w: Datagram | None) -> bool:
         ok = w is not None and w.type is MessageType.WELCOME and abs(float(w.values[0]) - self.c.Ts) < 1e-12
         detail = _said(w)
+        bad = [g.error.split(':')[0] for g in self.c.log if g.d is None]
+        if bad:  # what came was not the protocol (another service, another key, another version)
+            detail += f'; {len(bad)} datagrams refused ({", ".join(sorted(set(bad)))})'
+        if w is not None and w.type is MessageType.NACK and w.reason == NackReason.BUSY:
+            detail += ': the controller is in use by another bridge'
+        if w is not None and w.type is MessageType.NACK and w.reason == NackReason.WRONG_PERIOD and self.v == 2:
+            detail += f': it runs at {w.detail:g} s (--sample-period)'
         if ok and w is not None and self.v == 2:
             cap_ok = 1 <= w.capacity <= self.cap
             ok = ok and w.timing == pr.FeedbackTiming.BEFORE_COMMAND and cap_ok and 0.2 < float(w.values[2]) <= 60

@@ -200,15 +200,18 @@ class ControllerCore:
             return self._start(d, now)
         return []  # a controller-to-bridge type sent to the controller: ignored
 
-    def _hello(self, d: Datagram, now: float) -> list[Datagram]:
-        Ts = float(d.values[0])
-        if abs(Ts - self.hw.actuator.sample_period) > 1e-12:
-            return self._nack(NackReason.WRONG_PERIOD, self.hw.actuator.sample_period)
+    def hello_refusal(self, d: Datagram) -> NackReason | None:
+        """Why a HELLO would be refused (in the document's order: period, moving, at rest), or None."""
+        if abs(float(d.values[0]) - self.hw.actuator.sample_period) > 1e-12:
+            return NackReason.WRONG_PERIOD
         if self._ramp is not None or (self._player is not None and not self._player.stopped) or self.refuse_sessions:
-            return self._nack(NackReason.BUSY)  # still moving (or stopping): a new session starts from rest only
+            return NackReason.BUSY  # still moving (or stopping): a new session starts from rest only
         d0, v0 = (float(x) for x in self.hw.actuator.state)
-        if abs(d0 - self.hw.initial_position) > 1e-5 or abs(v0) > 1e-4:
-            return self._nack(NackReason.NOT_AT_REST)
+        return NackReason.NOT_AT_REST if abs(d0 - self.hw.initial_position) > 1e-5 or abs(v0) > 1e-4 else None
+
+    def _hello(self, d: Datagram, now: float) -> list[Datagram]:
+        if (why := self.hello_refusal(d)) is not None:
+            return self._nack(why, self.hw.actuator.sample_period if why is NackReason.WRONG_PERIOD else 0.0)
         self.hw.activate()  # sample 0, at rest at the initial position (checked above: no teleporting)
         self._history.clear()
         self._traj.clear()

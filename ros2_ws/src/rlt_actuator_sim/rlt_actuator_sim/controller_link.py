@@ -92,11 +92,12 @@ class ControllerLink:
         """Act on one datagram from ``sender``; return ``(datagram, address)`` to send."""
         ver = pr.peek_version(data)
         is_hello = len(data) > 5 and data[5] == MessageType.HELLO
-        v1_ok = self.allow_v1 or is_loopback(sender[0])
+        v1_ok = self.allow_v1 or (self.key is None and is_loopback(sender[0]))  # a keyed controller: version 2
         if ver == 1 and not v1_ok:
             if is_hello:
-                return self._auth_nack(sender, f'version 1 HELLO from {sender[0]}: only loopback may link '
-                                               'unauthenticated (or --allow-v1)', 'unauthenticated')
+                return self._auth_nack(sender, f'version 1 HELLO from {sender[0]}: this controller links '
+                                               'unauthenticated only on loopback without a key, or with --allow-v1',
+                                       'unauthenticated')
             return self._refuse('unauthenticated', f'version 1 datagram from {sender[0]}')
         if ver == 2 and self.key is None and is_hello:
             return self._auth_nack(sender, 'version 2 HELLO, and this controller has no key (--key-file)', 'no_key')
@@ -136,6 +137,14 @@ class ControllerLink:
             if d.nonce in self._nonces:  # a HELLO that opened a session before: a replay
                 return self._refuse('replayed', f'a HELLO seen before (from {sender[0]}:{sender[1]})')
         core = self.core
+        if (core.active and sender != self.peer and now - core._last_heard <= core.heartbeat_timeout
+                and core.hello_refusal(d) is None):
+            # the session's bridge is alive: no one takes its session over (after its watchdog, anyone at rest)
+            nack = Datagram(MessageType.NACK, sample_index=core.next_sample, reason=int(NackReason.BUSY),
+                            flags=core.status | (int(Flag.HANDSHAKE) if d.version == 2 else 0), nonce=d.nonce)
+            core.stats.nacks += 1
+            self._refuse('in_use', f'a HELLO from {sender[0]}:{sender[1]} while the session of {self.peer} is alive')
+            return [(pr.encode(nack, self.key if d.version == 2 else None), sender)]
         heard, period = core._last_heard, core.heartbeat_period  # a refused HELLO changes neither
         replies = core.dispatch(d, now)
         out: list[tuple[bytes, Address]] = []

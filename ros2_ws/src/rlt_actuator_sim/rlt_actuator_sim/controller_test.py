@@ -8,15 +8,22 @@ or when no controller answers at all.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
+from types import FrameType
 
 from rlt_actuator_sim import protocol as pr
 from rlt_actuator_sim.conformance import Check, Kit
 from rlt_actuator_sim.conformance_client import KitClient
 from rlt_actuator_sim.linkauth import LinkKey, read_key_file
+from rlt_actuator_sim.protocol import Datagram, MessageType
 from rlt_actuator_sim.udp_link import is_loopback
 from rlt_common.errors import ConfigError, RltError
+
+
+def _interrupt(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt  # SIGTERM stops the kit as Ctrl-C does
 
 
 def parse_address(text: str) -> tuple[str, int]:
@@ -71,8 +78,17 @@ def main(argv: list[str] | None = None, prog: str = 'controller_test') -> int:
         return 2
     print(f'{prog}: {host}:{port}, {args.mode} mode, protocol version {client.version}, Ts {args.sample_period:g} s, '
           f'amplitude {args.amplitude * 1e3:g} mm', flush=True)
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         results = Kit(client, args.mode, args.amplitude, args.steps, args.max_datagram, key).run()
+    except KeyboardInterrupt:
+        # stopped mid-motion: the controller is told to return to rest on its own, as a bridge that cannot go
+        # on tells it (section 10.1)
+        for _ in range(3):
+            client.send(Datagram(MessageType.ABORT, sample_index=client.next_sample))
+        print(f'{prog}: interrupted: the controller was told to return to rest on its own (ABORT); no result',
+              file=sys.stderr, flush=True)
+        return 130
     finally:
         client.close()
     print(table(results))

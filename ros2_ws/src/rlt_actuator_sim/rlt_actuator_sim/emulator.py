@@ -122,7 +122,8 @@ def parse_options(argv: list[str], prog: str = 'controller_emulator') -> argpars
     ap.add_argument('--fault-seed', type=int, default=0, help='seed of the fault pattern')
     ap.add_argument('--hostile', type=float, default=0.0,
                     help='fault injection: probability per datagram of also sending a truncated, a non-finite '
-                         '(feedback), a forged and a replayed copy (the bridge must refuse and count them)')
+                         '(feedback), a forged and a replayed copy (the bridge must refuse and count them; each hit '
+                         'adds 2-4 bad datagrams, so 0.3 already passes the bridge\'s 50 %% refusal limit)')
     ap.add_argument('--key-file', type=Path, default=None,
                     help='the lab key (rlt keygen): speak protocol version 2, every datagram authenticated')
     ap.add_argument('--allow-v1', action='store_true',

@@ -91,13 +91,22 @@ def graph_parameters(rc: RunConfig, *, session: int = 0, record: bool = True, ba
 def emulated_controller(rc: RunConfig, params_dir: Path) -> dict[str, object]:
     """The actuator node's settings for the controller emulator ``rlt run`` starts (``hardware: udp``): a free
     loopback port and, unless the case names a key, a key of this run's own (``params/<run>.key``, 0600), so the
-    link is authenticated (protocol version 2) as a lab's is. Empty for another hardware."""
+    link is authenticated (protocol version 2) as a lab's is. Empty for another hardware.
+
+    Raises:
+        ConfigError: A key file the case names that cannot be used (one line naming it).
+    """
     if rc.actuator.get('hardware') != 'udp':
         return {}
-    from rlt_actuator_sim.linkauth import generate_key_file
+    from rlt_actuator_sim.linkauth import generate_key_file, read_key_file
     from rlt_bringup.dds import free_udp_port
     out: dict[str, object] = {'controller_host': '127.0.0.1', 'controller_port': free_udp_port()}
-    if not rc.actuator.get('controller_key_file'):
+    if rc.actuator.get('controller_key_file'):  # the case's key: checked here, before anything starts
+        try:
+            read_key_file(Path(str(rc.actuator['controller_key_file'])).expanduser())
+        except ConfigError as exc:
+            raise ConfigError('actuator_node', 'controller_key_file', str(exc)) from None
+    else:
         key = params_dir / f'{rc.label}.key'
         generate_key_file(key, force=True)
         out['controller_key_file'] = str(key)

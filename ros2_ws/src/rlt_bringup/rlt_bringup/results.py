@@ -136,6 +136,8 @@ def write_results(command: str, case_name: str, case_file: str, configs: Mapping
         peaks = {m: h.peaks() for m, h in histories.items()}
     if ref is not None:
         peaks['reference'] = ref.peaks()
+    links: dict[str, dict[str, Any]] = {m: rep['runs'][m]['controller_link'] for m in histories
+                                        if rep and rep['runs'].get(m, {}).get('controller_link')}
     metrics = {
         'case': case_name, 'case_file': case_file, 'command': command, 'interrupted': interrupted,
         # rlt run: the comparisons and peaks are the report's, from the bags; what else is here is the supervisor's
@@ -146,8 +148,7 @@ def write_results(command: str, case_name: str, case_file: str, configs: Mapping
         'not_run': [m for m in configs if m not in histories],
         'peaks': peaks,
         # the UDP bridge's link statistics (refusals by reason, the feedback-timing check), from the bags
-        'controller_link': {m: rep['runs'][m]['controller_link'] for m in histories
-                            if rep and rep['runs'].get(m, {}).get('controller_link')},
+        'controller_link': links,
         'wall_time_s': time.perf_counter() - t0,
     }
     writing(out / 'metrics.json', write_json, out / 'metrics.json', metrics)
@@ -155,7 +156,7 @@ def write_results(command: str, case_name: str, case_file: str, configs: Mapping
         print(summary_table(comps))
     if rep:
         print(test_time_table({m: rep['runs'][m]['timing'] for m in histories if m in rep['runs']}))
-    for m, link in metrics['controller_link'].items():
+    for m, link in links.items():
         print(link_line(m, link), file=sys.stderr)
     return metrics, failure
 
