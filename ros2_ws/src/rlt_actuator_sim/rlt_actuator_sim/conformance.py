@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
 from rlt_actuator_sim import protocol as pr
 from rlt_actuator_sim.channel import Faults
-from rlt_actuator_sim.conformance_client import KitClient
+from rlt_actuator_sim.conformance_client import Check, KitClient, ramp, said
 from rlt_actuator_sim.hardware import play_block
 from rlt_actuator_sim.link_account import LinkOptions
 from rlt_actuator_sim.linkauth import LinkKey
@@ -28,23 +27,6 @@ from rlt_common.errors import RltError
 from rlt_common.stream import Phase, Setpoints
 
 __all__ = ['Check', 'Kit', 'ramp']
-
-
-@dataclass
-class Check:
-    """One requirement's result: ``status`` is ``pass``, ``FAIL`` or ``undecided``."""
-
-    rid: str
-    section: str
-    title: str
-    status: str
-    detail: str = ''
-
-
-def ramp(a: float, b: float, n: int) -> np.ndarray:
-    """``n`` samples from ``a`` (excluded) to ``b`` (included), smooth (half a cosine): shape ``(n,)`` (m)."""
-    k = np.arange(1, n + 1)
-    return a + (b - a) * (1.0 - np.cos(np.pi * k / n)) / 2.0
 
 
 class Kit:
@@ -147,7 +129,7 @@ class Kit:
         self.check('R2', '5.1', 'HELLO at another sample period is refused with NACK WRONG_PERIOD',
                    nack is not None and nack.type is MessageType.NACK and nack.reason == NackReason.WRONG_PERIOD
                    and (self.v == 1 or abs(nack.detail - c.Ts) < 1e-12),
-                   _said(nack) + (f', detail {nack.detail:g} s' if nack is not None and self.v == 2 else ''))
+                   said(nack) + (f', detail {nack.detail:g} s' if nack is not None and self.v == 2 else ''))
         w = c.hello()
         if not self._session(w):
             return self.results
@@ -184,7 +166,7 @@ class Kit:
 
     def _session(self, w: Datagram | None) -> bool:
         ok = w is not None and w.type is MessageType.WELCOME and abs(float(w.values[0]) - self.c.Ts) < 1e-12
-        detail = _said(w)
+        detail = said(w)
         bad = [g.error.split(':')[0] for g in self.c.log if g.d is None]
         if bad:  # what came was not the protocol (another service, another key, another version)
             detail += f'; {len(bad)} datagrams refused ({", ".join(sorted(set(bad)))})'
@@ -222,13 +204,13 @@ class Kit:
                        lambda d: d.type in (MessageType.NACK, MessageType.FEEDBACK) and d.sample_index >= n0)
             self.check(rid, '8.4', f'a COMMAND {what} is refused with NACK GAP naming the next sample; nothing is '
                        'played', nk is not None and nk.type is MessageType.NACK and nk.reason == NackReason.GAP
-                       and nk.sample_index == n0 and c.controller_next(self.hold) == n0, _said(nk))
+                       and nk.sample_index == n0 and c.controller_next(self.hold) == n0, said(nk))
         held, fb = self.move(np.full(400, self.d0 + self.A), held=True)
         f0 = fb[0] if fb else None
         played = c.controller_next(self.hold) == n0 + 400
         self.check('R10', '7.3', 'a HOLD of 400 samples (over 181) is played and answered with one FEEDBACK of its '
                    'last sample, count 1, HOLD clear', len(fb) == 1 and f0 is not None and f0.count == 1
-                   and f0.sample_index == n0 + 399 and not f0.flags & Flag.HOLD and played, _said(f0))
+                   and f0.sample_index == n0 + 399 and not f0.flags & Flag.HOLD and played, said(f0))
 
     def _upload_exchanges(self) -> None:
         c, n0 = self.c, self.c.next_sample
@@ -237,11 +219,11 @@ class Kit:
         ack = c.expect(0.5, lambda d: d.type is MessageType.UPLOAD_ACK and d.trajectory == tid) or c.ask(
             self.block(tid, 0), lambda d: d.type is MessageType.UPLOAD_ACK and d.trajectory == tid)
         self.check('U1', '9.1', 'blocks in any order: UPLOAD_ACK once the trajectory is complete (no block missing, '
-                   'blocks held = blocks)', ack is not None and ack.count == 0 and ack.block == blocks, _said(ack))
+                   'blocks held = blocks)', ack is not None and ack.count == 0 and ack.block == blocks, said(ack))
         nk = c.ask(Datagram(MessageType.START, sample_index=n0, trajectory=tid + 100),
                    lambda d: d.type is MessageType.NACK)
         self.check('U3', '9.2', 'START of an unknown trajectory is refused with NACK UNKNOWN_TRAJECTORY',
-                   nk is not None and nk.reason == NackReason.UNKNOWN_TRAJECTORY, _said(nk))
+                   nk is not None and nk.reason == NackReason.UNKNOWN_TRAJECTORY, said(nk))
         start = Datagram(MessageType.START, sample_index=n0, trajectory=tid)
         echo = c.ask(start, lambda d: d.type is MessageType.START)
         out, _ = c.feedback(n0, 400, 2.0 + 400 * c.Ts)
@@ -250,13 +232,13 @@ class Kit:
         self.check('U5', '7.7', 'START is echoed (trajectory, its first sample, count 0); a repeated START is '
                    'echoed again and not played twice', echo is not None and echo.trajectory == tid
                    and echo.sample_index == n0 and echo.count == 0 and echo2 is not None
-                   and bool(np.all(np.isfinite(out))) and c.controller_next(self.hold, 1.0) == n0 + 400, _said(echo))
+                   and bool(np.all(np.isfinite(out))) and c.controller_next(self.hold, 1.0) == n0 + 400, said(echo))
         n1, cap = c.next_sample, pr.command_capacity(self.max_datagram, True, self.v)
         tid, _ = self.upload(np.full(3 * cap, self.d0 + self.A), start=False, order=[0, 2], end=True)
         ack = c.ask(Datagram(MessageType.START, sample_index=n1, trajectory=tid),
                     lambda d: d.type is MessageType.UPLOAD_ACK and d.trajectory == tid)
         self.check('U2', '9.2', 'START of an incomplete trajectory is answered with UPLOAD_ACK listing the missing '
-                   'blocks', ack is not None and list(ack.values) == [1], _said(ack))
+                   'blocks', ack is not None and list(ack.values) == [1], said(ack))
         self.send_block(tid, 1)
         c.ask(Datagram(MessageType.START, sample_index=n1, trajectory=tid), lambda d: d.type is MessageType.START)
         out, _ = c.feedback(n1, 3 * cap, 2.0 + 3 * cap * c.Ts)
@@ -265,7 +247,7 @@ class Kit:
                    bool(np.all(np.isfinite(out))), f'{int(np.isfinite(out[:, 0]).sum())} of {3 * cap} samples')
         held, fb = self.move(np.full(500, self.d0 + self.A), held=True)
         self.check('U6', '9.4', 'a HOLD trajectory block is answered with the FEEDBACK of its last sample only',
-                   len(fb) == 1 and fb[0].sample_index == c.next_sample - 1 and fb[0].count == 1, _said(fb[0] if fb
+                   len(fb) == 1 and fb[0].sample_index == c.next_sample - 1 and fb[0].count == 1, said(fb[0] if fb
                                                                                                           else None))
 
     def _not_at_rest(self) -> None:
@@ -277,7 +259,7 @@ class Kit:
         self.check('R11', '5.1', 'HELLO while the actuator is displaced is refused (NACK NOT_AT_REST or BUSY), and '
                    'the open session goes on', nack is not None and nack.type is MessageType.NACK
                    and nack.reason in (NackReason.NOT_AT_REST, NackReason.BUSY) and bool(np.all(np.isfinite(out))),
-                   _said(nack))
+                   said(nack))
 
     def _timing(self) -> None:
         hi, lo = self.d0 + self.A, self.d0
@@ -336,7 +318,7 @@ class Kit:
                    lambda d: d.type is MessageType.NACK)
         self.check('R17', '10.2', 'the operator stop (the return to rest, then BYE): BYE echoed with ACTIVE clear, '
                    'commands then refused with NACK NOT_ACTIVE', bye is not None and not bye.flags & Flag.ACTIVE
-                   and nk is not None and nk.reason == NackReason.NOT_ACTIVE, f'{_said(bye)}; then {_said(nk)}')
+                   and nk is not None and nk.reason == NackReason.NOT_ACTIVE, f'{said(bye)}; then {said(nk)}')
 
     def _abort_and_watchdog(self) -> None:
         c = self.c
@@ -346,7 +328,7 @@ class Kit:
                                      'its watchdog (+0.5 s) and returns to rest')):
             w = self.welcomed(10.0)
             if w is None or w.type is not MessageType.WELCOME:
-                self.check(rid, section, title, False, f'no session: {_said(w)}')
+                self.check(rid, section, title, False, f'no session: {said(w)}')
                 continue
             watchdog = float(w.values[2]) if self.v == 2 else 1.0
             self.move(ramp(self.d0, self.d0 + self.A, 300))
@@ -367,7 +349,7 @@ class Kit:
                 ok = st is not None
             again = self.welcomed(10.0)
             ok = ok and again is not None and again.type is MessageType.WELCOME
-            self.check(rid, section, title, ok, f'abort seen after {time.monotonic() - t0:.2f} s; then {_said(again)}')
+            self.check(rid, section, title, ok, f'abort seen after {time.monotonic() - t0:.2f} s; then {said(again)}')
             if again is not None and again.type is MessageType.WELCOME:
                 c.ask(Datagram(MessageType.BYE, sample_index=0), lambda d: d.type is MessageType.BYE)
 
@@ -396,13 +378,3 @@ class Kit:
             detail = str(exc)
         self.check('R20', '8.5', "loss, duplication and reordering (10 % each, the bridge's own client) are "
                    'recovered: every sample answered', ok, detail)
-
-
-def _said(d: Datagram | None) -> str:
-    """What an answer was, in words."""
-    if d is None:
-        return 'no answer'
-    what = d.type.name
-    if d.type is MessageType.NACK:
-        what += ' ' + (NackReason(d.reason).name if d.reason in NackReason._value2member_map_ else str(d.reason))
-    return f'{what} (sample_index {d.sample_index}, count {d.count}, flags 0x{d.flags:04x})'

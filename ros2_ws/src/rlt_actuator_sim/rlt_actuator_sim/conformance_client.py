@@ -1,7 +1,8 @@
 """The conformance kit's side of the link: a raw client of the protocol that sends exactly what the kit chooses
 (also what a bridge never sends: gaps, overlaps, forgeries, garbage) and records everything the controller
 answers, with the time and size of each datagram. It feeds the controller's watchdog with heartbeats while it
-waits, unless the kit is testing that watchdog (:attr:`KitClient.silent`).
+waits, unless the kit is testing that watchdog (:attr:`KitClient.silent`). Also the kit's results (:class:`Check`),
+its motion (:func:`ramp`) and how it names an answer (:func:`said`).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 from rlt_actuator_sim import protocol as pr
 from rlt_actuator_sim.channel import Channel
 from rlt_actuator_sim.linkauth import LinkKey, new_nonce
-from rlt_actuator_sim.protocol import Datagram, DatagramError, Flag, MessageType
+from rlt_actuator_sim.protocol import Datagram, DatagramError, Flag, MessageType, NackReason
 from rlt_actuator_sim.udp_link import is_loopback
 
 
@@ -195,3 +196,30 @@ class KitClient:
         """Seconds between the controller's HEARTBEATs logged since ``since`` (monotonic s)."""
         t = [g.when for g in self.log if g.when >= since and g.d is not None and g.d.type is MessageType.HEARTBEAT]
         return [b - a for a, b in zip(t, t[1:])] if len(t) > 1 else [math.inf]
+
+
+@dataclass
+class Check:
+    """One requirement's result: ``status`` is ``pass``, ``FAIL`` or ``undecided``."""
+
+    rid: str
+    section: str
+    title: str
+    status: str
+    detail: str = ''
+
+
+def ramp(a: float, b: float, n: int) -> np.ndarray:
+    """``n`` samples from ``a`` (excluded) to ``b`` (included), smooth (half a cosine): shape ``(n,)`` (m)."""
+    k = np.arange(1, n + 1)
+    return a + (b - a) * (1.0 - np.cos(np.pi * k / n)) / 2.0
+
+
+def said(d: Datagram | None) -> str:
+    """What an answer was, in words."""
+    if d is None:
+        return 'no answer'
+    what = d.type.name
+    if d.type is MessageType.NACK:
+        what += ' ' + (NackReason(d.reason).name if d.reason in NackReason._value2member_map_ else str(d.reason))
+    return f'{what} (sample_index {d.sample_index}, count {d.count}, flags 0x{d.flags:04x})'
