@@ -70,9 +70,7 @@ class Kit:
         flags = int(Flag.HOLD) if held else 0
         if self.mode == 'stream':
             cap = pr.command_capacity(self.max_datagram, False, self.v)
-            parts = [(first, n, values[:1])] if held else [(first + j, min(cap, n - j), values[j:j + cap])
-                                                           for j in range(0, n, cap)]
-            for s0, cnt, v in parts:
+            for s0, cnt, v in pr.split(first, n, values, held, cap):
                 c.send(Datagram(MessageType.COMMAND, sample_index=s0, count=cnt, flags=flags, values=v))
         else:
             self.upload(values, held, start=True, end=True)  # the clock stops after it (no starvation while idle)
@@ -87,8 +85,7 @@ class Kit:
         Returns ``(trajectory, blocks)``."""
         cap = pr.command_capacity(self.max_datagram, True, self.v)
         first, n = self.c.next_sample, len(values)
-        chunks = [(first, n, values[:1])] if held else [(first + j, min(cap, n - j), values[j:j + cap])
-                                                        for j in range(0, n, cap)]
+        chunks = pr.split(first, n, values, held, cap)
         self._tid += 1
         self._chunks[self._tid] = [(s0, cnt, v, (int(Flag.HOLD) if held else 0)
                                     | (int(Flag.END) if end and b == len(chunks) - 1 else 0))

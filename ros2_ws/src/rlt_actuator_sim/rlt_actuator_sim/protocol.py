@@ -341,6 +341,15 @@ def decode(data: bytes, key: LinkKey | None = None) -> Datagram:
     return d
 
 
+def split(first: int, count: int, commands: np.ndarray, held: bool, cap: int) -> list[tuple[int, int, np.ndarray]]:
+    """``(first sample, count, commands)`` of the COMMAND or UPLOAD datagrams that carry ``count`` samples from
+    ``first``: one datagram of one value if ``held``, else datagrams of at most ``cap`` commands."""
+    cmd = np.asarray(commands, dtype=float)
+    if held:
+        return [(first, count, cmd[:1])]
+    return [(first + j, min(cap, count - j), cmd[j:j + cap]) for j in range(0, count, cap)]
+
+
 def command_capacity(max_datagram: int, upload: bool = False, version: int = 1) -> int:
     """Commands that fit one COMMAND (or UPLOAD) datagram of at most ``max_datagram`` bytes."""
     n = (max_datagram - HEADER_SIZE - (_TRAJ.size if upload else 0) - (TAG_SIZE if version == 2 else 0)) // 8

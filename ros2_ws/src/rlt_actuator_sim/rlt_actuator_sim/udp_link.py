@@ -250,7 +250,8 @@ class UdpLink:
                         d = self._receive(t_end - time.monotonic())
                         if d is None:
                             break
-                        if d.type is MessageType.WELCOME and self._welcome(d):
+                        if d.type is MessageType.WELCOME:
+                            self._welcome(d)
                             return
                         if d.type is MessageType.NACK and (d.version == 1 or d.nonce == self._handshake):
                             raise SafetyError(self._refusal(d))
@@ -274,13 +275,11 @@ class UdpLink:
         return (f'controller {self.where} refused the session: {nack_reason(d.reason)}'
                 + (f' ({text})' if text else '') + f'; status 0x{d.flags:04x}')
 
-    def _welcome(self, d: Datagram) -> bool:
-        """Check WELCOME's declarations and open the session; False for a WELCOME to another HELLO."""
+    def _welcome(self, d: Datagram) -> None:
+        """Check WELCOME's declarations and open the session (a WELCOME to another HELLO never gets here: it is
+        refused as a replay on decoding)."""
         Ts, d0 = float(d.values[0]), float(d.values[1])
         if self.version == 2:
-            if d.version != 2 or d.nonce != self._handshake:
-                self.refusals.refuse('replayed', 'a WELCOME that answers another HELLO')
-                return False
             if d.timing != FeedbackTiming.BEFORE_COMMAND:
                 raise SafetyError(f'controller {self.where} declares feedback timing {d.timing}; this bridge needs '
                                   f'{int(FeedbackTiming.BEFORE_COMMAND)} (sample k measured before command k acts; '
@@ -303,7 +302,6 @@ class UdpLink:
         self._initial, self._next_sample, self._active = d0, 0, True
         self.stats.version = self.version
         self._last_heard = time.monotonic()
-        return True
 
     def deactivate(self) -> None:
         """End the session with BYE (the test ended at rest); an aborted one was ended by :meth:`abort`."""
@@ -355,10 +353,7 @@ class UdpLink:
     @staticmethod
     def _chunks(block: Setpoints, cap: int) -> list[tuple[int, int, np.ndarray]]:
         """``(first sample, count, commands)`` of the datagrams carrying ``block`` (one if held)."""
-        cmd = np.asarray(block.command, dtype=float)
-        if block.held:
-            return [(block.sample_index, block.count, cmd[:1])]
-        return [(block.sample_index + j, min(cap, block.count - j), cmd[j:j + cap]) for j in range(0, block.count, cap)]
+        return pr.split(block.sample_index, block.count, block.command, block.held, cap)
 
 
 def is_loopback(host: str) -> bool:
