@@ -42,8 +42,8 @@ def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path
     out = tmp_path / 'run'
     r = rlt('run', 'paper-simulation', '--duration', '0.5', '--out', str(out), '--quiet')
     assert r.returncode == 0, r.stderr
-    assert r.stderr.count('no loss on the topics announced by 4 nodes') == 3
-    for method in ('rlt', 'rtht', 'rlt-window'):
+    assert r.stderr.count('no loss on the topics announced by 4 nodes') == 4
+    for method in ('rlt', 'rtht', 'rlt-window', 'rlt-best'):
         bag = out / 'bags' / method
         meta = metadata(bag)
         counts = {t['topic_metadata']['name']: t['message_count'] for t in meta['topics_with_message_count']}
@@ -73,7 +73,7 @@ def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path
 
         # The configuration in the bag re-creates the run: parameters, excitation, provenance.
         cfg = json.loads(meta['custom_data']['rlt.run_config'])
-        assert cfg['method'] == method.removesuffix('-window') and cfg['clock'] == 'accelerated'
+        assert cfg['method'] == method.split('-')[0] and cfg['clock'] == 'accelerated'
         assert set(cfg['parameters']) == {'numerical_node', 'restart_node', 'actuator_node'}
         assert cfg['ground_motion']['sha256'].startswith('8d790c83') and cfg['ground_motion']['steps'] == 50
         assert len(cfg['ground_motion']['acceleration_m_s2']) == 50
@@ -103,13 +103,13 @@ def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path
     # One pipeline: rlt run's metrics.json is derived from the report's, made with the reference rlt computed
     # once; the monitor's own histories, compared by the same rule, give the report's numbers.
     assert live['derived_from'] == 'report/metrics.json' and live['comparisons'] == m['comparisons']
-    assert m['report']['reference'] == {'rlt': 'given', 'rtht': 'given', 'rlt-window': 'given'}
+    assert m['report']['reference'] == {'rlt': 'given', 'rtht': 'given', 'rlt-window': 'given', 'rlt-best': 'given'}
     from rlt_analysis.history import StepHistory
     from rlt_analysis.run_metrics import comparisons
-    runs = {'rlt': 'rlt', 'rtht': 'rtht', 'rlt-window': 'rlt'}
+    runs = {'rlt': 'rlt', 'rtht': 'rtht', 'rlt-window': 'rlt', 'rlt-best': 'rlt'}
     h = {n: StepHistory.read_csv(out / 'histories' / f'{n}.csv') for n in (*runs, 'reference')}
     monitor = comparisons([(n, m, h[n]) for n, m in runs.items()], {n: h['reference'] for n in runs},
-                          {'rlt-window'})
+                          {'rlt-window', 'rlt-best'})
     assert list(monitor) == list(m['comparisons'])
     for name, comp in monitor.items():
         for sig in ('displacement', 'force'):
@@ -120,7 +120,8 @@ def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path
         assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 5000, f
     assert set(m['report']['figures']) == {'fig5_restart_period.png', 'fig6_command_stream.png',
                                            'fig7_displacement.png', 'fig11_hysteresis.png', 'repeatability.png',
-                                           'tracking.png', 'compute_time.png'}
+                                           'tracking.png', 'compute_time.png', 'compensation.png',
+                                           'frequency_response.png'}
     page = (rep / 'report.html').read_text()
     cells = re.findall(r'data-key="([^"]+)" data-value="([^"]*)"', page)
     values = flat(m)

@@ -37,6 +37,7 @@ import numpy as np
 import pytest
 
 from rlt_analysis.bag import BagSource
+from rlt_bringup.isolation import lock_dir
 from rlt_cli import RLT, rlt, run_env
 from rlt_common.stopping import ORPHANED
 from rlt_recorder.mcap_storage import CHUNK_SIZE
@@ -107,7 +108,22 @@ class Outcome:
     wall_s: float = 0.0
     t_claim: float = 0.0  # when rlt said its ROS domain (it holds it from then; monotonic)
     t_exit: float = 0.0   # when rlt had exited (it releases the domain before; its nodes had gone)
+    t_release: float = 0.0  # when rlt's flock on the domain's lock file was seen gone (/proc/locks)
     t_start: float = 0.0
+
+
+def _holds_flock(path: Path, pid: int) -> bool:
+    """``pid`` holds a flock on ``path`` (read from /proc/locks, which takes no lock: the runs are not disturbed)."""
+    try:
+        inode = path.stat().st_ino
+        lines = Path('/proc/locks').read_text().splitlines()
+    except OSError:
+        return False
+    for line in lines:
+        f = line.split()
+        if len(f) >= 6 and f[1] == 'FLOCK' and f[4] == str(pid) and f[5].rsplit(':', 1)[-1] == str(inode):
+            return True
+    return False
 
 
 def _procs(marker: str) -> dict[int, str]:
@@ -194,16 +210,24 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
     reader.start()
 
     def watch_claim() -> None:
-        # rlt writes its domain into the results-folder lock right after it has claimed it
+        # rlt writes its domain into the results-folder lock right after it has claimed it, and holds the
+        # domain's host-wide lock until it releases it, before it makes the report and exits
         lock = out / '.rlt.lock'
         while p.poll() is None:
             try:
-                if '"domain"' in lock.read_text():
+                text = lock.read_text()
+                if '"domain"' in text:
                     o.t_claim = time.monotonic()
-                    return
+                    break
             except OSError:
                 pass
             time.sleep(0.01)
+        else:
+            return
+        domain_lock = lock_dir() / f'domain-{json.loads(text)["domain"]}.lock'
+        while _holds_flock(domain_lock, p.pid):
+            time.sleep(0.01)
+        o.t_release = time.monotonic()
     threading.Thread(target=watch_claim, daemon=True).start()
     try:
         deadline = time.monotonic() + 120
@@ -258,6 +282,7 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
             time.sleep(0.1)
         if sc.target == 'rlt' and sc.sig == signal.SIGKILL:
             o.t_exit = time.monotonic()  # its orphaned nodes used the domain (their ports) until they had gone
+            o.t_release = 0.0  # the kernel dropped the lock at the kill; the span is the orphans'
         o.left = sorted(_procs(marker).values())
         o.shm = _own_shm(out, shm0)
         if sc.target == 'rlt' and sc.sig == signal.SIGKILL:
@@ -455,8 +480,10 @@ def test_concurrent_runs_never_shared_a_domain(outcomes):
     for sc_id, o in outcomes.items():
         lock = o.out / '.rlt.lock'
         if lock.is_file() and o.t_claim and o.t_exit:
-            # the domain is held from the claim rlt reports to its release before it exits
-            spans.append((o.t_claim, o.t_exit, json.loads(lock.read_text())['domain'], sc_id))
+            # the domain is held from the claim rlt reports to its release (seen in /proc/locks), which is before
+            # it makes the report and exits; a SIGKILLed rlt's orphaned nodes use it until they have gone
+            end = o.t_release or o.t_exit
+            spans.append((o.t_claim, end, json.loads(lock.read_text())['domain'], sc_id))
     overlapping = [(a, b) for i, a in enumerate(spans) for b in spans[i + 1:] if a[0] < b[1] and b[0] < a[1]]
     assert overlapping, 'no two runs overlapped in time'
     for a, b in overlapping:

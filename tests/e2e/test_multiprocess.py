@@ -17,7 +17,7 @@ def test_graph_over_dds_equals_offline(tmp_path):
     assert g.returncode == 0, g.stderr
     o = rlt('offline', 'paper-simulation', '--duration', '1.5', '--out', str(tmp_path / 'o'))
     assert o.returncode == 0, o.stderr
-    for method in ('rlt', 'rtht', 'rlt-window'):
+    for method in ('rlt', 'rtht', 'rlt-window', 'rlt-best'):
         a = np.genfromtxt(tmp_path / 'g' / 'histories' / f'{method}.csv', delimiter=',', names=True)
         b = np.genfromtxt(tmp_path / 'o' / 'histories' / f'{method}.csv', delimiter=',', names=True)
         assert len(a) == 151
@@ -42,6 +42,16 @@ def test_graph_over_dds_equals_offline(tmp_path):
     win = report['runs']['rlt-window']
     assert win['window']['checks'] == 1 and win['repeatability']['repeats'] == 0
     assert win['repeatability']['attempts_total'] == win['completed_steps'] + win['window']['checks'] == 151
+    # rlt-best: the compensator, its tracking and the identified model, from the bag and offline alike
+    best, off = report['runs']['rlt-best']['compensation'], json.loads(
+        (tmp_path / 'o' / 'metrics.json').read_text())['runs']['rlt-best']['compensation']
+    assert best['compensator'] == best['final_compensator'] == 'ilc' and best['identified_model']['confident']
+    for k in ('tracking_nrms_pct', 'replays'):
+        assert best[k] == pytest.approx(off[k], rel=1e-9), k
+    assert best['identified_model']['natural_frequency_rad_s'] == pytest.approx(100.0, rel=1e-3)
+    assert best['tracking_nrms_pct'] < 0.1 * report['runs']['rlt-window']['compensation']['tracking_nrms_pct']
+    assert m['compensation']['rlt-best']['compensator'] == 'ilc'
+    assert re.search(r'^rlt-best +0:\d\d:\d\d\.\d{3} +\S+ +\S+ +\S+ +ilc ', g.stdout, re.M)
 
 
 def test_missing_ground_motion_is_one_line_error(tmp_path):

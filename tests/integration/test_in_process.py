@@ -445,3 +445,57 @@ def test_a_run_up_over_the_limits_stops_the_windowed_test_at_rest():
     act = seen['status']['actuator_node']
     assert act.state == TestStatus.STATE_ABORTED and act.message.startswith(FOLLOWED), act.message
     assert 'limit' not in act.message.split('(', 1)[0]
+
+
+def test_compensated_graph_in_one_process_equals_offline():
+    """rlt-best (the window, the ilc compensator starting 20 % off, identification from the first load and every
+    10th) in one executor: the forces and every compensation field of rlt/restoring_force are the offline run's."""
+    from rlt_analysis.record import COMPENSATION_FIELDS
+    rc = load_case(str(CASE)).run_config('rlt-best', duration=1.2)
+    rc.restart['block_size'] = 257
+    seen, restart = run_in_process(rc)
+    offline = run_offline(rc)
+    forces = seen['force']
+    assert [m.step for m in forces] == list(range(1, 121))
+    f = np.array([m.force for m in forces])
+    assert np.allclose(f, offline.force[1:], rtol=1e-9, atol=1e-9 * np.max(np.abs(f)))
+    per_step = offline.info['compensation_per_step']
+    for m in forces:
+        want = per_step[m.step]
+        for k in COMPENSATION_FIELDS:
+            got, exp = getattr(m, k), want[k]
+            if k == 'compensator_time':
+                assert 0.0 <= got < 1.0
+            elif isinstance(exp, float):
+                assert got == pytest.approx(exp, rel=1e-9, abs=1e-15, nan_ok=True), (m.step, k)
+            else:
+                assert got == exp, (m.step, k)
+    assert {m.compensation for m in forces} == {'ilc'}
+    # the first load long enough to fit (201 samples) is identified, confidently (noise-free), and the model in
+    # use is the identified one from the next load on
+    first = next(m for m in forces if m.fit_step)
+    assert first.step == first.fit_step == 20 and first.fit_confident
+    assert forces[19].model_natural_frequency == 80.0 and forces[20].model_natural_frequency != 80.0
+    assert forces[-1].model_natural_frequency == pytest.approx(100.0, rel=1e-3)
+    assert forces[-1].model_damping_ratio == pytest.approx(0.8, rel=1e-3)
+    assert seen['samples'] == offline.info['samples'] == restart.core.stats.samples
+    assert seen['status']['restart_node'].state == TestStatus.STATE_FINISHED
+    assert seen['status']['actuator_node'].state == TestStatus.STATE_FINISHED
+
+
+def test_a_compensated_load_over_the_limits_stops_the_test_at_rest():
+    """The compensator's commands would break the acceleration limit the restart node has from the actuator: the
+    load is never sent; the test stops at rest with a one-line reason naming the cycle, the limit and the value,
+    and the actuator's interlocks never trip."""
+    rc = load_case(str(CASE)).run_config('rlt-best', duration=1.2)
+    rc.restart['acceleration_limit'] = 0.05
+    seen, restart = run_in_process(rc)
+    st = seen['status']['restart_node']
+    assert st.state == TestStatus.STATE_ABORTED and '\n' not in st.message
+    assert "ilc compensator's load is refused before it starts" in st.message, st.message
+    assert 'exceeds the acceleration limit 0.05 m/s^2' in st.message and st.message.count('cycle ') == 1
+    cycle = int(st.message.split('cycle ', 1)[1].split(',', 1)[0])
+    assert [m.step for m in seen['force']] == list(range(1, cycle))
+    act = seen['status']['actuator_node']
+    assert act.state == TestStatus.STATE_ABORTED and act.message.startswith(FOLLOWED), act.message
+    assert 'limit' not in act.message.split('(', 1)[0]

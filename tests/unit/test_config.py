@@ -75,8 +75,11 @@ def test_samples_per_step():
 
 def test_paper_experiment_case_has_the_papers_three_runs():
     case = load_case(str(SRC / 'rlt_bringup/cases/paper-experiment.yaml'))
-    # the paper's three, and restart loading from a window (issue 10)
-    assert list(case.runs) == ['rlt-1', 'rlt-2', 'rtht', 'rlt-window'] and case.clock == 'realtime'
+    # the paper's three, restart loading from a window (issue 10), and the window with compensation (issue 12)
+    assert list(case.runs) == ['rlt-1', 'rlt-2', 'rtht', 'rlt-window', 'rlt-best'] and case.clock == 'realtime'
+    best = case.run_config('rlt-best')
+    assert (best.restart['compensation'], best.restart['restart_window'], best.restart['identify_every']) == \
+        ('ilc', 0.5, 10)
     r1, r2, rt = (case.run_config(r) for r in ('rlt-1', 'rlt-2', 'rtht'))
     assert (r1.label, r1.method, r1.restart['cycle_period']) == ('rlt-1', 'rlt', 7.0)
     assert (r2.label, r2.method, r2.restart['cycle_period']) == ('rlt-2', 'rlt', 8.0)
@@ -108,7 +111,7 @@ def test_command_line_settings_apply_last_and_are_checked():
         parse_settings(['restart_node'])
     with pytest.raises(ConfigError, match=r'stream_lead: must be > 0\.0 s'):
         case.run_config('rlt-1', settings=parse_settings(['restart_node.stream_lead=-1']))
-    with pytest.raises(ConfigError, match="unknown run 'rlt-3' \\(known: rlt-1, rlt-2, rtht, rlt-window, rlt, rtht\\)"):
+    with pytest.raises(ConfigError, match="unknown run 'rlt-3' \\(known: rlt-1, rlt-2, rtht, rlt-window, rlt-best, rlt, rtht\\)"):
         case.run_config('rlt-3')
 
 

@@ -17,9 +17,12 @@ from rlt_analysis.record import read_run
 from rlt_common.errors import BagError
 from rlt_recorder.mcap_storage import MAGIC
 from rlt_recorder.recording import Recording
+from rlt_restart_module.restart_compensator import force_fields
 
 N_BLOCKS = 400      # 400 measurement blocks of 1000 samples (24 kB each): about 10 chunks of 1 MiB
 SAMPLES = 1000
+#: A restoring force's compensation fields for an uncompensated load (they came with compensation, issue 12)
+COMPENSATION_NONE = {**force_fields(None, None, 0), 'tracking_rms': 0.0, 'desired_rms': 0.0}
 
 
 @pytest.fixture(scope='module')
@@ -249,7 +252,8 @@ def test_the_report_never_calls_a_damaged_record_finished(tmp_path, ts):
     force = ts.types['rlt_msgs/msg/RestoringForce'](session=0, header=stamp, step=1, force=1.0, displacement=0.0,
                                                     velocity=0.0, command=0.0, attempts=1,
                                                     repeatability_error=float('nan'), flagged=False, window=0.0,
-                                                    window_check_error=float('nan'), window_checks_failed=0, repeats=0)
+                                                    window_check_error=float('nan'), window_checks_failed=0, repeats=0,
+                                                    **COMPENSATION_NONE)
     rec.write('/rlt/restoring_force', 10**6, ts.serialize_cdr(force, 'rlt_msgs/msg/RestoringForce'))
     for node in ('numerical_node', 'restart_node', 'actuator_node'):
         st = ts.types['rlt_msgs/msg/TestStatus'](

@@ -43,15 +43,16 @@ def own_handlers(tmp_path, monkeypatch):
 
 
 def test_rlt_offline_reads_the_ground_motion_once(reads, tmp_path, own_handlers, capsys):
-    """The case's runs (rlt, rtht, rlt-window), their validation, the runs and the reference: one read (there were
+    """The case's runs (rlt, rtht, rlt-window, rlt-best), their validation, the runs and the reference: one read (there were
     9 for two runs)."""
     from rlt_bringup.cli import main
     assert main(['offline', 'paper-simulation', '--duration', '0.2', '--out', str(tmp_path / 'o'), '--quiet']) == 0
     assert len(reads) == 1, reads
     m = json.loads((tmp_path / 'o' / 'metrics.json').read_text())
-    # the windowed run against its baseline, the full restart (whose RMS normalises the errors)
-    assert list(m['comparisons']) == ['rlt-window_vs_reference', 'rlt_vs_reference', 'rlt-window_vs_rlt',
-                                      'rlt-window_vs_rtht', 'rlt_vs_rtht', 'rtht_vs_reference']
+    # the windowed runs against their baseline, the full restart (whose RMS normalises the errors)
+    assert list(m['comparisons']) == ['rlt-best_vs_reference', 'rlt-window_vs_reference', 'rlt_vs_reference',
+                                      'rlt-best_vs_rlt-window', 'rlt-best_vs_rlt', 'rlt-best_vs_rtht',
+                                      'rlt-window_vs_rlt', 'rlt-window_vs_rtht', 'rlt_vs_rtht', 'rtht_vs_reference']
     assert m['derived_from'] == '' and set(m['definitions']) == {'amplitude_deviation_pct', 'nrmse_pct',
                                                                  'correlation_pct', 'signals'}
     assert 'rlt_vs_reference' in capsys.readouterr().out

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from rlt_analysis.compensation_figures import compensation_figures
 from rlt_analysis.history import StepHistory
 from rlt_analysis.record import LOAD, RESET, WAIT, RunRecord
 from rlt_analysis.run_metrics import PLAYBACK_DIAG, STREAM_DIAG, diag_number, longest_kept
@@ -195,6 +196,7 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, St
              'Real-time timing from /diagnostics: lateness histograms of the stream thread and of the 1 kHz '
              'playback clock (whole run); lateness p99 and maximum per report window; the look-ahead buffer level '
              '(lowest and highest per window, samples x Ts) with the cumulative underruns.')
+    compensation_figures(plt, records, labels, save)
     return figs
 
 

@@ -26,6 +26,11 @@ STATE_NAMES = {0: 'starting', 1: 'ready', 2: 'running', 3: 'finished', 4: 'abort
 GRAPH_NODES = ('numerical_node', 'restart_node', 'actuator_node')
 _SMALL = {'/rlt/target', '/rlt/restoring_force', '/rlt/numerical_state', '/rlt/status', '/diagnostics'}
 _STREAMS = {'/rlt/setpoints', '/rlt/measurements'}
+#: The compensation fields of ``rlt_msgs/RestoringForce`` (docs/compensation.md), as the offline runner keeps them.
+COMPENSATION_FIELDS = ('compensation', 'tracking_rms', 'desired_rms', 'tracking_samples', 'model_natural_frequency',
+                       'model_damping_ratio', 'model_delay', 'fit_step', 'fit_natural_frequency',
+                       'fit_natural_frequency_std', 'fit_damping_ratio', 'fit_damping_ratio_std', 'fit_delay',
+                       'fit_delay_std', 'fit_confident', 'compensator_time', 'replays')
 
 
 @dataclass
@@ -126,6 +131,9 @@ class RunRecord:
     #: Per step: the loads the repeatability judgment repeated (``rlt/restoring_force``'s ``repeats``);
     #: ``None`` for bags whose message has no such field (their attempts count the window checks' loads too).
     repeats: dict[int, int] | None = None
+    #: Per step: the compensation fields of ``rlt/restoring_force`` (compensator, tracking against the desired
+    #: path, the model in use, the latest identification); empty for bags recorded before compensation.
+    compensation: dict[int, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def label(self) -> str:
@@ -177,6 +185,7 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
     aborts: list[tuple[str, str]] = []
     windows: dict[int, tuple[float, float, int]] = {}
     repeats: dict[int, int] | None = {}
+    compensation: dict[int, dict[str, Any]] = {}
     # Pass 1: per-step topics and status.
     diagnostics: dict[str, list[tuple[float, dict[str, str]]]] = {}
     for topic, ts, m in bag.messages(_SMALL):
@@ -209,6 +218,8 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
             steps.command[i] = m.command
             windows[i] = (float(getattr(m, 'window', 0.0)), float(getattr(m, 'window_check_error', math.nan)),
                           int(getattr(m, 'window_checks_failed', 0)))
+            if hasattr(m, 'tracking_rms'):
+                compensation[i] = {k: getattr(m, k) for k in COMPENSATION_FIELDS}
             if repeats is not None:
                 r = getattr(m, 'repeats', None)
                 if r is None:
@@ -321,7 +332,7 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
         kept[key] = CycleSamples(*(np.concatenate([p[j] for p in ps]) for j in range(6)))
 
     rec = RunRecord(bag, config, method, clock, total, steps, state, cycles, kept, statuses, aborts,
-                    sample_period, total_samples, '', '', diagnostics, windows, exposure, repeats)
+                    sample_period, total_samples, '', '', diagnostics, windows, exposure, repeats, compensation)
     rec.ended, rec.stop = _ending(rec)
     return rec
 

@@ -10,6 +10,8 @@ from typing import Any
 
 import numpy as np
 
+from rlt_analysis.compensation_metrics import DEFINITIONS as COMPENSATION_DEFINITIONS
+from rlt_analysis.compensation_metrics import compensation_metrics
 from rlt_analysis.history import StepHistory
 from rlt_analysis.metrics import compare, tracking_error
 from rlt_analysis.record import LOAD, RESET, WAIT, RunRecord
@@ -59,6 +61,7 @@ DEFINITIONS = {
                          'conventional RTHT: 1); loadings_ratio: over one pass',
     'realtime.*.thread_cpu_pct': 'CPU time of the loop\'s thread / wall time since the loop started, percent of a core '
                                  '(process_cpu_s: the whole node process, start-up included)',
+    **COMPENSATION_DEFINITIONS,
 }
 #: The entries of :data:`DEFINITIONS` that define :func:`comparisons`.
 COMPARISON_TERMS = ('amplitude_deviation_pct', 'nrmse_pct', 'correlation_pct', 'signals')
@@ -172,6 +175,7 @@ def run_metrics(rec: RunRecord) -> dict[str, Any]:
         'controller_link': link_metrics(rec),
         'window': window_metrics(rec),
         'exposure': exposure_metrics(rec),
+        'compensation': compensation_metrics(rec.compensation, done) if rec.method == 'rlt' else None,
     }
 
 

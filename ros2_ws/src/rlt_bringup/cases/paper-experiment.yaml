@@ -81,3 +81,11 @@ runs:
     overrides:
       restart_node: {restart_window: 0.5, runup_duration: 0.5, window_check_every: 100, cycle_period: 0.0,
                      settle_time: 0.2, reset_profile: smooth, reset_duration: 0.5}
+  # rlt-best, the recommended configuration (docs/compensation.md), in real time: rlt-window's restarts with the
+  # ilc compensator, whose model starts 20 % off (80 rad/s, 0.96) and is identified from the test's own loads.
+  rlt-best:
+    method: rlt
+    overrides:
+      restart_node: {restart_window: 0.5, runup_duration: 0.5, window_check_every: 100, cycle_period: 0.0,
+                     settle_time: 0.2, reset_profile: smooth, reset_duration: 0.5, compensation: ilc,
+                     compensator_natural_frequency: 80.0, compensator_damping_ratio: 0.96, identify_every: 10}

@@ -57,7 +57,7 @@ method_overrides:
     numerical_node:
       compute_delay: 0.0        # s
 
-# Named runs: `rlt run paper-simulation` runs all three. rlt-window restarts from a 0.5-s window after a 0.5-s
+# Named runs: `rlt run paper-simulation` runs all four. rlt-window restarts from a 0.5-s window after a 0.5-s
 # run-up (docs/restart-window.md has the convergence study behind the choice), checks the window every 100th
 # windowed cycle against 1 s, resets smoothly in 0.5 s (no velocity step at the end of the load), has no fixed
 # period and waits 0.2 s at rest after each reset: 1.76 h of test time instead of 39 h, with the full
@@ -70,3 +70,12 @@ runs:
     overrides:
       restart_node: {restart_window: 0.5, runup_duration: 0.5, window_check_every: 100, cycle_period: 0.0,
                      settle_time: 0.2, reset_profile: smooth, reset_duration: 0.5}
+  # rlt-best, the recommended configuration (docs/compensation.md): rlt-window's restarts, and the inverse of the
+  # actuator's model with learning across restarts (ilc); the model is identified from the test's own loads,
+  # the first and every 10th (it starts 20 % off on purpose: 80 rad/s and 0.96 instead of 100 and 0.8).
+  rlt-best:
+    method: rlt
+    overrides:
+      restart_node: {restart_window: 0.5, runup_duration: 0.5, window_check_every: 100, cycle_period: 0.0,
+                     settle_time: 0.2, reset_profile: smooth, reset_duration: 0.5, compensation: ilc,
+                     compensator_natural_frequency: 80.0, compensator_damping_ratio: 0.96, identify_every: 10}

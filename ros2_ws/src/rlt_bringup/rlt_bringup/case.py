@@ -42,8 +42,7 @@ from rlt_numerical.params import NumericalParams
 from rlt_numerical.structure import VelocityMethod
 from rlt_restart_module.cycle_builder import check_period
 from rlt_restart_module.params import PARAMETERS as RESTART_PARAMETERS
-from rlt_restart_module.params import RestartParams
-from rlt_restart_module.window import WindowConfig
+from rlt_restart_module.params import RestartParams, config_from_params
 
 NODE_SPECS: dict[str, tuple[ParamSpec, ...]] = {
     'numerical_node': NUMERICAL_PARAMETERS,
@@ -214,7 +213,7 @@ class Case:
                 raise ConfigError('--duration', '', f'must be > 0 s, got {duration!r}')
             raw['numerical_node']['duration'] = float(duration)
         params = {node: validate(specs, raw.get(node), f'{src}: nodes.{node}') for node, specs in NODE_SPECS.items()}
-        for limit in ('velocity_limit', 'acceleration_limit'):  # the restart node's run-ups stay within them
+        for limit in ('velocity_limit', 'acceleration_limit', 'jump_limit'):  # run-ups and compensated loads within
             params['restart_node'][limit] = params['actuator_node'][limit]
         params['actuator_node']['initial_position'] = params['restart_node']['initial_displacement']  # WELCOME's
         mf = str(params['numerical_node']['model_file'])
@@ -237,8 +236,11 @@ class Case:
         if method == 'rlt':
             check_period(rst['cycle_period'], len(gm.acceleration), num['dt'], rst['reset_duration'],
                          f'{src}: nodes.restart_node')
-            WindowConfig(rst['restart_window'], rst['runup_duration'], rst['window_check_every']).validate(
-                num['dt'], rst['sample_period'], f'{src}: nodes.restart_node')
+        try:  # the restart node's settings as it builds them (the window, the compensator of this method)
+            cfg = config_from_params(rc.restart_params)
+            cfg.window.validate(num['dt'], rst['sample_period'])
+        except ConfigError as exc:
+            raise ConfigError(f'{src}: nodes.restart_node', exc.key, exc.problem) from None
         if clock == 'realtime' and rst['stream_lead'] + rst['stream_period'] > act['buffer_depth'] + 1e-12:
             raise ConfigError(src, 'nodes.restart_node.stream_lead',
                               f'{rst["stream_lead"]!r} s plus one stream_period ({rst["stream_period"]!r} s) exceeds '

@@ -15,10 +15,11 @@ from collections.abc import Callable
 
 from rlt_actuator_sim.backends import create_hardware
 from rlt_actuator_sim.hardware import play_block
+from rlt_analysis.compensation_metrics import compensation_metrics
 from rlt_analysis.history import StepHistory
 from rlt_bringup.case import RunConfig
 from rlt_common.errors import ProtocolError, RltError
-from rlt_restart_module.core import ForceReady, TestEnded, config_from_params, make_core
+from rlt_restart_module.core import ForceReady, RestartLoadingCore, TestEnded, config_from_params, make_core
 
 Progress = Callable[[int, int], None]
 
@@ -45,6 +46,8 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> StepHistory:
     block = rst['block_size']
     compute_times: list[float] = []
     windows: list[float] = []  # W of each step's force (s; 0: a full restart)
+    compensation: dict[int, dict[str, object]] = {}  # the restoring-force message's compensation fields, per step
+    compensator = core.compensator if isinstance(core, RestartLoadingCore) else None
 
     def timed(fn: Callable[[], float]) -> tuple[float, float]:
         """The target and the test time the step took (as the node stamps it, see numerical_node)."""
@@ -78,6 +81,8 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> StepHistory:
         for ev in core.on_measurements(meas):
             if isinstance(ev, ForceReady):
                 windows.append(ev.window)
+                if compensator is not None:
+                    compensation[ev.step] = core.compensation_fields(ev)
                 hist.record(ev.step, ev.force, ev.displacement, ev.velocity, ev.attempts, ev.repeatability_error,
                             ev.flagged, ev.test_time)
                 if progress is not None:
@@ -103,6 +108,13 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> StepHistory:
         'compute_time_mean_s': float(sum(compute_times) / max(len(compute_times), 1)),
         'compute_time_max_s': max(compute_times, default=0.0),
     })
+    if compensator is not None:
+        summary = compensation_metrics(compensation, n_steps)
+        if summary is not None:
+            summary.update({'fits': len(compensator.fits), 'fallback': compensator.fallback,
+                            'replays_total': core.stats.replays})
+        hist.info['compensation'] = summary
+        hist.info['compensation_per_step'] = compensation
     if rc.method == 'rlt' and rst['restart_window'] > 0:
         st = core.stats
         hist.info['window'] = {

@@ -17,6 +17,7 @@ samples, which are differentiated with the commands streamed before them, as are
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import multiprocessing
 import os
@@ -30,6 +31,7 @@ from rlt_bringup.budget import estimate_bag_bytes, human_bytes
 from rlt_bringup.case import RunConfig
 from rlt_common.errors import ConfigError, RltError
 from rlt_common.stream import Measurements, Setpoints
+from rlt_restart_module.compensation import Compensation
 from rlt_restart_module.core import ForceReady, RestartLoadingCore, config_from_params, make_core
 from rlt_restart_module.window import LoadSpan
 
@@ -212,7 +214,12 @@ def plan_run(rc: RunConfig, targets: np.ndarray | None = None) -> RunPlan:
     n_steps = len(targets)
     rp = rc.restart_params
     Ts = rp.sample_period
-    core = make_core(rc.method, config_from_params(rp), paced=False)
+    cfg = config_from_params(rp)
+    if cfg.compensation.mode is Compensation.ILC:
+        # The learning needs the specimen's measurements, which a plan has not: it plans the inverse's commands
+        # (the learned corrections are small beside them), without identification (nothing measured to fit).
+        cfg = dataclasses.replace(cfg, compensation=dataclasses.replace(cfg.compensation, mode=Compensation.INVERSE))
+    core = make_core(rc.method, dataclasses.replace(cfg, fitting=False), paced=False)
     delay = float(rc.numerical['compute_delay'])
     stopped = ''
 

@@ -10,6 +10,7 @@ its histories by the same rule (:func:`rlt_analysis.run_metrics.comparisons`).
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -149,13 +150,16 @@ def write_results(command: str, case_name: str, case_file: str, configs: Mapping
         'peaks': peaks,
         # the UDP bridge's link statistics (refusals by reason, the feedback-timing check), from the bags
         'controller_link': links,
+        # each run's compensator, tracking against its desired path and identified model, from the bags
+        'compensation': {m: rep['runs'][m].get('compensation') for m in histories if rep and m in rep['runs']},
         'wall_time_s': time.perf_counter() - t0,
     }
     writing(out / 'metrics.json', write_json, out / 'metrics.json', metrics)
     if comps:
         print(summary_table(comps))
     if rep:
-        print(test_time_table({m: rep['runs'][m]['timing'] for m in histories if m in rep['runs']}))
+        print(test_time_table({m: rep['runs'][m]['timing'] for m in histories if m in rep['runs']}, comps,
+                              {m: rep['runs'][m].get('compensation') for m in histories if m in rep['runs']}))
     for m, link in links.items():
         print(link_line(m, link), file=sys.stderr)
     return metrics, failure
@@ -173,11 +177,18 @@ def link_line(run: str, link: Mapping[str, Any]) -> str:
             f'{int(link.get("timing_windows", 0))} windows suspect')
 
 
-def test_time_table(timing: Mapping[str, Mapping[str, Any]]) -> str:
-    """Each run's test time from its bag, for the terminal (``rlt run``'s summary)."""
-    lines = [f'{"run":<20} {"test time":>12} {"h":>8} {"time factor":>12}']
+def test_time_table(timing: Mapping[str, Mapping[str, Any]],
+                    comps: Mapping[str, Mapping[str, Any]] | None = None,
+                    compensation: Mapping[str, Mapping[str, Any] | None] | None = None) -> str:
+    """Each run's test time from its bag beside its force NRMSE against the reference and its compensator and
+    tracking (``rlt run``'s summary)."""
+    lines = [f'{"run":<20} {"test time":>12} {"h":>8} {"time factor":>12} {"force NRMSE %":>14} '
+             f'{"compensator":>12} {"tracking %":>11}']
     for m, t in timing.items():
         s = float(t['test_duration_s'])
         hms = f'{int(s // 3600)}:{int(s % 3600 // 60):02d}:{s % 60:06.3f}'
-        lines.append(f'{m:<20} {hms:>12} {s / 3600:>8.3f} {t["time_factor"]:>12.1f}')
+        force = ((comps or {}).get(f'{m}_vs_reference') or {}).get('force', {}).get('nrmse_pct', math.nan)
+        c = (compensation or {}).get(m) or {}
+        lines.append(f'{m:<20} {hms:>12} {s / 3600:>8.3f} {t["time_factor"]:>12.1f} {force:>14.4g} '
+                     f'{str(c.get("compensator", "-")):>12} {float(c.get("tracking_nrms_pct", math.nan)):>11.4g}')
     return '\n'.join(lines)

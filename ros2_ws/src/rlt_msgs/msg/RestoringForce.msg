@@ -15,3 +15,22 @@ float64 window_check_error  # this step's window check: |R_W - R_longer| / max(|
 uint32 window_checks_failed # window checks at this step that disagreed (each doubled the window)
 uint32 repeats              # loads of this step the repeatability judgment repeated (attempts - 1, less the window
                             # checks' loads and the reloads with a longer window)
+# Compensation of the loading system's lag (docs/compensation.md); bags recorded before it lack these fields.
+string compensation         # the compensator the load's commands came from: none, inverse or ilc
+float64 tracking_rms        # rms(x - p) over the load's history part, p its desired path (m); without
+                            # compensation p is the command (the targets' interpolation)
+float64 desired_rms         # rms(p - d_0) there (m)
+uint32 tracking_samples     # the samples of that history part
+float64 model_natural_frequency  # the compensator's model for that load: wn (rad/s); NaN without compensation
+float64 model_damping_ratio      # zeta (-); NaN without compensation
+float64 model_delay              # tau (s); NaN without compensation
+uint32 fit_step             # the step whose load gave the latest identification so far; 0: none yet
+float64 fit_natural_frequency    # that fit's wn (rad/s); NaN: none
+float64 fit_natural_frequency_std  # its standard deviation (rad/s)
+float64 fit_damping_ratio        # zeta (-)
+float64 fit_damping_ratio_std
+float64 fit_delay                # tau (s)
+float64 fit_delay_std
+bool fit_confident          # within the confidence bounds: the compensator uses it
+float64 compensator_time    # wall time of the compensator for that load: its commands and its learning (s)
+uint32 replays              # loads of this step played again because the compensator had changed their commands

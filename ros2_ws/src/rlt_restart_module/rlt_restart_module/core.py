@@ -10,13 +10,12 @@ the same way by the ROS node and by the offline runner:
 * :meth:`StreamCore.on_measurements` with each block's measurements, in order; it returns
   :class:`ForceReady`, :class:`CycleJudged` and :class:`TestEnded` events.
 
-Test time is the sample count times the sample period. In accelerated mode (``paced=False``) a wait is
-sized from the target's availability stamp and sent as one held block; in real time (``paced=True``) the
-stream never stops: while it cannot go on it holds the last command, in blocks of whatever length the
-caller asks for (the real-time node streams ahead of the actuator, so it decides how far it commits to a
-hold). A real-time block whose measurements report underruns (the actuator paused before it because the
-stream was late) in the middle of a load disturbed that load: the attempt is repeated as if it had failed
-the repeatability check.
+Test time is the sample count times the sample period. Accelerated (``paced=False``), a wait is sized from the
+target's availability stamp and sent as one held block; in real time (``paced=True``) the stream never stops: it
+holds the last command, in blocks as long as the caller asks (the node streams ahead of the actuator). A real-time
+load that the actuator paused in (underruns: the stream was late) is repeated as if it had failed the judgment.
+A compensator (:mod:`rlt_restart_module.restart_compensator`) may replace a load's commands; a load it changed is
+played twice before it is judged (docs/compensation.md).
 
 Indexing: cycle i loads d_0 .. d_i; its force is the one read at the load's last sample (command d_i).
 Waits after cycle i's reset carry cycle number i; cycle 0 is the wait for the first target.
@@ -25,6 +24,7 @@ Waits after cycle i's reset carry cycle number i; cycle 0 is the wait for the fi
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -33,20 +33,20 @@ from rlt_common.errors import ConfigError
 from rlt_common.modes import Method
 from rlt_common.stream import Measurements, Phase
 from rlt_common.timebase import samples_until, seconds_to_samples
+from rlt_restart_module.compensated_core import CompensatedCore
 from rlt_restart_module.conventional import ConventionalCore
 from rlt_restart_module.cycle_builder import check_period, fixed_period_wait
 from rlt_restart_module.events import CycleJudged, Event, ForceReady, StreamStats, TestEnded, WindowChecked
-from rlt_restart_module.judgment import Decision, JudgmentConfig, decide, repeatability_error
-from rlt_restart_module.params import RestartParams
+from rlt_restart_module.judgment import Decision, decide, repeatability_error
+from rlt_restart_module.params import config_from_params
 from rlt_restart_module.stream_core import Segment, StreamConfig, StreamCore
-from rlt_restart_module.window import LoadSpan, WindowConfig, runup_peaks, shared, window_check_error
+from rlt_restart_module.window import LoadSpan, runup_refusal, shared, window_check_error
 
-# The events, the counters and the base are imported from here by the node, the offline runner and the tests.
 __all__ = ['ConventionalCore', 'CycleJudged', 'Event', 'ForceReady', 'RestartLoadingCore', 'StreamConfig',
            'StreamCore', 'StreamStats', 'TestEnded', 'WindowChecked', 'config_from_params', 'make_core']
 
 
-class RestartLoadingCore(StreamCore):
+class RestartLoadingCore(CompensatedCore):
     """RTHT with restart loading: every target reloads the whole history from the initial state."""
 
     method = 'rlt'
@@ -110,14 +110,21 @@ class RestartLoadingCore(StreamCore):
             load, span = self.builder.windowed_load(history, ws, self._runup_samples, self.config.sample_period)
         else:
             load, span = self.builder.load(history), LoadSpan(0, 0, self.n * cycle)
-        if span.offset and not self._runup_within_limits(cycle, history, span):
+        if span.offset and not self.compensator.active and not self._runup_within_limits(cycle, history, span):
             return
+        # a replay plays the same commands again: the judgment compares two loads of one motion
+        load, desired = (self._buf_command, self._buf_desired) if self._replay else \
+            self.compensator.command(history, span, load)
+        self._buf_replay, self._replay = self._replay, False
+        reset = self._reset_from(history, float(load[-1]) if self.compensator.active else None)
+        if self.compensator.active and not self._compensated_within_limits(cycle, attempt, load, reset):
+            return
+        self._buf_command, self._buf_desired, self._buf_disp = load, desired, np.empty(len(load))
         self._buf_span, self._buf_check, self._buf_window, self._buf_nominal = span, check, ws if span.offset else 0, ws
         self.stats.runup_samples += 0 if check else span.offset  # a check's run-up is the check's cost
         self.stats.check_samples += len(load) if check else 0
         self._queue.append(Segment(cycle, attempt, Phase.LOAD, 0, len(load), load))
-        self._queue.append(Segment(cycle, attempt, Phase.RESET, -1, self.reset_samples,
-                                    self._reset_from(history), end_of_cycle=True))
+        self._queue.append(Segment(cycle, attempt, Phase.RESET, -1, self.reset_samples, reset, end_of_cycle=True))
         self._cycle, self._attempt = cycle, attempt
         self._wait_cycle, self._wait_attempt = cycle, attempt
         self._load_reset_len = len(load) + self.reset_samples
@@ -130,32 +137,21 @@ class RestartLoadingCore(StreamCore):
 
     def _runup_within_limits(self, cycle: int, history: np.ndarray, span: LoadSpan) -> bool:
         """A run-up faster than the actuator's limits is never sent: the test stops at rest (False)."""
-        w = self.config.window
-        k0 = span.start // self.n
-        x = float(history[k0 - 1])
-        v = float(history[k0] - x) / self.config.dt
-        vmax, amax = runup_peaks(self.d0, x, v, w.runup_duration)
-        self.stats.runup_velocity = max(self.stats.runup_velocity, vmax)
-        self.stats.runup_acceleration = max(self.stats.runup_acceleration, amax)
-        if vmax <= w.velocity_limit and amax <= w.acceleration_limit:
-            return True
-        self.abort(f'cycle {cycle}: the run-up to the window\'s start (d = {x:.6g} m, v = {v:.6g} m/s in '
-                   f'{w.runup_duration:g} s) needs {vmax:.4g} m/s and {amax:.4g} m/s^2, over the limits '
-                   f'{w.velocity_limit:g} m/s, {w.acceleration_limit:g} m/s^2: lengthen runup_duration')
-        self._state = 'done'
-        return False
-
-    def _queue_wait(self, count: int) -> None:
-        if count > 0:
-            self._queue.append(Segment(self._cycle, self._attempt, Phase.WAIT, -1, count, None, self.d0))
+        vmax, amax, why = runup_refusal(self.d0, history, span, self.n, self.config.dt, self.config.window)
+        st = self.stats
+        st.runup_velocity, st.runup_acceleration = max(st.runup_velocity, vmax), max(st.runup_acceleration, amax)
+        return self._refuse(f'cycle {cycle}: {why}') if why else True
 
     def _plan(self) -> bool:
         if self._state == 'await_target':
             k = self._cycle
             if len(self.targets) <= k:
                 return False
+            if k == 0 and self.config.identification_run > 0 and self._pretest is None:
+                return self._queue_pretest()
             self._queue_wait(self._wait_samples(self.available_at[k]))
             self._widened = self._repeats = 0
+            self._replayed = False
             self._start_attempt(k + 1, 1)
             return True
         if self._state == 'await_judgment':
@@ -185,10 +181,15 @@ class RestartLoadingCore(StreamCore):
 
     def _on_load(self, m: Measurements) -> list[Event]:
         sp = m.setpoints
+        if sp.cycle == 0 and self._pretest is not None:  # the identification run
+            if self._pretest.take(sp.cycle_sample, m.displacement):
+                self.pretest_fit = self.compensator.pretest(self._pretest.command, self._pretest.measured)
+            return []
         if (sp.cycle, sp.attempt) != self._buf_key:
             return []
         start = sp.cycle_sample
         self._buf_force[start:start + sp.count] = m.force
+        self._buf_disp[start:start + sp.count] = m.displacement
         self._buf_filled += sp.count
         if m.underruns and start > 0:
             self._buf_disturbed += m.underruns  # the specimen paused mid-load: not the dynamic response
@@ -196,10 +197,13 @@ class RestartLoadingCore(StreamCore):
             return []
         self._buf_last = (float(m.displacement[-1]), float(m.velocity[-1]))
         cycle, attempt = sp.cycle, sp.attempt
+        self._observe(cycle, attempt)
         if self._buf_check:
             return self._on_check(m)
         error = self._repeatability()
         disturbed = self._buf_disturbed
+        if not disturbed and self._commands_changed():
+            return self._replay_load(cycle, attempt, error)
         decision = decide(math.inf if disturbed else error, attempt - self._widened, self.config.judgment)
         if math.isfinite(error):
             self.stats.max_repeatability_error = max(self.stats.max_repeatability_error, error)
@@ -230,13 +234,13 @@ class RestartLoadingCore(StreamCore):
             return events
         flagged = decision is Decision.ACCEPT_FLAGGED
         self.stats.flagged += int(flagged)
-        self._previous_force, self._previous_span = self._buf_force, self._buf_span
-        self._previous_window = self._buf_window
+        self._keep_as_previous()
         idx = sp.sample_index + sp.count - 1
         ready = ForceReady(cycle, float(m.force[-1]), self._buf_last[0], self._buf_last[1], float(sp.command[-1]),
                            attempt, error, flagged, idx, idx * self.config.sample_period,
                            window=self._buf_window * self.config.dt, window_checks_failed=self._failed_at(cycle),
-                           repeats=self._repeats)
+                           repeats=self._repeats, tracking=self._buf_tracking,
+                           replays=int(self._replayed))
         if self._buf_window and self._windowed_accepted % self.config.window.check_every == 0:
             self._pending, self._check_due = ready, 2 * self._buf_nominal  # a longer loading first
             return events
@@ -247,12 +251,7 @@ class RestartLoadingCore(StreamCore):
 
     def _failed_at(self, cycle: int) -> int:
         """Window checks of ``cycle`` that disagreed (the last few of the log: they are in cycle order)."""
-        n = 0
-        for c in reversed(self.window_history):
-            if c.cycle != cycle:
-                break
-            n += int(not c.passed)
-        return n
+        return sum(not c.passed for c in itertools.takewhile(lambda c: c.cycle == cycle, reversed(self.window_history)))
 
     def _window_failed(self, checked: WindowChecked, longer: int) -> WindowChecked:
         """Record a check that disagreed and make ``longer`` (steps) the window for the rest of the test; the
@@ -304,13 +303,13 @@ class RestartLoadingCore(StreamCore):
             # The window was too short for this specimen: the longer one is the window from now on, and its
             # force this cycle's; a windowed one is checked in turn, until two agree or one loads from t = 0.
             self._window_failed(checked, self._buf_nominal)
-            self._previous_force, self._previous_span = self._buf_force, self._buf_span
-            self._previous_window = self._buf_window
+            self._keep_as_previous()
             idx = sp.sample_index + sp.count - 1
             pending = ForceReady(sp.cycle, check_force, self._buf_last[0], self._buf_last[1],
                                  float(sp.command[-1]), sp.attempt, pending.repeatability_error, pending.flagged,
                                  idx, idx * self.config.sample_period, window=self._buf_window * dt,
-                                 repeats=self._repeats)
+                                 repeats=self._repeats, tracking=self._buf_tracking,
+                           replays=int(self._replayed))
             if self._buf_window:
                 self._pending, self._check_due = pending, 2 * self._buf_nominal
                 return events
@@ -320,18 +319,6 @@ class RestartLoadingCore(StreamCore):
         events.append(dataclasses.replace(pending, attempts=sp.attempt, window_check_error=error,
                                           window_checks_failed=self._failed_at(sp.cycle)))
         return events
-
-
-def config_from_params(p: RestartParams) -> StreamConfig:
-    """StreamConfig from the restart node's parameters (the fixed period applies to restart loading only)."""
-    return StreamConfig(
-        sample_period=p.sample_period, dt=p.dt, initial_displacement=p.initial_displacement,
-        reset_duration=p.reset_duration, reset_profile=p.reset_profile.value,
-        cycle_period=p.cycle_period if p.method is Method.RLT else 0.0, settle_time=p.settle_time,
-        stroke_limit=p.stroke_limit, abort_velocity=p.abort_velocity, abort_acceleration=p.abort_acceleration,
-        judgment=JudgmentConfig(p.repeat_tolerance, p.force_floor, p.max_attempts, p.exhausted_policy),
-        window=WindowConfig(p.restart_window if p.method is Method.RLT else 0.0, p.runup_duration,
-                            p.window_check_every, p.velocity_limit, p.acceleration_limit))
 
 
 def make_core(method: Method | str, config: StreamConfig, paced: bool) -> StreamCore:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from rlt_restart_module.judgment import Decision
+from rlt_restart_module.restart_compensator import LoadTracking
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,8 @@ class ForceReady:
     window_check_error: float = float('nan')  #: the window check's error at this step; NaN: not checked
     window_checks_failed: int = 0  #: checks at this step that disagreed (each made the window longer)
     repeats: int = 0  #: loads of this step that the repeatability judgment asked for again (not the window's)
+    tracking: LoadTracking | None = None  #: how the load that gave the force tracked its desired path
+    replays: int = 0  #: loads of this step played again because the compensator had changed their commands
 
 
 @dataclass(frozen=True)
@@ -41,6 +44,7 @@ class CycleJudged:
     error: float
     decision: Decision
     underruns: int = 0
+    replay: bool = False  #: the compensator changed the commands: the load is played again, not judged
 
 
 @dataclass(frozen=True)
@@ -100,4 +104,15 @@ class StreamStats:
     check_samples: int = 0  #: load samples of the check attempts
     runup_velocity: float = 0.0  #: largest |velocity| of the run-ups (m/s, of the continuous quintic)
     runup_acceleration: float = 0.0  #: largest |acceleration| of the run-ups (m/s^2)
+    replays: int = 0  #: loads played again because the compensator had changed their commands
+    compensator_seconds_max: float = 0.0  #: the compensator's longest wall time for one load (s)
+    compensator_seconds: float = 0.0  #: its total (s)
+    tracking_sq: float = 0.0  #: sum over loads' history samples of (x - p)^2 (m^2)
+    desired_sq: float = 0.0  #: and of (p - d_0)^2 (m^2): tracking NRMS = sqrt(tracking_sq / desired_sq)
 
+    def add_tracking(self, tr: LoadTracking) -> None:
+        """Count a measured load's tracking and the compensator's time for it."""
+        self.tracking_sq += tr.tracking_rms**2 * tr.samples
+        self.desired_sq += tr.desired_rms**2 * tr.samples
+        self.compensator_seconds += tr.seconds
+        self.compensator_seconds_max = max(self.compensator_seconds_max, tr.seconds)

@@ -5,10 +5,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
+from rlt_common.errors import ConfigError
 from rlt_common.modes import ClockMode, Method
 from rlt_common.params import RUN_PARAMETERS, Params, ParamSpec, choices
 from rlt_common.stream import STREAM_DEPTH
-from rlt_restart_module.judgment import ExhaustedPolicy
+from rlt_restart_module.compensation import (
+    RLT_COMPENSATION,
+    RTHT_COMPENSATION,
+    ActuatorModel,
+    Compensation,
+    CompensationConfig,
+)
+from rlt_restart_module.judgment import ExhaustedPolicy, JudgmentConfig
+from rlt_restart_module.stream_core import StreamConfig
+from rlt_restart_module.window import WindowConfig
 
 
 class ResetProfile(StrEnum):
@@ -54,10 +64,43 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('window_check_every', int, 100, 'With a window: the first windowed cycle and every K-th after it '
               'also load a longer window (2 W, or from t = 0) and compare the force at d_i; on disagreement the '
               'window is doubled for the rest of the test.', '', 1, 1_000_000_000),
+    ParamSpec('compensation', str, 'none', "Compensation of the loading system's lag: none (the paper); restart "
+              'loading: inverse (feedforward inverse of the actuator model on a smooth path through the targets) or '
+              'ilc (the inverse plus learning across restart cycles); the conventional RTHT: polynomial (cubic '
+              'extrapolation one lag ahead) or ats (the adaptive time series compensator).',
+              choices=choices(Compensation)),
+    ParamSpec('compensator_natural_frequency', float, 100.0, "The compensator's model of the loading system: its "
+              'natural frequency wn (the identified one replaces it once the fit is confident).', 'rad/s', 0.0,
+              1.0e5, exclusive_minimum=True),
+    ParamSpec('compensator_damping_ratio', float, 0.8, "The model's damping ratio zeta.", '', 0.0, 10.0,
+              exclusive_minimum=True),
+    ParamSpec('compensator_delay', float, 0.0, "The model's pure delay tau.", 's', 0.0, 0.05),
+    ParamSpec('compensator_q_cutoff', float, 40.0, 'Corner frequency of the zero-phase Q-filter that bounds the '
+              "inverse's and the learning's gain at high frequency; below the Nyquist frequency.", 'Hz', 0.0, 1.0e5,
+              exclusive_minimum=True),
+    ParamSpec('ilc_gain', float, 0.8, 'Learning gain gamma of the ilc update c <- Q(c + gamma L e) (L the model '
+              'inverse); below 1 is robust to model error.', '', 0.0, 2.0, exclusive_minimum=True),
+    ParamSpec('identify_every', int, 0, 'Identify wn, zeta and the delay from the first load long enough to fit and '
+              'every K-th load after the last fit '
+              '(least squares on the recorded command and measured displacement); 0: never.', '', 0, 1_000_000),
+    ParamSpec('replay_tolerance', float, 0.002, 'A compensated load whose commands over the judged history differ from '
+              "the previous accepted load's by more than this (RMS, relative to the motion's) is played again with "
+              'the same commands, and the judgment compares the two (not an attempt; once per cycle).', '', 0.0,
+              1.0),
+    ParamSpec('identification_run', float, 0.0, 'Duration of a pre-test identification run before the first cycle: a '
+              'chirp about d_0 from 0.5 Hz to identification_max_frequency, faded in and out, checked against the '
+              "limits; its fit becomes the compensator's model when confident. 0: none.", 's', 0.0, 600.0),
+    ParamSpec('identification_amplitude', float, 0.0005, "Amplitude of the identification run's chirp.", 'm', 0.0,
+              0.1, exclusive_minimum=True),
+    ParamSpec('identification_max_frequency', float, 20.0, "Highest frequency of the identification run's chirp; "
+              'above 0.5 Hz and below the Nyquist frequency.', 'Hz', 0.5, 1.0e4, exclusive_minimum=True),
     ParamSpec('velocity_limit', float, 0.5, "The actuator's command velocity limit (rlt run sets it from the "
               "actuator's): no run-up may exceed it.", 'm/s', 0.0, 1.0e3, exclusive_minimum=True),
     ParamSpec('acceleration_limit', float, 500.0, "The actuator's command acceleration limit (set as "
               'velocity_limit is).', 'm/s^2', 0.0, 1.0e6, exclusive_minimum=True),
+    ParamSpec('jump_limit', float, 0.002, "The actuator's largest change between consecutive setpoints (set as "
+              'velocity_limit is): a compensated load beyond any of these limits is refused before it starts.', 'm',
+              0.0, 10.0, exclusive_minimum=True),
     ParamSpec('stroke_limit', float, 0.25, 'Largest |target| accepted; a target beyond it aborts the test.', 'm',
               0.0, 10.0, exclusive_minimum=True),
     ParamSpec('abort_velocity', float, 0.05, 'Speed bound of the return to the initial state when the test aborts '
@@ -120,8 +163,20 @@ class RestartParams(Params):
     restart_window: float  # s
     runup_duration: float  # s
     window_check_every: int
+    compensation: Compensation
+    compensator_natural_frequency: float  # rad/s
+    compensator_damping_ratio: float
+    compensator_delay: float  # s
+    compensator_q_cutoff: float  # Hz
+    ilc_gain: float
+    identify_every: int
+    replay_tolerance: float
+    identification_run: float  # s
+    identification_amplitude: float  # m
+    identification_max_frequency: float  # Hz
     velocity_limit: float  # m/s
     acceleration_limit: float  # m/s^2
+    jump_limit: float  # m
     stroke_limit: float  # m
     abort_velocity: float  # m/s
     abort_acceleration: float  # m/s^2
@@ -139,3 +194,35 @@ class RestartParams(Params):
     exit_on_finish: bool
     session: int
     recorded: bool
+
+
+def config_from_params(p: RestartParams) -> StreamConfig:
+    """StreamConfig from the restart node's parameters (the fixed period applies to restart loading only).
+
+    Raises:
+        ConfigError: A compensator the method does not have.
+    """
+    if p.identification_max_frequency >= 0.5 / p.sample_period:
+        raise ConfigError('restart_node', 'identification_max_frequency', f'{p.identification_max_frequency!r} Hz is '
+                          f'not below the Nyquist frequency {0.5 / p.sample_period:g} Hz')
+    allowed = RLT_COMPENSATION if p.method is Method.RLT else RTHT_COMPENSATION
+    if p.compensation not in allowed:
+        raise ConfigError('restart_node', 'compensation', f'{p.compensation.value!r} is not a compensator of the '
+                          f'{p.method.value} method (it has: {", ".join(c.value for c in allowed)})')
+    cfg = StreamConfig(
+        sample_period=p.sample_period, dt=p.dt, initial_displacement=p.initial_displacement,
+        reset_duration=p.reset_duration, reset_profile=p.reset_profile.value,
+        cycle_period=p.cycle_period if p.method is Method.RLT else 0.0, settle_time=p.settle_time,
+        stroke_limit=p.stroke_limit, abort_velocity=p.abort_velocity, abort_acceleration=p.abort_acceleration,
+        judgment=JudgmentConfig(p.repeat_tolerance, p.force_floor, p.max_attempts, p.exhausted_policy),
+        window=WindowConfig(p.restart_window if p.method is Method.RLT else 0.0, p.runup_duration,
+                            p.window_check_every, p.velocity_limit, p.acceleration_limit),
+        compensation=CompensationConfig(
+            p.compensation, ActuatorModel(p.compensator_natural_frequency, p.compensator_damping_ratio,
+                                          p.compensator_delay), p.compensator_q_cutoff, p.ilc_gain),
+        identify_every=p.identify_every, jump_limit=p.jump_limit, replay_tolerance=p.replay_tolerance,
+        identification_run=p.identification_run if p.method is Method.RLT else 0.0,
+        identification_amplitude=p.identification_amplitude,
+        identification_max_frequency=p.identification_max_frequency)
+    cfg.compensation.validate(p.sample_period)
+    return cfg

@@ -332,6 +332,8 @@ class RestartNode(Node):
             m.window, m.window_check_error, m.window_checks_failed = (ev.window, ev.window_check_error,
                                                                       ev.window_checks_failed)
             m.repeats = ev.repeats
+            for k, v in self.core.compensation_fields(ev).items():
+                setattr(m, k, v)
             self.pub_force.publish(m)
             self._step = ev.step
             if ev.step % 100 == 0 or ev.step == self.core.total_steps:
@@ -339,7 +341,10 @@ class RestartNode(Node):
                                     cycle=ev.step, attempt=ev.attempts, samples=self.core.sample_clock,
                                     test_time=ev.test_time, message='loading')
         elif isinstance(ev, CycleJudged):
-            if ev.decision is not Decision.ACCEPT:
+            if ev.replay:
+                self.get_logger().info(f'cycle {ev.cycle} attempt {ev.attempt}: the compensator changed the commands; '
+                                       'the load is played again before it is judged')
+            elif ev.decision is not Decision.ACCEPT:
                 why = f'load paused {ev.underruns} samples by underruns' if ev.underruns else \
                     f'repeatability error {ev.error:.4g}'
                 self.get_logger().warning(f'cycle {ev.cycle} attempt {ev.attempt}: {why} -> {ev.decision.value}')

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -19,9 +20,11 @@ from rlt_common.errors import ProtocolError, SafetyError
 from rlt_common.safety import ReturnToRest, command_before_last
 from rlt_common.stream import Measurements, Phase, Setpoints
 from rlt_common.timebase import samples_per_step, seconds_to_samples
+from rlt_restart_module.compensation import CompensationConfig
 from rlt_restart_module.cycle_builder import CycleBuilder
-from rlt_restart_module.events import Event, StreamStats, TestEnded
+from rlt_restart_module.events import Event, ForceReady, StreamStats, TestEnded
 from rlt_restart_module.judgment import JudgmentConfig
+from rlt_restart_module.restart_compensator import force_fields
 from rlt_restart_module.window import WindowConfig
 
 
@@ -42,6 +45,15 @@ class StreamConfig:
         abort_acceleration: Acceleration bound of that return (m/s^2).
         judgment: Repeatability-check settings (RLT only).
         window: The restart window (RLT only; disabled by default: full restarts as in the paper).
+        compensation: The lag compensator (none by default: the paper's commands).
+        identify_every: Identify the loading system's model from the first load and every K-th after it (0: never).
+        jump_limit: The actuator's largest change between consecutive setpoints (m): compensated loads are
+            checked against it, and against the stroke, velocity and acceleration limits, before they start.
+        replay_tolerance: A compensated load whose commands over the judged history differ from the previous
+            accepted load's by more than this (RMS, relative to the motion's) is played again before it is judged.
+        identification_run: Duration (s) of a pre-test identification run before the first cycle (0: none): a chirp
+            of ``identification_amplitude`` (m) about d_0 up to ``identification_max_frequency`` (Hz).
+        fitting: The loading system is identified from the measurements (a plan, which has none, turns it off).
     """
 
     sample_period: float = 0.001
@@ -56,6 +68,14 @@ class StreamConfig:
     abort_acceleration: float = 10.0
     judgment: JudgmentConfig = field(default_factory=JudgmentConfig)
     window: WindowConfig = field(default_factory=WindowConfig)
+    compensation: CompensationConfig = field(default_factory=CompensationConfig)
+    identify_every: int = 0
+    jump_limit: float = math.inf
+    replay_tolerance: float = 0.002
+    identification_run: float = 0.0
+    identification_amplitude: float = 0.0005
+    identification_max_frequency: float = 20.0
+    fitting: bool = True
 
 
 @dataclass
@@ -225,11 +245,17 @@ class StreamCore:
             self.stats.wait_samples += k
         return block
 
-    def _reset_from(self, history: np.ndarray) -> np.ndarray:
-        """The reset after a load through ``history`` (d_1 .. d_i, m), from d_i with the last step's velocity."""
+    def _reset_from(self, history: np.ndarray, last: float | None = None) -> np.ndarray:
+        """The reset after a load through ``history`` (d_1 .. d_i, m), from d_i with the last step's velocity, or
+        from ``last``, a compensated load's last command (m)."""
         d_prev = float(history[-2]) if len(history) > 1 else self.d0
         v = (float(history[-1]) - d_prev) / self.config.dt
-        return self.builder.reset(float(history[-1]), v, self.config.sample_period)
+        return self.builder.reset(float(history[-1]) if last is None else last, v, self.config.sample_period)
+
+    def compensation_fields(self, ev: ForceReady) -> dict[str, Any]:
+        """The compensation fields of the ``rlt_msgs/RestoringForce`` of ``ev``, by name
+        (:func:`~rlt_restart_module.restart_compensator.force_fields`)."""
+        return force_fields(ev.tracking, None, ev.replays, self.config.compensation.mode)
 
     def _plan(self) -> bool:
         """Append the next segments if they can be determined now; return whether any were added."""

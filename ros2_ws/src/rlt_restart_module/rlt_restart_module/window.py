@@ -132,6 +132,33 @@ def runup_peaks(d0: float, x: float, v: float, duration: float) -> tuple[float, 
     return vel, acc
 
 
+def runup_refusal(d0: float, history: np.ndarray, span: LoadSpan, samples_per_step: int, dt: float,
+                  config: WindowConfig) -> tuple[float, float, str]:
+    """The peaks of a windowed load's run-up and why it cannot be played.
+
+    Args:
+        d0: The initial state (m).
+        history: d_1 .. d_i, shape ``(i,)`` (m).
+        span: The load's span (a run-up: ``span.offset > 0``).
+        samples_per_step: n.
+        dt: The integration step (s).
+        config: The window's settings (its run-up duration and the actuator's limits).
+
+    Returns:
+        Its largest |velocity| (m/s) and |acceleration| (m/s^2), and ``''`` or the reason it is over the limits.
+    """
+    k0 = span.start // samples_per_step
+    x = float(history[k0 - 1])
+    v = float(history[k0] - x) / dt
+    w = config
+    vmax, amax = runup_peaks(d0, x, v, w.runup_duration)
+    if vmax <= w.velocity_limit and amax <= w.acceleration_limit:
+        return vmax, amax, ''
+    return vmax, amax, (f'the run-up to the window\'s start (d = {x:.6g} m, v = {v:.6g} m/s in {w.runup_duration:g} s) '
+                        f'needs {vmax:.4g} m/s and {amax:.4g} m/s^2, over the limits {w.velocity_limit:g} m/s, '
+                        f'{w.acceleration_limit:g} m/s^2: lengthen runup_duration')
+
+
 def _roots_in_unit(c0: float, c1: float, c2: float) -> list[float]:
     """Real roots of c0 + c1 t + c2 t^2 in [0, 1]."""
     scale = max(abs(c0), abs(c1), abs(c2))
