@@ -54,6 +54,53 @@ class SafetyLimits:
                 raise ConfigError('safety', name, f'must be a finite number > 0, got {v!r}')
 
 
+@dataclass(frozen=True)
+class Breach:
+    """The first limit a run of commands breaks (:func:`first_breach`).
+
+    Attributes:
+        what: ``command``, ``setpoint jump``, ``command velocity`` or ``command acceleration``.
+        value: Its value (signed; m, m, m/s or m/s^2).
+        unit: Its unit.
+        limit_name: ``stroke``, ``jump``, ``velocity`` or ``acceleration``.
+        limit: The limit (same unit).
+        index: The command in the run where it happens.
+    """
+
+    what: str
+    value: float
+    unit: str
+    limit_name: str
+    limit: float
+    index: int
+
+
+def first_breach(command: np.ndarray, before: np.ndarray | tuple[float, float], sample_period: float, stroke: float,
+                 velocity: float, acceleration: float, jump: float) -> Breach | None:
+    """The first of the stroke, jump, velocity and acceleration limits that ``command`` (shape ``(m,)``, m, finite)
+    breaks after the two commands ``before`` it, by backward differences at ``sample_period``; ``None``: none.
+    The one rule of the actuator's interlocks (:class:`LimitChecker`) and of the restart node's checks of the loads
+    it plans."""
+    u = np.asarray(command, dtype=float)
+    seq = np.concatenate((np.asarray(before, dtype=float), u))
+    if len(u) and np.abs(u).max() > stroke:
+        j = int(np.argmax(np.abs(u)))
+        return Breach('command', float(u[j]), 'm', 'stroke', stroke, j)
+    du = np.diff(seq[1:])
+    if len(du) and np.abs(du).max() > jump:
+        j = int(np.argmax(np.abs(du)))
+        return Breach('setpoint jump', float(du[j]), 'm', 'jump', jump, j)
+    v = np.diff(seq) / sample_period
+    if len(v) > 1 and np.abs(v[1:]).max() > velocity:
+        j = int(np.argmax(np.abs(v[1:])))
+        return Breach('command velocity', float(v[1 + j]), 'm/s', 'velocity', velocity, j)
+    a = np.diff(v) / sample_period
+    if len(a) and np.abs(a).max() > acceleration:
+        j = int(np.argmax(np.abs(a)))
+        return Breach('command acceleration', float(a[j]), 'm/s^2', 'acceleration', acceleration, j)
+    return None
+
+
 class LimitChecker:
     """Checks a stream of commands and measurements against :class:`SafetyLimits`, carrying the last two
     commands across blocks.
@@ -85,26 +132,11 @@ class LimitChecker:
             raise SafetyError(f'non-finite command ({where})')
         if held and count > 1:
             u = np.array([u[0], u[0]])  # a hold: the step onto it, then no motion
-        seq = np.concatenate((self._prev, u))
-        peak = np.abs(u)
-        if peak.max(initial=0.0) > lim.stroke:
-            j = int(np.argmax(peak))
-            raise SafetyError(f'command {u[j]:.6g} m exceeds the stroke limit {lim.stroke:.6g} m ({where}, +{j})')
-        du = np.diff(seq[1:])
-        if np.abs(du).max(initial=0.0) > lim.jump:
-            j = int(np.argmax(np.abs(du)))
-            raise SafetyError(f'setpoint jump {du[j]:.6g} m exceeds the jump limit {lim.jump:.6g} m ({where}, +{j})')
-        v = np.diff(seq) / lim.sample_period
-        if np.abs(v[1:]).max(initial=0.0) > lim.velocity:
-            j = int(np.argmax(np.abs(v[1:])))
-            raise SafetyError(f'command velocity {v[1 + j]:.6g} m/s exceeds the velocity limit {lim.velocity:.6g} m/s '
-                              f'({where}, +{j})')
-        a = np.diff(v) / lim.sample_period
-        if np.abs(a).max(initial=0.0) > lim.acceleration:
-            j = int(np.argmax(np.abs(a)))
-            raise SafetyError(f'command acceleration {a[j]:.6g} m/s^2 exceeds the acceleration limit '
-                              f'{lim.acceleration:.6g} m/s^2 ({where}, +{j})')
-        self._prev = seq[-2:].copy()
+        b = first_breach(u, self._prev, lim.sample_period, lim.stroke, lim.velocity, lim.acceleration, lim.jump)
+        if b is not None:
+            raise SafetyError(f'{b.what} {b.value:.6g} {b.unit} exceeds the {b.limit_name} limit {b.limit:.6g} '
+                              f'{b.unit} ({where}, +{b.index})')
+        self._prev = np.concatenate((self._prev, u))[-2:]
 
     def check_setpoints(self, sp: Setpoints) -> None:
         """:meth:`check_commands` for a setpoint block, named by its cycle and first sample."""

@@ -34,7 +34,8 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import butter, sosfiltfilt
 
 from rlt_common.errors import ConfigError
-from rlt_restart_module.window import LoadSpan
+from rlt_common.safety import first_breach
+from rlt_restart_module.window import LoadSpan, runup_state
 
 #: Knots of the targets before a window's start that its spline is fitted through: a cubic spline's
 #: dependence on a knot decays by 2 - sqrt(3) = 0.27 per knot, so 24 knots back change the window by < 1e-13.
@@ -147,14 +148,11 @@ def quintic_runup(d0: float, x: float, v: float, a: float, duration: float,
     """
     T = duration
     tau = np.clip(np.asarray(t, dtype=float) / T, 0.0, 1.0)
+    p, dp, ddp = runup_state(d0, x, v, T, tau)  # the window's run-up, to (x, v) with no acceleration
     t2, t3 = tau * tau, tau**3
-    X, VT, AT2 = x - d0, v * T, a * T * T
-    h = (t3 * (10 - 15 * tau + 6 * t2), (30 * t2 - 60 * t3 + 30 * t2 * t2), (60 * tau - 180 * t2 + 120 * t3))
-    g = (t3 * (-4 + 7 * tau - 3 * t2), (-12 * t2 + 28 * t3 - 15 * t2 * t2), (-24 * tau + 84 * t2 - 60 * t3))
-    k = (0.5 * t3 * (1 - tau) ** 2, 0.5 * (3 * t2 - 8 * t3 + 5 * t2 * t2), 0.5 * (6 * tau - 24 * t2 + 20 * t3))
-    p = d0 + X * h[0] + VT * g[0] + AT2 * k[0]
-    dp = (X * h[1] + VT * g[1] + AT2 * k[1]) / T
-    ddp = (X * h[2] + VT * g[2] + AT2 * k[2]) / (T * T)
+    p = p + a * T * T * 0.5 * t3 * (1 - tau) ** 2
+    dp = dp + a * T * 0.5 * (3 * t2 - 8 * t3 + 5 * t2 * t2)
+    ddp = ddp + a * 0.5 * (6 * tau - 24 * t2 + 20 * t3)
     return p, dp, ddp
 
 
@@ -261,8 +259,8 @@ def model_inverse(model: ActuatorModel, e: np.ndarray, sample_period: float) -> 
 
 def limit_violation(command: np.ndarray, d0: float, sample_period: float, stroke: float, velocity: float,
                     acceleration: float, jump: float, before: tuple[float, float] | None = None) -> str:
-    """The first limit a load's commands would break, from rest at ``d0``, as the actuator's interlocks
-    compute them (backward differences at the sample period); ``''`` when none.
+    """The first limit a load's commands would break, from rest at ``d0``, by the actuator's own rule
+    (:func:`rlt_common.safety.first_breach`); ``''`` when none.
 
     Args:
         command: Shape ``(m,)`` (m).
@@ -272,16 +270,9 @@ def limit_violation(command: np.ndarray, d0: float, sample_period: float, stroke
     u = np.asarray(command, dtype=float)
     if not np.all(np.isfinite(u)):
         return f'a non-finite command at load sample {int(np.argmin(np.isfinite(u)))}'
-    seq = np.concatenate((before if before is not None else (d0, d0), u))
-    du = np.diff(seq)
-    checks = ((np.abs(u), stroke, 'command', 'm', 'stroke', 0),
-              (np.abs(du[1:]), jump, 'setpoint jump', 'm', 'jump', 0),
-              (np.abs(du[1:]) / sample_period, velocity, 'command velocity', 'm/s', 'velocity', 0),
-              (np.abs(np.diff(du)) / sample_period**2, acceleration, 'command acceleration', 'm/s^2',
-               'acceleration', 0))
-    for values, limit, what, unit, name, shift in checks:
-        if len(values) and float(values.max()) > limit:
-            j = int(np.argmax(values))
-            return (f'{what} {float(values[j]):.6g} {unit} at load sample {j + shift} exceeds the {name} limit '
-                    f'{limit:.6g} {unit}')
-    return ''
+    b = first_breach(u, before if before is not None else (d0, d0), sample_period, stroke, velocity, acceleration,
+                     jump)
+    if b is None:
+        return ''
+    return (f'{b.what} {b.value:.6g} {b.unit} at load sample {b.index} exceeds the {b.limit_name} limit '
+            f'{b.limit:.6g} {b.unit}')
