@@ -46,7 +46,10 @@ NODE_EXE = {'actuator_node': 'rlt_actuator_sim/actuator_node', 'restart_node': '
             'numerical_node': 'rlt_numerical/numerical_node', 'recorder_node': 'rlt_recorder/recorder_node',
             'controller_emulator': 'rlt_actuator_sim/controller_emulator'}
 ACCELERATED = ['--duration', '3']  # 300 steps: a few seconds of test
-ACCELERATED_LONG = ['--duration', '15']  # 1500 steps: rlt stop takes a few seconds to start and find it
+# The operator stop: rlt stop --after-step, started as soon as the run has its domain, so however long the stop
+# takes to start on a loaded host the test is under way, and 2500 steps leave it the time to reach it.
+ACCELERATED_LONG = ['--duration', '25']
+STOP_AFTER = {'accelerated': 100, 'realtime': 3}
 # Real time: ten cycles of a 1.4-s period (a 1.2-s reset covers the 1-s lead and the 23-ms computation).
 REALTIME = ['--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.cycle_period=1.4',
             '--set', 'restart_node.reset_duration=1.2', '--set', 'restart_node.stream_lead=1.0',
@@ -167,6 +170,13 @@ def _shm_in_use() -> set[str]:
     return used
 
 
+def _text(path: Path) -> str:
+    try:
+        return path.read_text()
+    except OSError:
+        return ''
+
+
 def _loading(bag: Path) -> bool:
     """The restart node has started loading (its RUNNING status is in the bag read so far)."""
     try:
@@ -245,6 +255,10 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
                     break
                 assert p.poll() is None and time.monotonic() < deadline, 'the run ended unseen'
                 time.sleep(0.005)
+        elif sc.target == 'operator':
+            while '"domain"' not in _text(out / '.rlt.lock'):
+                assert p.poll() is None and time.monotonic() < deadline, 'the run did not claim a domain'
+                time.sleep(0.01)
         elif sc.clock == 'accelerated':
             while not (mcap.exists() and mcap.stat().st_size > UNDER_WAY[sc.clock]):
                 assert p.poll() is None and time.monotonic() < deadline, 'the run did not get under way'
@@ -257,7 +271,8 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
                 time.sleep(0.3)
         for k in range(sc.times):
             if sc.target == 'operator':
-                r = rlt('stop', '--out', str(out))
+                r = rlt('stop', '--out', str(out), '--after-step', str(STOP_AFTER[sc.clock]), '--timeout', '60',
+                        timeout=150)
                 assert r.returncode == 0 and 'stopping: returning the specimen to the initial state' in r.stderr, \
                     r.stderr
             elif sc.target == 'rlt':

@@ -134,6 +134,9 @@ class RunRecord:
     #: Per step: the compensation fields of ``rlt/restoring_force`` (compensator, tracking against the desired
     #: path, the model in use, the latest identification); empty for bags recorded before compensation.
     compensation: dict[int, dict[str, Any]] = field(default_factory=dict)
+    #: The bag segments this record was read from (one; a resumed run's, merged by
+    #: :func:`rlt_analysis.segments.merge_segments`): segment, bag, step it went on after, the interruption before.
+    segments: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def label(self) -> str:

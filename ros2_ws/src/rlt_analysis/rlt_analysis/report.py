@@ -30,6 +30,7 @@ from rlt_analysis.jsonfile import write_json
 from rlt_analysis.page import write_cycles_csv, write_html
 from rlt_analysis.record import read_run
 from rlt_analysis.run_metrics import compute_metrics
+from rlt_analysis.segments import merge_segments
 from rlt_common.errors import RltError
 
 
@@ -62,6 +63,7 @@ def make_report(bags: list[Path], out: Path, step: int | None = None,
     records = [read_run(bags[0], keep=around)]
     step = chosen[0]
     records += [read_run(b, keep={step - 1, step, step + 1}) for b in bags[1:]]
+    records = merge_segments(records)  # a resumed run's segments are one test
     metrics, refs = compute_metrics(records, references)
     metrics['report']['step_shown'] = step
     out.mkdir(parents=True, exist_ok=True)

@@ -16,6 +16,7 @@ from rlt_analysis.history import StepHistory
 from rlt_analysis.metrics import compare, tracking_error
 from rlt_analysis.record import LOAD, RESET, WAIT, RunRecord
 from rlt_analysis.reference import config_reference_key, reference_from_config, specimen_without_reference
+from rlt_analysis.segments import interruptions
 
 DEFINITIONS = {
     'amplitude_deviation_pct': '100 |max|x| - max|y|| / max|y| (x test, y reference), per-step signals',
@@ -151,6 +152,9 @@ def run_metrics(rec: RunRecord) -> dict[str, Any]:
                                                                        'foreign_messages', 'dropped_by_nodes',
                                                                        'write_error')},
         'integrity': dict(rec.bag.integrity, summary=rec.bag.integrity_line()),
+        # a resumed run: its bag segments, and each interruption (cause, test time, lab time lost)
+        'segments': [{k: v for k, v in s.items() if k != 'interruption'} for s in rec.segments],
+        'interruptions': interruptions(rec),
         'tracking': tracking,
         'repeatability': {
             'judged_cycles': int(len(judged)), 'max_error': float(np.max(judged)) if len(judged) else math.nan,

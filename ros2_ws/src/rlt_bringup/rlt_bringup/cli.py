@@ -8,6 +8,7 @@
     rlt report BAG [BAG ...] [--out DIR] [--step I]
     rlt emulator [--port P] [--params-file F] [--clock C] [--drop P --duplicate P --reorder P --delay S]
     rlt stop                 operator stop of the running test (rlt/stop): a controlled abort
+    rlt resume DIR [--run RUN] [--allow-change NODE.PARAM --set NODE.PARAM=V]   go on with an interrupted run
     rlt controller-test HOST:PORT [--mode stream|upload] [--key-file F]   the controller protocol's conformance kit
     rlt keygen FILE          a new key of the controller link (mode 0600)
 
@@ -85,6 +86,16 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument('--timeout', type=float, default=10.0, help='wait this long for the restart node (s)')
     p.add_argument('--out', type=Path, default=None,
                    help="the run writing this results folder (needed when several runs are on this host)")
+    p.add_argument('--after-step', type=int, default=0, metavar='N',
+                   help='wait until the test has accepted step N, then stop (a planned pause; rlt resume goes on)')
+    p = sub.add_parser('resume', help='go on with an interrupted rlt run from its bag, as a new bag segment')
+    p.add_argument('out', type=Path, metavar='DIR', help='the results folder of the interrupted run')
+    p.add_argument('--run', default=None, help='the run to resume (when the folder holds several)')
+    p.add_argument('--allow-change', action='append', default=[], metavar='NODE.PARAM',
+                   help='let this parameter differ from the run (only how the graph streams and watches)')
+    p.add_argument('--set', action='append', default=[], metavar='NODE.PARAM=VALUE',
+                   help='a new value of an --allow-change parameter')
+    p.add_argument('--quiet', action='store_true', help='no progress lines')
     p = sub.add_parser('model', help='OpenSees model files: rlt model check MODEL.py [--case CASE]')
     msub = p.add_subparsers(dest='model_command', required=True)
     q = msub.add_parser('check', help="pre-flight of an OpenSees model with a case's dt, record and damper "
@@ -164,7 +175,10 @@ def main(argv: list[str] | None = None) -> int:
         os.environ.update(dds_environment())  # before any participant: the run's own DDS settings
     if args.command == 'stop':
         from rlt_bringup.operator_stop import operator_stop
-        return operator_stop(args.timeout, args.out)
+        return operator_stop(args.timeout, args.out, args.after_step)
+    if args.command == 'resume':
+        from rlt_bringup.resume import resume_command
+        return resume_command(args.out, args.run, args.allow_change, args.set, args.quiet)
     if args.command == 'model':
         from rlt_bringup.model_check import main as model_main
         return model_main(args)
@@ -320,6 +334,12 @@ def main(argv: list[str] | None = None) -> int:
                                                 interrupted, t0)
         failed = failed or report_failure
         print(f'rlt: results in {out} ({metrics["wall_time_s"]:.1f} s)', file=sys.stderr)
+        if args.command == 'run':
+            from rlt_bringup.resume import resume_hint
+            for m, h in histories.items():
+                hint = resume_hint(out, configs[m], h) if (h.info.get('aborted') or interrupted) else ''
+                if hint:
+                    print(f'rlt: {hint}', file=sys.stderr)
         if interrupted:
             print(f'rlt: interrupted by {interrupted}: the test was stopped with the specimen at rest; the results '
                   'above are from what was recorded', file=sys.stderr)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from rlt_analysis.history import StepHistory
 from rlt_bringup.case import RunConfig
@@ -48,7 +49,8 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
               log_level: str = 'warn', record: bool = True, storage: str = 'mcap',
               emulate_controller: bool = True, emulator_args: tuple[str, ...] = (), domain: int | None = None,
               session: int | None = None, signals: StopSignals | None = None,
-              eta: Callable[[int, float], float] | None = None) -> StepHistory:
+              eta: Callable[[int, float], float] | None = None,
+              resume: dict[str, Any] | None = None) -> StepHistory:
     """Run one method of a case through the three-process graph (:class:`Supervisor`).
 
     Args:
@@ -69,11 +71,13 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
         signals: The stop signals received by this process (``rlt`` installs them): the first stops the
             test under control, a third makes every process exit at once.
         eta: The progress line's ETA ``(step, elapsed s) -> s`` left, from the run's plan (``None``: extrapolated).
+        resume: A resumed run's ``resume`` section (``rlt resume``: its segment, point file and origin).
 
     Returns:
         The per-step history, with ``info`` holding the outcome (``aborted``, ``reason``, ``interrupted``)
         and timings.
     """
-    options = RunOptions(show_progress, timeout, log_level, record, storage, emulate_controller, emulator_args, eta)
+    options = RunOptions(show_progress, timeout, log_level, record, storage, emulate_controller, emulator_args, eta,
+                         resume)
     return Supervisor(rc, out_dir, options, domain, session, signals).run()
 

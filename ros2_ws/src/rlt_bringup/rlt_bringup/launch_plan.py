@@ -64,7 +64,7 @@ def stop_bound(rc: RunConfig) -> float:
 
 def graph_parameters(rc: RunConfig, *, session: int = 0, record: bool = True, bag: Path | None = None,
                      storage: str = 'mcap', run_config_file: Path | None = None,
-                     actuator: dict[str, Any] | None = None) -> dict[str, Any]:
+                     actuator: dict[str, Any] | None = None, resume: dict[str, Any] | None = None) -> dict[str, Any]:
     """The ROS parameter file of one run of the graph.
 
     Args:
@@ -72,8 +72,12 @@ def graph_parameters(rc: RunConfig, *, session: int = 0, record: bool = True, ba
         session: The run's session id (0: none, a graph started by hand).
         record: A recorder is in the graph (``bag``, ``storage`` and ``run_config_file`` are its).
         actuator: Actuator parameters that replace the case's (the hardware, the controller's address).
+        resume: A resumed run's ``resume`` section (its ``point_file`` goes to the numerical and restart nodes).
     """
     params: dict[str, Any] = rc.ros_parameters()
+    if resume:
+        for name in ('numerical_node', 'restart_node'):
+            params[name]['ros__parameters']['resume_file'] = str(resume['point_file'])
     params['actuator_node']['ros__parameters'].update(actuator or {})
     params['numerical_node']['ros__parameters']['wait_for_start'] = True  # the start gate releases the test
     for name in NODE_NAMES:
@@ -116,7 +120,7 @@ def emulated_controller(rc: RunConfig, params_dir: Path) -> dict[str, object]:
 def graph_plan(rc: RunConfig, *, bag: Path, params_file: Path, run_config_file: Path, record: bool = True,
                storage: str = 'mcap', session: int = 0, actuator: dict[str, Any] | None = None,
                emulator: bool = True, emulator_args: tuple[str, ...] = (),
-               gate: tuple[str, ...] | None = None) -> GraphPlan:
+               gate: tuple[str, ...] | None = None, resume: dict[str, Any] | None = None) -> GraphPlan:
     """Write the parameter file (and, recorded, the run configuration) of one run; return its processes.
 
     Args:
@@ -125,11 +129,13 @@ def graph_plan(rc: RunConfig, *, bag: Path, params_file: Path, run_config_file: 
         emulator_args: Extra arguments of the emulator (fault injection).
         gate: Start the ``start_gate`` executable last, with these arguments (``ros2 launch``; ``rlt run``
             gates the graph itself).
+        resume: A resumed run's ``resume`` section (:func:`graph_parameters`; it goes into the run configuration).
     """
     params = graph_parameters(rc, session=session, record=record, bag=bag, storage=storage,
-                              run_config_file=run_config_file, actuator=actuator)
+                              run_config_file=run_config_file, actuator=actuator, resume=resume)
     if record:
-        write_run_config(rc, run_config_file, parameters={n: dict(params[n]['ros__parameters']) for n in NODE_NAMES})
+        write_run_config(rc, run_config_file, parameters={n: dict(params[n]['ros__parameters']) for n in NODE_NAMES},
+                         extra={'resume': resume} if resume else None)
     params_file.parent.mkdir(parents=True, exist_ok=True)
     params_file.write_text(yaml.safe_dump(params, sort_keys=False))
     act = params['actuator_node']['ros__parameters']

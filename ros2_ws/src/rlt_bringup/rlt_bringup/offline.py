@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import time
 from collections.abc import Callable
 
@@ -18,18 +19,27 @@ from rlt_actuator_sim.hardware import play_block
 from rlt_analysis.compensation_metrics import compensation_metrics
 from rlt_analysis.history import StepHistory
 from rlt_bringup.case import RunConfig
-from rlt_common.errors import ProtocolError, RltError
+from rlt_common.errors import ProtocolError, ResumeError, RltError
+from rlt_common.resume import ResumePoint
+from rlt_common.stream import Measurements, Setpoints
+from rlt_numerical.substructure import replay_to
 from rlt_restart_module.core import ForceReady, RestartLoadingCore, TestEnded, config_from_params, make_core
+from rlt_restart_module.resume import restore
 
 Progress = Callable[[int, int], None]
+Observer = Callable[[Setpoints, Measurements], None]
 
 
-def run_offline(rc: RunConfig, progress: Progress | None = None) -> StepHistory:
+def run_offline(rc: RunConfig, progress: Progress | None = None, resume: ResumePoint | None = None,
+                observer: Observer | None = None) -> StepHistory:
     """Run one method of a case in-process.
 
     Args:
         rc: Validated run configuration (its clock is treated as accelerated).
         progress: Called with ``(step, total_steps)`` after each accepted step.
+        resume: Go on from this point (as ``rlt resume`` does): the substructure re-integrated with its forces,
+            the core restored, the hardware armed from rest; the history holds the point's steps too.
+        observer: Called with every block's setpoints and measurements, in stream order.
 
     Returns:
         The per-step history; ``info['aborted']`` and ``info['reason']`` tell how the test ended.
@@ -42,6 +52,10 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> StepHistory:
     hw = create_hardware(rc.actuator_params)
     hw.activate()
     core = make_core(rc.method, config_from_params(rc.restart_params), paced=False)
+    if resume is not None:
+        if not isinstance(core, RestartLoadingCore):
+            raise ResumeError('offline', f'method {rc.method} cannot resume')
+        restore(core, resume)
     delay = num['compute_delay']
     block = rst['block_size']
     compute_times: list[float] = []
@@ -65,8 +79,16 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> StepHistory:
             core.abort(str(exc))
 
     try:
-        d1, took = timed(cd.start)
-        give_target(1, d1, took)
+        if resume is None:
+            d1, took = timed(cd.start)
+            give_target(1, d1, took)
+        else:
+            for k in range(1, resume.step + 1):
+                hist.target[k] = resume.targets[k - 1]
+                hist.record(k, float(resume.forces[k - 1]), math.nan, math.nan, 0, math.nan, False, math.nan)
+            hist.force_test_time[resume.step] = resume.force_time
+            d_next, took = timed(functools.partial(replay_to, cd, resume.forces, resume.targets))
+            give_target(resume.step + 1, d_next, resume.force_time + took)
     except RltError as exc:
         core.abort(str(exc))
     while not core.finished:
@@ -78,6 +100,8 @@ def run_offline(rc: RunConfig, progress: Progress | None = None) -> StepHistory:
         except RltError as exc:
             core.abort(str(exc))
             continue
+        if observer is not None:
+            observer(sp, meas)
         for ev in core.on_measurements(meas):
             if isinstance(ev, ForceReady):
                 windows.append(ev.window)

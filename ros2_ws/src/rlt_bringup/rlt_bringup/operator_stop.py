@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 
-def operator_stop(timeout: float, out: Path | None) -> int:
-    """Call ``rlt/stop`` in the graph of the run found on this host (or in ``ROS_DOMAIN_ID``'s domain)."""
+def operator_stop(timeout: float, out: Path | None, after_step: int = 0) -> int:
+    """Call ``rlt/stop`` in the graph of the run found on this host (or in ``ROS_DOMAIN_ID``'s domain); with
+    ``after_step``, once the test has accepted that step (a planned pause: ``rlt resume`` goes on from it)."""
     import os
 
     from rlt_bringup.isolation import live_runs
@@ -15,6 +17,7 @@ def operator_stop(timeout: float, out: Path | None) -> int:
     runs = live_runs()
     if out is not None:
         runs = [r for r in runs if Path(str(r.get('out', ''))).resolve() == out.resolve()]
+    session = 0
     if env:
         domain = int(env) if env.isdigit() else -1
         if domain < 0:
@@ -22,6 +25,7 @@ def operator_stop(timeout: float, out: Path | None) -> int:
             return 2
     elif len(runs) == 1:
         domain = int(runs[0]['domain'])
+        session = int(str(runs[0].get('session', '0')), 0)
     elif not runs:
         where = f' writing {out}' if out is not None else ''
         print(f'rlt stop: error: no rlt run{where} is running on this host', file=sys.stderr)
@@ -38,6 +42,9 @@ def operator_stop(timeout: float, out: Path | None) -> int:
     rclpy.init(context=ctx, domain_id=domain)
     node = rclpy.create_node('rlt_stop', context=ctx)
     try:
+        if after_step > 0 and not _await_step(node, ctx, after_step, session, domain):
+            print(f'rlt stop: error: the test in ROS domain {domain} ended before step {after_step}', file=sys.stderr)
+            return 2
         client = node.create_client(Trigger, topics.STOP)
         if not client.wait_for_service(timeout_sec=timeout):
             print(f'rlt stop: error: no restart node offers {topics.STOP} in ROS domain {domain} (is a test '
@@ -57,3 +64,34 @@ def operator_stop(timeout: float, out: Path | None) -> int:
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def _await_step(node: Any, ctx: Any, step: int, session: int, domain: int) -> bool:
+    """Spin until the run's restart node has published the force of ``step`` (True), or the run has ended."""
+    import time
+
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from rlt_bringup.isolation import live_runs
+    from rlt_common import topics
+    from rlt_msgs.msg import RestoringForce
+    reached: list[int] = [0]
+
+    def on_force(msg: RestoringForce) -> None:
+        if not session or msg.session == session:
+            reached[0] = max(reached[0], int(msg.step))
+    # best effort and volatile: a watcher that never holds the test's lock-step topic back
+    node.create_subscription(RestoringForce, topics.RESTORING_FORCE, on_force,
+                             QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    checked = time.monotonic()
+    while reached[0] < step:
+        ex.spin_once(timeout_sec=0.05)
+        if time.monotonic() - checked > 1.0:
+            checked = time.monotonic()
+            if not any(int(r.get('domain', -1)) == domain for r in live_runs()):
+                return False  # the run has released its domain: it ended
+    ex.remove_node(node)
+    return True

@@ -101,9 +101,12 @@ def _model_facts(n: dict[str, Any]) -> dict[str, Any]:
     return facts
 
 
-def write_run_config(rc: RunConfig, path: Path, parameters: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
-    """Write :func:`run_config_document` to ``path`` (JSON) and return it."""
+def write_run_config(rc: RunConfig, path: Path, parameters: dict[str, dict[str, Any]] | None = None,
+                     extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write :func:`run_config_document` to ``path`` (JSON), with ``extra`` sections (a resumed run's
+    ``resume``), and return it."""
     doc = run_config_document(rc, parameters)
+    doc.update(extra or {})
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(doc, indent=1))
     return doc

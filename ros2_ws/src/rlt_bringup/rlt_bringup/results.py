@@ -83,7 +83,8 @@ def _report(histories: Mapping[str, StepHistory], refs: Mapping[str, StepHistory
             ) -> tuple[dict[str, Any] | None, str]:
     """The report of the runs' bags, handed the references; ``(metrics, '')``, or ``(None, why)`` if it failed."""
     from rlt_analysis.report import make_report
-    bags = [Path(h.info['bag']) for h in histories.values() if h.info.get('bag')]
+    # a resumed run's segments, in order (rlt resume), else its bag
+    bags = [Path(b) for h in histories.values() for b in (h.info.get('bags') or [h.info.get('bag')]) if b]
     if not bags:
         return None, 'no bag was recorded'
     t_rep = time.perf_counter()

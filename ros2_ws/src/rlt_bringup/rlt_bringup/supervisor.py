@@ -47,6 +47,7 @@ class RunOptions:
     emulate_controller: bool = True
     emulator_args: tuple[str, ...] = ()
     eta: Callable[[int, float], float] | None = None  # the plan's ETA (step, elapsed s) -> s left
+    resume: dict[str, Any] | None = None  # rlt resume: the run configuration's resume section (segment, point file)
 
 
 class Supervisor:
@@ -68,7 +69,8 @@ class Supervisor:
         self.signals = signals or StopSignals(prog='rlt')
         self._claim: DomainClaim | None = None
         self.bound = stop_bound(rc)
-        self.bag = out_dir / 'bags' / rc.label
+        self.tag = f'{rc.label}.{options.resume["segment"]}' if options.resume else rc.label
+        self.bag = out_dir / 'bags' / self.tag
         self.log_dir = out_dir / 'logs'
         self.procs: list[Proc] = []  # the nodes
         self.recorder: Proc | None = None
@@ -150,10 +152,11 @@ class Supervisor:
                 raise RltError(f'{self.bag}: exists already; a bag is never overwritten')
             self.bag.parent.mkdir(parents=True, exist_ok=True)
         actuator = emulated_controller(rc, pdir) if self.opt.emulate_controller else {}
-        plan = graph_plan(rc, bag=self.bag, params_file=pdir / f'{rc.label}.yaml',
-                          run_config_file=pdir / f'{rc.label}.run_config.json', record=self.opt.record,
+        plan = graph_plan(rc, bag=self.bag, params_file=pdir / f'{self.tag}.yaml',
+                          run_config_file=pdir / f'{self.tag}.run_config.json', record=self.opt.record,
                           storage=self.opt.storage, session=self.session, actuator=actuator,
-                          emulator=self.opt.emulate_controller, emulator_args=self.opt.emulator_args)
+                          emulator=self.opt.emulate_controller, emulator_args=self.opt.emulator_args,
+                          resume=self.opt.resume)
         if self.opt.show_progress:
             print(f'rlt: {rc.label}: ROS domain {self.domain}, session {self.session:#018x} (operator stop: rlt stop)',
                   file=sys.stderr, flush=True)
@@ -169,7 +172,7 @@ class Supervisor:
         held theirs back by 0.1-0.8 s on a loaded host.
         """
         assert self.domain is not None  # claimed by the first step
-        launcher = Launcher(node_environment(self.domain), self.log_dir, self.rc.label, self.opt.log_level)
+        launcher = Launcher(node_environment(self.domain), self.log_dir, self.tag, self.opt.log_level)
         try:
             for p in self.plan.processes:
                 started = launcher.start(p, self.plan.params_file)
@@ -297,7 +300,7 @@ class Supervisor:
             reason = f'{src}: {msg}'
         elif failed:
             name, code = failed[0]
-            tail = (self.log_dir / f'{self.rc.label}-{name}.log').read_text(errors='replace').strip().splitlines()[-1:]
+            tail = (self.log_dir / f'{self.tag}-{name}.log').read_text(errors='replace').strip().splitlines()[-1:]
             reason = f'{name} exited with code {code}: {(tail or [""])[0]}'
         elif m.last_step < self.total:
             reason = f'test stopped at step {m.last_step}/{self.total}'
@@ -308,7 +311,7 @@ class Supervisor:
                           'session': f'{self.session:#018x}', 'interrupted': self.signals.first,
                           'wall_time_s': time.perf_counter() - self.t_wall0, 'run_wall_time_s': self.run_wall,
                           'exit_codes': {p.name: p.returncode for p in self.procs},
-                          'exit_faults': {n: {'exit_code': c, 'log': str(self.log_dir / f'{self.rc.label}-{n}.log')}
+                          'exit_faults': {n: {'exit_code': c, 'log': str(self.log_dir / f'{self.tag}-{n}.log')}
                                           for n, c in self.exit_faults.items()},
                           'aborts': [f'{s}: {msg}' for s, msg in cause_first(m.aborts)],
                           'final_status': {n: msg for n, (_state, msg) in m.states.items()}})

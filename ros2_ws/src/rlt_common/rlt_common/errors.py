@@ -71,3 +71,18 @@ class BagError(RltError):
         self.path = path
         self.problem = problem
         super().__init__(f'{path}: {problem}')
+
+
+class ResumeError(RltError):
+    """A run cannot be resumed from its results folder: not a results folder, a finished run, a changed case,
+    or a record whose last accepted step cannot be found or does not agree with itself.
+
+    Args:
+        where: The folder, bag or file concerned.
+        problem: What is wrong, naming the step, key or value.
+    """
+
+    def __init__(self, where: str, problem: str) -> None:
+        self.where = where
+        self.problem = problem
+        super().__init__(f'{where}: {problem}')

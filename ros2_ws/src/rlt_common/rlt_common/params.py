@@ -247,3 +247,8 @@ RECORDED = ParamSpec('recorded', bool, False, 'The run is recorded by recorder_n
                      'its topics before it ends.')
 #: Parameters every node of the graph takes from the runner.
 RUN_PARAMETERS: tuple[ParamSpec, ...] = (SESSION, RECORDED)
+#: The point a resumed run goes on from (``rlt resume`` sets it on the numerical and restart nodes).
+RESUME_FILE = ParamSpec('resume_file', str, '', 'The resume point of an interrupted run (an .npz that rlt resume '
+                        'writes from the bag, rlt_common.resume): the numerical node re-integrates with its recorded '
+                        'forces, the restart node restores its core at the end of the last accepted cycle. Empty: a '
+                        'test from step 0.')

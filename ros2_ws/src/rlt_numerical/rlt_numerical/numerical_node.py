@@ -11,6 +11,7 @@ sleeping; ``realtime`` spends the emulated delay as wall time.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 from rclpy.node import Node
 from rclpy.task import Future
@@ -18,13 +19,14 @@ from std_srvs.srv import Trigger
 
 from rlt_common import qos, topics
 from rlt_common.convert import from_time, to_time
-from rlt_common.errors import RltError
+from rlt_common.errors import ResumeError, RltError
 from rlt_common.modes import ClockMode
+from rlt_common.resume import ResumePoint
 from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
 from rlt_msgs.msg import LoadingTarget, NumericalState, RestoringForce, TestStatus
 from rlt_numerical.ground_motion import load_ground_motion
 from rlt_numerical.params import PARAMETERS, NumericalParams
-from rlt_numerical.substructure import describe, make_integrator
+from rlt_numerical.substructure import describe, make_integrator, replay_to
 
 NODE_NAME = 'numerical_node'
 
@@ -51,6 +53,11 @@ class NumericalNode(Node):
         for warning in self.substructure.get('warnings', []):
             self.get_logger().warning(f'model: {warning}')
         self.total = self.cd.total_steps
+        # A resumed test (rlt resume): re-integrated with the recorded forces once it is released.
+        self.resume = ResumePoint.read(Path(p.resume_file)) if p.resume_file else None
+        if self.resume is not None and self.resume.total_steps != self.total:
+            raise ResumeError(p.resume_file, f'a point of a {self.resume.total_steps}-step test; this model and record '
+                              f'make {self.total} steps')
         self.realtime = p.clock is ClockMode.REALTIME
         self.done: Future = Future()
         self.exit_code = 0
@@ -100,8 +107,15 @@ class NumericalNode(Node):
             self._started = True
             self._timer.cancel()
             self._t_wall0 = time.monotonic()
-            self.status.publish(TestStatus.STATE_RUNNING, total_steps=self.total, message='started')
-            self._compute(lambda: self.cd.start(), t_force=0.0, timed=False)
+            if self.resume is None:
+                self.status.publish(TestStatus.STATE_RUNNING, total_steps=self.total, message='started')
+                self._compute(lambda: self.cd.start(), t_force=0.0, timed=False)
+                return
+            r = self.resume
+            self.status.publish(TestStatus.STATE_RUNNING, step=r.step, total_steps=self.total,
+                                message=f'resumed after step {r.step}')
+            self._compute(lambda: replay_to(self.cd, r.forces, r.targets, self.p.resume_file), r.force_time,
+                          timed=False)
         elif time.monotonic() - self._t_wall0 > self.p.peer_timeout:
             self._finish(False, f'restart node did not connect within peer_timeout = {self.p.peer_timeout} s')
 

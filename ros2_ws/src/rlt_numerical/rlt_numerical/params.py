@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from rlt_common.modes import ClockMode
-from rlt_common.params import RUN_PARAMETERS, Params, ParamSpec, choices
+from rlt_common.params import RESUME_FILE, RUN_PARAMETERS, Params, ParamSpec, choices
 from rlt_numerical.units import Units
 
 DEFAULT_GROUND_MOTION = 'package://rlt_numerical/ground_motions/RSN6_IMPVALL.I_I-ELC180.AT2'
@@ -96,7 +96,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('exit_on_finish', bool, True, 'Exit once the test has finished or aborted.'),
     ParamSpec('peer_timeout', float, 60.0, 'Give up if the restart node does not connect within this time.',
               's', 0.0, 86400.0, exclusive_minimum=True),
-) + RUN_PARAMETERS
+) + RUN_PARAMETERS + (RESUME_FILE,)
 
 
 @dataclass(frozen=True)
@@ -139,3 +139,4 @@ class NumericalParams(Params):
     peer_timeout: float  # s
     session: int
     recorded: bool
+    resume_file: str

@@ -105,6 +105,39 @@ def _make(p: NumericalParams, ground_acceleration: np.ndarray, base_dir: Path | 
     return linear_integrator(name, linear_model(p, base_dir, source), dt, ground_acceleration, alpha=p.alpha)
 
 
+def replay_to(integ: Integrator | CentralDifference, forces: np.ndarray, targets: np.ndarray,
+              source: str = 'resume') -> float:
+    """Re-integrate a fresh substructure with recorded forces: the state at step i, and d_{i+1}.
+
+    The integrators are deterministic, so the same forces give the same targets bit for bit: each target
+    computed on the way must equal the recorded one, or the model, the record or the ground motion is not the
+    run's (OpenSees replays its steps through OpenSees).
+
+    Args:
+        integ: A fresh substructure (not started).
+        forces: R_1 .. R_i (N), shape ``(i,)``.
+        targets: The recorded d_1 .. d_i (m), shape ``(i,)``.
+        source: Where they came from, for messages.
+
+    Returns:
+        d_{i+1} (m).
+
+    Raises:
+        ResumeError: A computed target that differs from the recorded one (naming the step and both values).
+    """
+    from rlt_common.errors import ResumeError
+    i = len(forces)
+    if len(targets) != i or not 1 <= i < integ.total_steps:
+        raise ResumeError(source, f'{i} forces and {len(targets)} targets for a test of {integ.total_steps} steps')
+    d = integ.start()
+    for k in range(1, i + 1):
+        if d != targets[k - 1]:
+            raise ResumeError(source, f'step {k}: the model gives d_{k} = {d!r} m, the record {targets[k - 1]!r} m '
+                              '(the model, its parameters or the ground motion differ from the run\'s)')
+        d = integ.step(float(forces[k - 1]))
+    return float(d)
+
+
 def describe(integ: Integrator | CentralDifference) -> dict[str, Any]:
     """Facts of the substructure for the run record (DOFs, integrator, stability figures)."""
     if isinstance(integ, CentralDifference):

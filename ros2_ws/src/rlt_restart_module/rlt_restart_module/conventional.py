@@ -108,6 +108,6 @@ class ConventionalCore(StreamCore):
         self.stats.flagged += int(flagged)
         self.stats.disturbed += int(flagged)
         self._state = 'advance'
-        idx = sp.sample_index + sp.count - 1
+        idx = self.sample_offset + sp.sample_index + sp.count - 1
         return [ForceReady(sp.cycle, float(m.force[-1]), float(m.displacement[-1]), float(m.velocity[-1]),
                            float(sp.command[-1]), 1, math.nan, flagged, idx, idx * self.config.sample_period)]

@@ -235,7 +235,7 @@ class RestartLoadingCore(CompensatedCore):
         flagged = decision is Decision.ACCEPT_FLAGGED
         self.stats.flagged += int(flagged)
         self._keep_as_previous()
-        idx = sp.sample_index + sp.count - 1
+        idx = self.sample_offset + sp.sample_index + sp.count - 1
         ready = ForceReady(cycle, float(m.force[-1]), self._buf_last[0], self._buf_last[1], float(sp.command[-1]),
                            attempt, error, flagged, idx, idx * self.config.sample_period,
                            window=self._buf_window * self.config.dt, window_checks_failed=self._failed_at(cycle),
@@ -304,7 +304,7 @@ class RestartLoadingCore(CompensatedCore):
             # force this cycle's; a windowed one is checked in turn, until two agree or one loads from t = 0.
             self._window_failed(checked, self._buf_nominal)
             self._keep_as_previous()
-            idx = sp.sample_index + sp.count - 1
+            idx = self.sample_offset + sp.sample_index + sp.count - 1
             pending = ForceReady(sp.cycle, check_force, self._buf_last[0], self._buf_last[1],
                                  float(sp.command[-1]), sp.attempt, pending.repeatability_error, pending.flagged,
                                  idx, idx * self.config.sample_period, window=self._buf_window * dt,

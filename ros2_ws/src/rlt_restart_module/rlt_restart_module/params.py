@@ -7,7 +7,7 @@ from enum import StrEnum
 
 from rlt_common.errors import ConfigError
 from rlt_common.modes import ClockMode, Method
-from rlt_common.params import RUN_PARAMETERS, Params, ParamSpec, choices
+from rlt_common.params import RESUME_FILE, RUN_PARAMETERS, Params, ParamSpec, choices
 from rlt_common.stream import STREAM_DEPTH
 from rlt_restart_module.compensation import (
     RLT_COMPENSATION,
@@ -136,7 +136,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('peer_timeout', float, 60.0, 'Abort if the actuator does not connect, or stops answering, for this '
               'long.', 's', 0.0, 86400.0, exclusive_minimum=True),
     ParamSpec('exit_on_finish', bool, True, 'Exit once the test has finished or aborted.'),
-) + RUN_PARAMETERS
+) + RUN_PARAMETERS + (RESUME_FILE,)
 
 
 @dataclass(frozen=True)
@@ -194,6 +194,7 @@ class RestartParams(Params):
     exit_on_finish: bool
     session: int
     recorded: bool
+    resume_file: str
 
 
 def config_from_params(p: RestartParams) -> StreamConfig:

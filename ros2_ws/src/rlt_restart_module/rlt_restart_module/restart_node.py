@@ -38,6 +38,7 @@ from rlt_restart_module.events import WindowChecked
 from rlt_restart_module.judgment import Decision
 from rlt_restart_module.params import PARAMETERS, RestartParams
 from rlt_restart_module.realtime_stream import RealtimeStream
+from rlt_restart_module.resume import restore_file
 
 NODE_NAME = 'restart_node'
 
@@ -50,12 +51,14 @@ class RestartNode(Node):
         self.p = p = RestartParams.from_values(declare_parameters(self, PARAMETERS))
         self.realtime = p.clock is ClockMode.REALTIME
         self.core = make_core(p.method, config_from_params(p), paced=self.realtime)
+        if p.resume_file:  # rlt resume: the core as it was at the end of the last accepted cycle's reset
+            restore_file(self.core, p.method.value, p.resume_file)
         self.Ts = p.sample_period
         self.done: Future = Future()
         self.exit_code = 0
         self._lock = threading.RLock()
         self._in_flight: dict[int, tuple[np.ndarray, float]] = {}  # first sample -> (command, send time)
-        self._step = 0
+        self._step = len(self.core.targets)  # a resumed test goes on from its last accepted step
         self._last_answer = time.monotonic()
         self._connected = False
         self.session = p.session

@@ -142,6 +142,9 @@ class StreamCore:
         self._wait_cycle = 0      # cycle number carried by open waits
         self._wait_attempt = 1
         self._cycle_used = 0      # samples emitted in the current cycle attempt (for the fixed period)
+        # Samples of the test before this stream began: a resumed run's stream (its blocks' sample_index) counts
+        # from 0 for the hardware, its test time and its forces' indices from the test's start (rlt resume).
+        self.sample_offset = 0
 
     # -- inputs ---------------------------------------------------------------------------------
     @property
@@ -156,8 +159,8 @@ class StreamCore:
 
     @property
     def test_time(self) -> float:
-        """Test time of the next sample (s)."""
-        return self._clock * self.config.sample_period
+        """Test time of the next sample (s), from the test's start (a resumed run's too)."""
+        return (self.sample_offset + self._clock) * self.config.sample_period
 
     def add_target(self, step: int, displacement: float, available_at: float, total_steps: int) -> None:
         """Buffer target d_step, available from test time ``available_at`` (s).
@@ -288,7 +291,7 @@ class StreamCore:
         if sp.phase is Phase.LOAD and not self._end_queued:
             events.extend(self._on_load(m))
         if sp.end_of_test:
-            self.ended = TestEnded(bool(self.abort_reason), self.abort_reason, sp.sample_index)
+            self.ended = TestEnded(bool(self.abort_reason), self.abort_reason, self.sample_offset + sp.sample_index)
             events.append(self.ended)
         return events
 

@@ -1,0 +1,240 @@
+"""Resuming a run from its bag (issue 13 of the brief, #17 here), end to end through the graph.
+
+A short accelerated run of the paper case is stopped at a random point (fixed seeds) in every way an operator
+or the host stops one: SIGKILL of each node, of the recorder and of ``rlt``; SIGKILL of every process at once
+(the power cut: the bag ends mid-chunk, without its metadata); SIGINT; ``rlt stop``. After each, ``rlt resume``
+completes the test, and the whole test's per-step history equals the uninterrupted run's bit for bit; the report
+reads the segments as one run and marks the interruption, and the lab time lost is at most the cycle that was
+running. Bad input to ``rlt resume`` is one line, and nothing is written into the folder.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rlt_cli import CASE, RLT, rlt, run_env
+
+pytestmark = pytest.mark.slow
+
+RUN = ['run', 'paper-simulation', '--method', 'rlt', '--duration', '3', '--quiet']  # 300 steps
+EXE = {'numerical_node': 'rlt_numerical/numerical_node', 'restart_node': 'rlt_restart_module/restart_node',
+       'actuator_node': 'rlt_actuator_sim/actuator_node', 'recorder_node': 'rlt_recorder/recorder_node'}
+#: History columns compared (the CSV rlt writes): every per-step figure of the test.
+COLUMNS = ('target', 'force', 'measured_displacement', 'measured_velocity', 'attempts', 'repeatability_error',
+           'flagged', 'force_test_time')
+
+
+@dataclass(frozen=True)
+class Cut:
+    name: str
+    target: str  # a node, rlt, power (every process at once), operator (rlt stop), int (SIGINT to rlt)
+    seed: int
+
+
+CUTS = [Cut('kill-numerical', 'numerical_node', 1), Cut('kill-restart', 'restart_node', 2),
+        Cut('kill-actuator', 'actuator_node', 3), Cut('kill-recorder', 'recorder_node', 4),
+        Cut('kill-rlt', 'rlt', 5), Cut('power-cut', 'power', 6), Cut('sigint', 'int', 7),
+        Cut('rlt-stop', 'operator', 8)]
+
+
+def _procs(marker: str) -> dict[int, str]:
+    out = {}
+    for p in Path('/proc').iterdir():
+        if p.name.isdigit() and int(p.name) != os.getpid():
+            try:
+                cmd = (p / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
+            except OSError:
+                continue
+            if marker in cmd:
+                out[int(p.name)] = cmd
+    return out
+
+
+def _history(out: Path) -> np.ndarray:
+    return np.genfromtxt(out / 'histories' / 'rlt.csv', delimiter=',', names=True)
+
+
+def _tree(out: Path) -> dict[str, tuple[int, int]]:
+    return {str(p.relative_to(out)): (p.stat().st_size, p.stat().st_mtime_ns) for p in out.rglob('*')}
+
+
+@dataclass
+class Stopped:
+    out: Path
+    code: int | None
+    stderr: str
+    resume: subprocess.CompletedProcess | None = None
+    error: str = ''
+
+
+def _stop(cut: Cut, base: Path) -> Stopped:
+    """Run, stop at the cut's point, wait until every process of the run has gone."""
+    out = base / cut.name
+    rng = np.random.default_rng(cut.seed)
+    size = int(rng.uniform(3e6, 16e6))  # bytes of bag: a random point of the 300 steps (29 MB in all)
+    p = subprocess.Popen([str(RLT), *RUN, '--out', str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, start_new_session=True, env=run_env())
+    marker = str(out)
+    try:
+        deadline = time.monotonic() + 120
+        if cut.target == 'operator':
+            while '"domain"' not in ((out / '.rlt.lock').read_text() if (out / '.rlt.lock').is_file() else ''):
+                assert p.poll() is None and time.monotonic() < deadline, 'no domain claimed'
+                time.sleep(0.01)
+            r = rlt('stop', '--out', str(out), '--after-step', str(int(rng.integers(40, 200))), '--timeout', '60',
+                    timeout=150)
+            assert r.returncode == 0, r.stderr
+        else:
+            mcap = out / 'bags' / 'rlt' / 'rlt.mcap'
+            while not (mcap.exists() and mcap.stat().st_size > size):
+                assert p.poll() is None and time.monotonic() < deadline, 'the run did not get that far'
+                time.sleep(0.005)
+            if cut.target == 'rlt':
+                os.kill(p.pid, signal.SIGKILL)
+            elif cut.target == 'power':
+                os.killpg(p.pid, signal.SIGKILL)
+            elif cut.target == 'int':
+                os.kill(p.pid, signal.SIGINT)
+            else:
+                pid = next(pid for pid, cmd in _procs(marker).items() if EXE[cut.target] in cmd)
+                os.kill(pid, signal.SIGKILL)
+        _out, err = p.communicate(timeout=150)
+        end = time.monotonic() + 60
+        while _procs(marker) and time.monotonic() < end:
+            time.sleep(0.1)
+        assert not _procs(marker), f'left running: {_procs(marker)}'
+        return Stopped(out, p.returncode, err)
+    except Exception as exc:  # noqa: BLE001 - recorded, asserted by the cut's test
+        for pid in _procs(marker):
+            os.kill(pid, signal.SIGKILL)
+        return Stopped(out, p.poll(), '', error=f'{type(exc).__name__}: {exc}')
+
+
+def _stop_and_resume(cut: Cut, base: Path) -> Stopped:
+    st = _stop(cut, base)
+    if not st.error:
+        st.resume = rlt('resume', str(st.out), '--quiet', timeout=240)
+    return st
+
+
+@pytest.fixture(scope='module')
+def reference(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp('reference') / 'full'
+    r = rlt(*RUN, '--out', str(out))
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+@pytest.fixture(scope='module')
+def resumed(reference, tmp_path_factory) -> dict[str, Stopped]:
+    base = tmp_path_factory.mktemp('resume')
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        return dict(zip((c.name for c in CUTS), pool.map(lambda c: _stop_and_resume(c, base), CUTS)))
+
+
+@pytest.mark.parametrize('cut', CUTS, ids=[c.name for c in CUTS])
+def test_a_stopped_run_resumes_to_the_uninterrupted_result(reference, resumed, cut):
+    st = resumed[cut.name]
+    assert not st.error, st.error
+    assert st.resume is not None and st.resume.returncode == 0, st.resume.stderr if st.resume else ''
+    said = st.resume.stderr
+    assert 'Traceback' not in said and 'resuming after step' in said, said
+    full, got = _history(reference), _history(st.out)
+    for col in COLUMNS:
+        assert np.array_equal(full[col], got[col], equal_nan=True), (col, np.flatnonzero(full[col] != got[col])[:5])
+    # and so is the file, to the last digit of every float (repr)
+    assert (st.out / 'histories' / 'rlt.csv').read_bytes() == (reference / 'histories' / 'rlt.csv').read_bytes()
+    rep = json.loads((st.out / 'report' / 'metrics.json').read_text())
+    run = rep['runs']['rlt']
+    assert run['ended'] == 'finished' and run['completed_steps'] == 300, run['stop']
+    assert [s['segment'] for s in run['segments']] == [1, 2]
+    (it,) = run['interruptions']
+    ref = json.loads((reference / 'report' / 'metrics.json').read_text())
+    assert rep['comparisons'] == ref['comparisons']  # the whole test's figures are the uninterrupted one's
+    # Lab time lost: what was played after the point, at most the cycle that was running (the fixed restart
+    # period, or its load of the history so far, its reset and its wait) and the stop: the bounded return to
+    # rest and the hold at d_0 that ends a test (each within a reset's time here).
+    cfg = json.loads((st.out / 'params' / 'rlt.run_config.json').read_text())['parameters']['restart_node']
+    i = it['resumed_after_step']
+    n = round(cfg['dt'] / cfg['sample_period'])
+    cycle = max(cfg['cycle_period'], (n * (i + 1) + 1) * cfg['sample_period'] + cfg['reset_duration'] + 1.0) \
+        + 2 * cfg['reset_duration']
+    assert 0 <= it['lab_time_lost_s'] <= cycle, (it, cycle)
+    assert it['cause'], it
+
+
+def test_the_stopped_run_says_how_to_go_on(resumed):
+    st = resumed['sigint']
+    assert st.code == 130 and f'to go on: rlt resume {st.out} --run rlt' in st.stderr, st.stderr
+
+
+def test_bad_input_to_resume_is_one_line_and_writes_nothing(reference, resumed, tmp_path):
+    cases = []
+    empty = tmp_path / 'empty'
+    empty.mkdir()
+    cases.append((['resume', str(empty)], 'not a results folder', empty))
+    cases.append((['resume', str(tmp_path / 'nowhere')], 'not a folder', None))
+    cases.append((['resume', str(reference)], 'finished (300/300 steps)', reference))
+    st = resumed['kill-restart']
+    cases.append((['resume', str(st.out), '--run', 'rtht'], "no run 'rtht'", None))
+    # a bag cut before any step: copy the folder, keep only the bag's first 200 kB
+    early = tmp_path / 'early'
+    shutil.copytree(st.out, early, ignore=shutil.ignore_patterns('rlt.2'))
+    shutil.rmtree(early / 'bags' / 'rlt.2', ignore_errors=True)
+    mcap = early / 'bags' / 'rlt' / 'rlt.mcap'
+    mcap.write_bytes(mcap.read_bytes()[:200_000])
+    (early / 'bags' / 'rlt' / 'metadata.yaml').unlink()
+    cases.append((['resume', str(early)], 'no step was accepted in the record', early))
+    garbage = tmp_path / 'garbage'
+    (garbage / 'bags' / 'rlt').mkdir(parents=True)
+    (garbage / 'bags' / 'rlt' / 'rlt.mcap').write_bytes(os.urandom(5000))
+    cases.append((['resume', str(garbage)], str(garbage / 'bags' / 'rlt'), garbage))
+    for args, want, folder in cases:
+        before = _tree(folder) if folder else None
+        r = rlt(*args)
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and want in lines[0], (args, r.stderr)
+        if folder is not None:
+            assert _tree(folder) == before, args
+
+
+def test_a_changed_case_is_refused_naming_the_parameter(tmp_path):
+    case = tmp_path / 'case.yaml'
+    case.write_text(CASE.read_text())
+    out = tmp_path / 'run'
+    p = subprocess.Popen([str(RLT), 'run', str(case), '--method', 'rlt', '--duration', '3', '--quiet', '--out',
+                          str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=run_env())
+    mcap = out / 'bags' / 'rlt' / 'rlt.mcap'
+    deadline = time.monotonic() + 120
+    while not (mcap.exists() and mcap.stat().st_size > 4e6):
+        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+        time.sleep(0.01)
+    p.send_signal(signal.SIGINT)
+    p.communicate(timeout=120)
+    assert p.returncode == 130
+    text = case.read_text()
+    assert 'damper_coefficient' in text
+    import yaml
+    doc = yaml.safe_load(text)
+    doc['nodes']['actuator_node']['ros__parameters']['damper_coefficient'] *= 1.1
+    case.write_text(yaml.safe_dump(doc))
+    before = _tree(out)
+    r = rlt('resume', str(out))
+    assert r.returncode == 2 and 'actuator_node.damper_coefficient' in r.stderr and 'case changed' in r.stderr, \
+        r.stderr
+    r = rlt('resume', str(out), '--allow-change', 'actuator_node.damper_coefficient')
+    assert r.returncode == 2 and 'not a parameter a resume may change' in r.stderr, r.stderr
+    r = rlt('resume', str(out), '--set', 'restart_node.stream_window=8')
+    assert r.returncode == 2 and '--allow-change restart_node.stream_window' in r.stderr, r.stderr
+    assert _tree(out) == before
