@@ -35,17 +35,33 @@ COLUMNS = ('target', 'force', 'measured_displacement', 'measured_velocity', 'att
            'flagged', 'force_test_time')
 
 
+#: Real time: ten cycles of a 1.4-s period (as the kill matrix's real-time runs).
+REALTIME = ('--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.cycle_period=1.4',
+            '--set', 'restart_node.reset_duration=1.2', '--set', 'restart_node.stream_lead=1.0',
+            '--set', 'restart_node.hold_lead=1.0', '--set', 'actuator_node.buffer_depth=1.2')
+#: The kinds of run a cut is made in: the rlt run's arguments, and the size of bag to cut within (bytes).
+KINDS = {'paper': (tuple(RUN), (3e6, 16e6)),
+         'udp': ((*RUN, '--backend', 'udp'), (3e6, 16e6)),  # through the UDP bridge to the controller emulator
+         'opensees': (('run', 'frame-opensees-nonlinear', '--method', 'rlt', '--duration', '1.5', '--quiet'),
+                      (5e5, 1.5e6)),
+         'realtime': (('run', 'paper-simulation', '--method', 'rlt', '--quiet', *REALTIME), (0, 0))}
+
+
 @dataclass(frozen=True)
 class Cut:
     name: str
     target: str  # a node, rlt, power (every process at once), operator (rlt stop), int (SIGINT to rlt)
     seed: int
+    kind: str = 'paper'
 
 
 CUTS = [Cut('kill-numerical', 'numerical_node', 1), Cut('kill-restart', 'restart_node', 2),
         Cut('kill-actuator', 'actuator_node', 3), Cut('kill-recorder', 'recorder_node', 4),
         Cut('kill-rlt', 'rlt', 5), Cut('power-cut', 'power', 6), Cut('sigint', 'int', 7),
-        Cut('rlt-stop', 'operator', 8)]
+        Cut('rlt-stop', 'operator', 8), Cut('udp-kill-bridge', 'actuator_node', 9, 'udp'),
+        Cut('opensees-kill-restart', 'restart_node', 10, 'opensees')]
+REALTIME_CUTS = [Cut('realtime-rlt-stop', 'operator', 11, 'realtime'),
+                 Cut('realtime-kill-numerical', 'numerical_node', 12, 'realtime')]
 
 
 def _procs(marker: str) -> dict[int, str]:
@@ -82,8 +98,9 @@ def _stop(cut: Cut, base: Path) -> Stopped:
     """Run, stop at the cut's point, wait until every process of the run has gone."""
     out = base / cut.name
     rng = np.random.default_rng(cut.seed)
-    size = int(rng.uniform(3e6, 16e6))  # bytes of bag: a random point of the 300 steps (29 MB in all)
-    p = subprocess.Popen([str(RLT), *RUN, '--out', str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    args, (lo, hi) = KINDS[cut.kind]
+    size = int(rng.uniform(lo, hi))  # bytes of bag: a random point of the run (the paper's 300 steps: 29 MB)
+    p = subprocess.Popen([str(RLT), *args, '--out', str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, start_new_session=True, env=run_env())
     marker = str(out)
     try:
@@ -92,11 +109,16 @@ def _stop(cut: Cut, base: Path) -> Stopped:
             while '"domain"' not in ((out / '.rlt.lock').read_text() if (out / '.rlt.lock').is_file() else ''):
                 assert p.poll() is None and time.monotonic() < deadline, 'no domain claimed'
                 time.sleep(0.01)
-            r = rlt('stop', '--out', str(out), '--after-step', str(int(rng.integers(40, 200))), '--timeout', '60',
-                    timeout=150)
+            after = int(rng.integers(3, 7)) if cut.kind == 'realtime' else int(rng.integers(40, 200))
+            r = rlt('stop', '--out', str(out), '--after-step', str(after), '--timeout', '60', timeout=150)
             assert r.returncode == 0, r.stderr
         else:
             mcap = out / 'bags' / 'rlt' / 'rlt.mcap'
+            if cut.kind == 'realtime':  # a random cycle of ten: the test's own forces say where it is
+                want = int(rng.integers(3, 7))
+                while _steps_done(out) < want:
+                    assert p.poll() is None and time.monotonic() < deadline, 'the run did not get that far'
+                    time.sleep(0.05)
             while not (mcap.exists() and mcap.stat().st_size > size):
                 assert p.poll() is None and time.monotonic() < deadline, 'the run did not get that far'
                 time.sleep(0.005)
@@ -128,24 +150,57 @@ def _stop_and_resume(cut: Cut, base: Path) -> Stopped:
     return st
 
 
-@pytest.fixture(scope='module')
-def reference(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp('reference') / 'full'
-    r = rlt(*RUN, '--out', str(out))
-    assert r.returncode == 0, r.stderr
-    return out
+def _steps_done(out: Path) -> int:
+    """Steps accepted so far in a running run, from its bag (a real-time run's chunks are written every second)."""
+    from rlt_analysis.bag import BagSource
+    try:
+        return max((int(m.step) for _t, _ts, m in BagSource(out / 'bags' / 'rlt').messages({'/rlt/restoring_force'})),
+                   default=0)
+    except Exception:  # noqa: BLE001 - a bag being written, not yet a bag of the graph
+        return 0
+
+
+def _references(base: Path, kinds: list[str]) -> dict[str, Path]:
+    def one(kind: str) -> Path:
+        out = base / kind
+        r = rlt(*KINDS[kind][0], '--out', str(out))
+        assert r.returncode == 0, r.stderr
+        return out
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        return dict(zip(kinds, pool.map(one, kinds)))
 
 
 @pytest.fixture(scope='module')
-def resumed(reference, tmp_path_factory) -> dict[str, Stopped]:
+def references(tmp_path_factory) -> dict[str, Path]:
+    return _references(tmp_path_factory.mktemp('reference'), ['paper', 'udp', 'opensees'])
+
+
+@pytest.fixture(scope='module')
+def reference(references) -> Path:
+    return references['paper']
+
+
+@pytest.fixture(scope='module')
+def resumed(references, tmp_path_factory) -> dict[str, Stopped]:
     base = tmp_path_factory.mktemp('resume')
     with ThreadPoolExecutor(max_workers=3) as pool:
         return dict(zip((c.name for c in CUTS), pool.map(lambda c: _stop_and_resume(c, base), CUTS)))
 
 
+@pytest.fixture(scope='module')
+def resumed_realtime(resumed, tmp_path_factory) -> tuple[Path, dict[str, Stopped]]:
+    """After the accelerated runs (which take every core): the real-time reference and cuts side by side."""
+    base = tmp_path_factory.mktemp('realtime')
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        ref = pool.submit(_references, base, ['realtime'])
+        cuts = dict(zip((c.name for c in REALTIME_CUTS),
+                        pool.map(lambda c: _stop_and_resume(c, base), REALTIME_CUTS)))
+        return ref.result()['realtime'], cuts
+
+
 @pytest.mark.parametrize('cut', CUTS, ids=[c.name for c in CUTS])
-def test_a_stopped_run_resumes_to_the_uninterrupted_result(reference, resumed, cut):
-    st = resumed[cut.name]
+def test_a_stopped_run_resumes_to_the_uninterrupted_result(references, resumed, cut):
+    st, reference = resumed[cut.name], references[cut.kind]
     assert not st.error, st.error
     assert st.resume is not None and st.resume.returncode == 0, st.resume.stderr if st.resume else ''
     said = st.resume.stderr
@@ -157,7 +212,8 @@ def test_a_stopped_run_resumes_to_the_uninterrupted_result(reference, resumed, c
     assert (st.out / 'histories' / 'rlt.csv').read_bytes() == (reference / 'histories' / 'rlt.csv').read_bytes()
     rep = json.loads((st.out / 'report' / 'metrics.json').read_text())
     run = rep['runs']['rlt']
-    assert run['ended'] == 'finished' and run['completed_steps'] == 300, run['stop']
+    total = len(full) - 1
+    assert run['ended'] == 'finished' and run['completed_steps'] == total, run['stop']
     assert [s['segment'] for s in run['segments']] == [1, 2]
     (it,) = run['interruptions']
     ref = json.loads((reference / 'report' / 'metrics.json').read_text())
@@ -174,6 +230,23 @@ def test_a_stopped_run_resumes_to_the_uninterrupted_result(reference, resumed, c
     assert it['cause'], it
 
 
+@pytest.mark.parametrize('cut', REALTIME_CUTS, ids=[c.name for c in REALTIME_CUTS])
+def test_a_real_time_run_resumes_to_the_uninterrupted_result(resumed_realtime, cut):
+    """In real time the stream's timing is the host's: the histories agree to 1e-9 relative (the judgment's
+    decisions, hence the attempts, exactly), as the graph and the offline runner do."""
+    reference, cuts = resumed_realtime
+    st = cuts[cut.name]
+    assert not st.error, st.error
+    assert st.resume is not None and st.resume.returncode == 0, st.resume.stderr if st.resume else ''
+    full, got = _history(reference), _history(st.out)
+    for col in ('target', 'force', 'measured_displacement', 'measured_velocity'):
+        scale = np.nanmax(np.abs(full[col]))
+        assert np.allclose(got[col], full[col], rtol=1e-9, atol=1e-9 * scale, equal_nan=True), col
+    assert np.array_equal(full['attempts'], got['attempts'])
+    run = json.loads((st.out / 'report' / 'metrics.json').read_text())['runs']['rlt']
+    assert run['ended'] == 'finished' and len(run['interruptions']) == 1, run['stop']
+
+
 def test_the_stopped_run_says_how_to_go_on(resumed):
     st = resumed['sigint']
     assert st.code == 130 and f'to go on: rlt resume {st.out} --run rlt' in st.stderr, st.stderr
@@ -188,14 +261,27 @@ def test_bad_input_to_resume_is_one_line_and_writes_nothing(reference, resumed, 
     cases.append((['resume', str(reference)], 'finished (300/300 steps)', reference))
     st = resumed['kill-restart']
     cases.append((['resume', str(st.out), '--run', 'rtht'], "no run 'rtht'", None))
-    # a bag cut before any step: copy the folder, keep only the bag's first 200 kB
+    # a bag cut in its first chunk: no message of the graph is left in it
     early = tmp_path / 'early'
-    shutil.copytree(st.out, early, ignore=shutil.ignore_patterns('rlt.2'))
-    shutil.rmtree(early / 'bags' / 'rlt.2', ignore_errors=True)
+    shutil.copytree(st.out, early)
+    shutil.rmtree(early / 'bags' / 'rlt.2')
     mcap = early / 'bags' / 'rlt' / 'rlt.mcap'
     mcap.write_bytes(mcap.read_bytes()[:200_000])
     (early / 'bags' / 'rlt' / 'metadata.yaml').unlink()
-    cases.append((['resume', str(early)], 'no step was accepted in the record', early))
+    cases.append((['resume', str(early)], ('no /rlt/ topics: not a bag of the RTHT-RLT graph',  # as cut
+                                           'no step was accepted in the record'), early))
+    # a run stopped before its first step: its bag has the graph's statuses and no accepted step
+    never = tmp_path / 'never'
+    p = subprocess.Popen([str(RLT), *RUN, '--out', str(never)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=run_env())
+    deadline = time.monotonic() + 60
+    while not any('rlt_actuator_sim/actuator_node' in c for c in _procs(str(never)).values()):
+        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+        time.sleep(0.01)
+    p.send_signal(signal.SIGINT)
+    p.communicate(timeout=120)
+    if (never / 'bags' / 'rlt').is_dir():
+        cases.append((['resume', str(never)], 'no step was accepted in the record', never))
     garbage = tmp_path / 'garbage'
     (garbage / 'bags' / 'rlt').mkdir(parents=True)
     (garbage / 'bags' / 'rlt' / 'rlt.mcap').write_bytes(os.urandom(5000))
@@ -204,7 +290,8 @@ def test_bad_input_to_resume_is_one_line_and_writes_nothing(reference, resumed, 
         before = _tree(folder) if folder else None
         r = rlt(*args)
         lines = r.stderr.strip().splitlines()
-        assert r.returncode == 2 and len(lines) == 1 and want in lines[0], (args, r.stderr)
+        wants = want if isinstance(want, tuple) else (want,)
+        assert r.returncode == 2 and len(lines) == 1 and any(w in lines[0] for w in wants), (args, r.stderr)
         if folder is not None:
             assert _tree(folder) == before, args
 

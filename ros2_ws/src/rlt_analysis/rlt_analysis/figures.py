@@ -34,6 +34,16 @@ def _shade_phases(ax: Any, t: np.ndarray, phase: np.ndarray) -> None:
         seen.add(ph)
 
 
+def _mark_resumes(axes: tuple[Any, ...], records: list[RunRecord], scale: float) -> None:
+    """A resumed run's interruptions as vertical lines at the step each segment went on after (``scale``: the
+    axis's unit per step)."""
+    for r in records:
+        for seg in r.segments[1:]:
+            for k, ax in enumerate(axes):
+                ax.axvline(seg['from_step'] * scale, color='0.4', ls=':', lw=0.9,
+                           label=f'{r.label} resumed after step {seg["from_step"]}' if k == 0 else None)
+
+
 def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, StepHistory],
                  out: Path, step: int) -> list[tuple[str, str]]:
     """Write the PNG figures; returns ``[(file name, caption)]``."""
@@ -103,6 +113,7 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, St
         if ref is not None:
             m = min(n, len(ref.target) - 1)
             axe.plot(t[:m + 1], (r.steps.target[:m + 1] - ref.target[:m + 1]) * 1e3, sty, lw=0.8, label=lb)
+    _mark_resumes((ax, axe), records, dt)
     ax.set_ylabel('displacement (mm)')
     ax.legend(fontsize=8)
     ax.set_title('Displacement response of the frame')
@@ -133,6 +144,7 @@ def make_figures(records: list[RunRecord], labels: list[str], refs: dict[str, St
         e = r.steps.repeatability_error[1:n + 1]
         if np.any(np.isfinite(e)):
             ax.semilogy(np.arange(1, n + 1), np.where(e > 0, e, np.nan), '.', ms=2, label=lb)
+    _mark_resumes((ax,), records, 1.0)
     tol = (rec.config or {}).get('parameters', {}).get('restart_node', {}).get('repeat_tolerance')
     if tol:
         ax.axhline(tol, color='k', ls=':', lw=1, label=f'tolerance {tol:g}')
