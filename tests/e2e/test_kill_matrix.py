@@ -82,11 +82,17 @@ class Scenario:
 
 def _scenarios() -> list[Scenario]:
     out = []
+    for sig in (signal.SIGINT, signal.SIGTERM):  # accelerated: every stimulus
+        out += [Scenario('accelerated', 'rlt', sig), Scenario('accelerated', 'rlt', sig, 2),
+                Scenario('accelerated', 'group', sig)]
+        out += [Scenario('accelerated', n, sig) for n in ('actuator_node', 'restart_node', 'numerical_node',
+                                                          'recorder_node')]
+    # Real time: what its stream thread and clocked playback change (a signal to rlt, twice, to the group and to
+    # the streaming and the playing node; a SIGTERM per node runs the accelerated path's code); every SIGKILL.
+    out += [Scenario('realtime', 'rlt', signal.SIGINT), Scenario('realtime', 'rlt', signal.SIGTERM, 2),
+            Scenario('realtime', 'group', signal.SIGINT), Scenario('realtime', 'restart_node', signal.SIGTERM),
+            Scenario('realtime', 'actuator_node', signal.SIGINT)]
     for clock in ('accelerated', 'realtime'):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            out += [Scenario(clock, 'rlt', sig), Scenario(clock, 'rlt', sig, 2), Scenario(clock, 'group', sig)]
-            out += [Scenario(clock, n, sig) for n in ('actuator_node', 'restart_node', 'numerical_node',
-                                                       'recorder_node')]
         out += [Scenario(clock, t, signal.SIGKILL) for t in ('rlt', 'actuator_node', 'restart_node', 'numerical_node',
                                                               'recorder_node', 'controller_emulator')]
         out += [Scenario(clock, 'group', signal.SIGINT, when='startup'),

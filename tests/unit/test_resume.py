@@ -195,3 +195,16 @@ def test_any_cut_of_the_paper_run_resumes_to_the_same_forces(paper, i):
     resumed = run_offline(rc, resume=_point(rc, full, cap, i))
     assert np.array_equal(np.asarray(full.force[i + 1:]), np.asarray(resumed.force[i + 1:]))
     assert math.isclose(float(full.force_test_time[-1]), float(resumed.force_test_time[-1]), rel_tol=0, abs_tol=0)
+
+
+@pytest.mark.parametrize('case, duration', [('frame-mdof', 1.5), ('frame-opensees', 1.0),
+                                            ('frame-opensees-nonlinear', 1.0)])
+def test_a_resumed_mdof_or_opensees_run_equals_the_uninterrupted_one_bit_for_bit(case, duration):
+    rc = load_case(case).run_config('rlt', duration=duration)
+    cap = Capture()
+    full = run_offline(rc, observer=cap)
+    assert not full.info['aborted'], full.info['reason']
+    i = full.total_steps // 2
+    resumed = run_offline(rc, resume=_point(rc, full, cap, i))  # OpenSees: one model per process, built anew
+    assert not resumed.info['aborted'], resumed.info['reason']
+    _same_after(full, resumed, i)

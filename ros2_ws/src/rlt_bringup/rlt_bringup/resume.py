@@ -345,12 +345,12 @@ def resume_command(out: Path, run: str | None, allow: list[str], sets: list[str]
     try:
         prep = prepare(out, run, allow, sets)
         label = prep.rc.label
-        for line in describe(prep):
-            print(f'rlt: {line}', file=sys.stderr, flush=True)
         owner = {'command': 'resume', 'case': prep.rc.case_name, 'runs': label, 'pid': os.getpid(),
                  'out': str(out.resolve()), 'started': time.time()}
-        results_lock = lock_results(out, owner)
+        results_lock = lock_results(out, owner)  # a run or a resume writing it: refused, naming it
         locks.append(results_lock)
+        for line in describe(prep):
+            print(f'rlt: {line}', file=sys.stderr, flush=True)
         claim = claim_domain(explicit_domain(), owner)
         locks.append(claim)
         session = new_session()

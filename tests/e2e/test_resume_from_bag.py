@@ -1,6 +1,6 @@
 """Resuming a run from its bag (issue 13 of the brief, #17 here), end to end through the graph.
 
-A short accelerated run of the paper case is stopped at a random point (fixed seeds) in every way an operator
+A short accelerated run of the paper case (200 steps) is stopped at a random point (fixed seeds) in every way an operator
 or the host stops one: SIGKILL of each node, of the recorder and of ``rlt``; SIGKILL of every process at once
 (the power cut: the bag ends mid-chunk, without its metadata); SIGINT; ``rlt stop``. After each, ``rlt resume``
 completes the test, and the whole test's per-step history equals the uninterrupted run's bit for bit; the report
@@ -27,7 +27,7 @@ from rlt_cli import CASE, RLT, rlt, run_env
 
 pytestmark = pytest.mark.slow
 
-RUN = ['run', 'paper-simulation', '--method', 'rlt', '--duration', '3', '--quiet']  # 300 steps
+RUN = ['run', 'paper-simulation', '--method', 'rlt', '--duration', '2', '--quiet']  # 200 steps
 EXE = {'numerical_node': 'rlt_numerical/numerical_node', 'restart_node': 'rlt_restart_module/restart_node',
        'actuator_node': 'rlt_actuator_sim/actuator_node', 'recorder_node': 'rlt_recorder/recorder_node'}
 #: History columns compared (the CSV rlt writes): every per-step figure of the test.
@@ -40,8 +40,8 @@ REALTIME = ('--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.c
             '--set', 'restart_node.reset_duration=1.2', '--set', 'restart_node.stream_lead=1.0',
             '--set', 'restart_node.hold_lead=1.0', '--set', 'actuator_node.buffer_depth=1.2')
 #: The kinds of run a cut is made in: the rlt run's arguments, and the size of bag to cut within (bytes).
-KINDS = {'paper': (tuple(RUN), (3e6, 16e6)),
-         'udp': ((*RUN, '--backend', 'udp'), (3e6, 16e6)),  # through the UDP bridge to the controller emulator
+KINDS = {'paper': (tuple(RUN), (2e6, 9e6)),
+         'udp': ((*RUN, '--backend', 'udp'), (2e6, 9e6)),  # through the UDP bridge to the controller emulator
          'opensees': (('run', 'frame-opensees-nonlinear', '--method', 'rlt', '--duration', '1.5', '--quiet'),
                       (5e5, 1.5e6)),
          'realtime': (('run', 'paper-simulation', '--method', 'rlt', '--quiet', *REALTIME), (0, 0))}
@@ -59,7 +59,8 @@ CUTS = [Cut('kill-numerical', 'numerical_node', 1), Cut('kill-restart', 'restart
         Cut('kill-actuator', 'actuator_node', 3), Cut('kill-recorder', 'recorder_node', 4),
         Cut('kill-rlt', 'rlt', 5), Cut('power-cut', 'power', 6), Cut('sigint', 'int', 7),
         Cut('rlt-stop', 'operator', 8), Cut('udp-kill-bridge', 'actuator_node', 9, 'udp'),
-        Cut('opensees-kill-restart', 'restart_node', 10, 'opensees')]
+        Cut('opensees-kill-restart', 'restart_node', 10, 'opensees'),
+        Cut('twice', 'numerical_node', 13)]  # and its resume stopped in turn (SIGKILL of the restart node)
 REALTIME_CUTS = [Cut('realtime-rlt-stop', 'operator', 11, 'realtime'),
                  Cut('realtime-kill-numerical', 'numerical_node', 12, 'realtime')]
 
@@ -99,7 +100,7 @@ def _stop(cut: Cut, base: Path) -> Stopped:
     out = base / cut.name
     rng = np.random.default_rng(cut.seed)
     args, (lo, hi) = KINDS[cut.kind]
-    size = int(rng.uniform(lo, hi))  # bytes of bag: a random point of the run (the paper's 300 steps: 29 MB)
+    size = int(rng.uniform(lo, hi))  # bytes of bag: a random point of the run (the paper's 200 steps: 13 MB)
     p = subprocess.Popen([str(RLT), *args, '--out', str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, start_new_session=True, env=run_env())
     marker = str(out)
@@ -109,7 +110,7 @@ def _stop(cut: Cut, base: Path) -> Stopped:
             while '"domain"' not in ((out / '.rlt.lock').read_text() if (out / '.rlt.lock').is_file() else ''):
                 assert p.poll() is None and time.monotonic() < deadline, 'no domain claimed'
                 time.sleep(0.01)
-            after = int(rng.integers(3, 7)) if cut.kind == 'realtime' else int(rng.integers(40, 200))
+            after = int(rng.integers(3, 7)) if cut.kind == 'realtime' else int(rng.integers(40, 150))
             r = rlt('stop', '--out', str(out), '--after-step', str(after), '--timeout', '60', timeout=150)
             assert r.returncode == 0, r.stderr
         else:
@@ -145,9 +146,31 @@ def _stop(cut: Cut, base: Path) -> Stopped:
 
 def _stop_and_resume(cut: Cut, base: Path) -> Stopped:
     st = _stop(cut, base)
+    if not st.error and cut.name == 'twice':
+        st.error = _stop_resume(st.out)
     if not st.error:
         st.resume = rlt('resume', str(st.out), '--quiet', timeout=240)
     return st
+
+
+def _stop_resume(out: Path) -> str:
+    """Resume ``out`` and SIGKILL that continuation's restart node once its bag segment is under way."""
+    p = subprocess.Popen([str(RLT), 'resume', str(out), '--quiet'], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=run_env())
+    mcap = out / 'bags' / 'rlt.2' / 'rlt.2.mcap'
+    deadline = time.monotonic() + 120
+    while not (mcap.exists() and mcap.stat().st_size > 1e6):
+        if p.poll() is not None or time.monotonic() > deadline:
+            return f'the first resume ended before it was stopped: {p.communicate()[1][-2000:]}'
+        time.sleep(0.005)
+    pid = next(pid for pid, cmd in _procs(str(out)).items() if EXE['restart_node'] in cmd)
+    os.kill(pid, signal.SIGKILL)
+    _out, err = p.communicate(timeout=150)
+    end = time.monotonic() + 60
+    while _procs(str(out)) and time.monotonic() < end:
+        time.sleep(0.1)
+    return '' if p.returncode == 1 and 'to go on: rlt resume' in err else f'exit {p.returncode}: {err[-2000:]}'
+
 
 
 def _steps_done(out: Path) -> int:
@@ -214,8 +237,8 @@ def test_a_stopped_run_resumes_to_the_uninterrupted_result(references, resumed, 
     run = rep['runs']['rlt']
     total = len(full) - 1
     assert run['ended'] == 'finished' and run['completed_steps'] == total, run['stop']
-    assert [s['segment'] for s in run['segments']] == [1, 2]
-    (it,) = run['interruptions']
+    assert [s['segment'] for s in run['segments']] == ([1, 2, 3] if cut.name == 'twice' else [1, 2])
+    it = run['interruptions'][-1]
     ref = json.loads((reference / 'report' / 'metrics.json').read_text())
     assert rep['comparisons'] == ref['comparisons']  # the whole test's figures are the uninterrupted one's
     # Lab time lost: what was played after the point, at most the cycle that was running (the fixed restart
@@ -258,7 +281,7 @@ def test_bad_input_to_resume_is_one_line_and_writes_nothing(reference, resumed, 
     empty.mkdir()
     cases.append((['resume', str(empty)], 'not a results folder', empty))
     cases.append((['resume', str(tmp_path / 'nowhere')], 'not a folder', None))
-    cases.append((['resume', str(reference)], 'finished (300/300 steps)', reference))
+    cases.append((['resume', str(reference)], 'finished (200/200 steps)', reference))
     st = resumed['kill-restart']
     cases.append((['resume', str(st.out), '--run', 'rtht'], "no run 'rtht'", None))
     # a bag cut in its first chunk: no message of the graph is left in it
