@@ -348,3 +348,17 @@ def test_a_changed_case_is_refused_naming_the_parameter(tmp_path):
     r = rlt('resume', str(out), '--set', 'restart_node.stream_window=8')
     assert r.returncode == 2 and '--allow-change restart_node.stream_window' in r.stderr, r.stderr
     assert _tree(out) == before
+
+
+def test_rlt_report_reads_the_segments_as_one_run(reference, resumed, tmp_path):
+    st = resumed['twice']
+    bags = sorted((st.out / 'bags').iterdir())
+    assert [b.name for b in bags] == ['rlt', 'rlt.2', 'rlt.3']
+    r = rlt('report', *map(str, bags), '--out', str(tmp_path / 'rep'))
+    assert r.returncode == 0, r.stderr
+    rep = json.loads((tmp_path / 'rep' / 'metrics.json').read_text())
+    ref = json.loads((reference / 'report' / 'metrics.json').read_text())
+    assert list(rep['runs']) == ['rlt'] and rep['comparisons'] == ref['comparisons']
+    run = rep['runs']['rlt']
+    assert run['ended'] == 'finished' and len(run['interruptions']) == 2, run['stop']
+    assert run['timing']['test_duration_s'] == ref['runs']['rlt']['timing']['test_duration_s']
