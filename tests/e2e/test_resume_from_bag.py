@@ -362,3 +362,31 @@ def test_rlt_report_reads_the_segments_as_one_run(reference, resumed, tmp_path):
     run = rep['runs']['rlt']
     assert run['ended'] == 'finished' and len(run['interruptions']) == 2, run['stop']
     assert run['timing']['test_duration_s'] == ref['runs']['rlt']['timing']['test_duration_s']
+
+
+def test_resuming_one_run_of_a_folder_keeps_the_others_results(tmp_path):
+    """rlt run CASE (every run) stopped in its third run: the resume's results hold all three, compared."""
+    out = tmp_path / 'all'
+    p = subprocess.Popen([str(RLT), 'run', 'paper-simulation', '--duration', '1', '--quiet', '--out', str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=run_env())
+    mcap = out / 'bags' / 'rlt-window' / 'rlt-window.mcap'
+    deadline = time.monotonic() + 180
+    while not (mcap.exists() and mcap.stat().st_size > 3e5):
+        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+        time.sleep(0.01)
+    p.send_signal(signal.SIGINT)
+    _o, err = p.communicate(timeout=120)
+    assert p.returncode == 130 and 'to go on: rlt resume' in err and '--run rlt-window' in err, err
+    r = rlt('resume', str(out), '--run', 'rlt-window', '--quiet')
+    assert r.returncode == 0, r.stderr
+    metrics = json.loads((out / 'metrics.json').read_text())
+    assert {'rlt', 'rtht', 'rlt-window'} <= set(metrics['runs'])
+    assert {'rlt_vs_rtht', 'rlt-window_vs_rlt', 'rlt-window_vs_reference'} <= set(metrics['comparisons'])
+    rep = json.loads((out / 'report' / 'metrics.json').read_text())
+    assert rep['runs']['rlt-window']['ended'] == 'finished' and rep['runs']['rlt']['ended'] == 'finished'
+    # the windowed run's history is the one a run without the stop gives (offline: the graph's, to rounding)
+    full = rlt('offline', 'paper-simulation', '--method', 'rlt-window', '--duration', '1', '--out', str(tmp_path / 'o'))
+    assert full.returncode == 0, full.stderr
+    a = np.genfromtxt(out / 'histories' / 'rlt-window.csv', delimiter=',', names=True)
+    b = np.genfromtxt(tmp_path / 'o' / 'histories' / 'rlt-window.csv', delimiter=',', names=True)
+    assert np.allclose(a['force'], b['force'], rtol=1e-9, atol=1e-9 * np.nanmax(np.abs(b['force'])), equal_nan=True)

@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         from rlt_bringup.operator_stop import operator_stop
         return operator_stop(args.timeout, args.out, args.after_step)
     if args.command == 'resume':
-        from rlt_bringup.resume import resume_command
+        from rlt_bringup.resume_run import resume_command
         return resume_command(args.out, args.run, args.allow_change, args.set, args.quiet)
     if args.command == 'model':
         from rlt_bringup.model_check import main as model_main
@@ -335,7 +335,7 @@ def main(argv: list[str] | None = None) -> int:
         failed = failed or report_failure
         print(f'rlt: results in {out} ({metrics["wall_time_s"]:.1f} s)', file=sys.stderr)
         if args.command == 'run':
-            from rlt_bringup.resume import resume_hint
+            from rlt_bringup.resume_run import resume_hint
             for m, h in histories.items():
                 hint = resume_hint(out, configs[m], h) if (h.info.get('aborted') or interrupted) else ''
                 if hint:
