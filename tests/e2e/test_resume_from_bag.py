@@ -390,3 +390,32 @@ def test_resuming_one_run_of_a_folder_keeps_the_others_results(tmp_path):
     a = np.genfromtxt(out / 'histories' / 'rlt-window.csv', delimiter=',', names=True)
     b = np.genfromtxt(tmp_path / 'o' / 'histories' / 'rlt-window.csv', delimiter=',', names=True)
     assert np.allclose(a['force'], b['force'], rtol=1e-9, atol=1e-9 * np.nanmax(np.abs(b['force'])), equal_nan=True)
+
+
+def test_a_resume_whose_rest_cannot_fit_is_refused_and_writes_nothing(tmp_path):
+    mnt = tmp_path / 'disk'
+    mnt.mkdir()
+    r = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=64m', 'tmpfs', str(mnt)], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f'cannot mount a tmpfs here ({r.stderr.strip()})')
+    try:
+        out = mnt / 'run'
+        p = subprocess.Popen([str(RLT), *RUN, '--out', str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True, env=run_env())
+        mcap = out / 'bags' / 'rlt' / 'rlt.mcap'
+        deadline = time.monotonic() + 120
+        while not (mcap.exists() and mcap.stat().st_size > 2e6):
+            assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+            time.sleep(0.01)
+        p.send_signal(signal.SIGINT)
+        p.communicate(timeout=120)
+        assert p.returncode == 130
+        free = shutil.disk_usage(mnt).free
+        (mnt / 'filler').write_bytes(b'\0' * (free - (4 << 20)))  # 4 MB left: the rest of the run needs more
+        before = _tree(out)
+        r = rlt('resume', str(out))
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and 'of bag, and only' in lines[0], r.stderr
+        assert _tree(out) == before
+    finally:
+        subprocess.run(['umount', '-l', str(mnt)], check=False)

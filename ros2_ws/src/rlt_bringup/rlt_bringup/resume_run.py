@@ -30,6 +30,25 @@ def merged_history(prep: Prepared, h: StepHistory) -> StepHistory:
     return h
 
 
+def check_space(out: Path, prep: Prepared) -> None:
+    """Refuse a resume whose segment would not fit in ``out``'s file system: the run's bag estimate less what its
+    segments hold already (one line, exit 2, as ``rlt run``'s check).
+
+    Raises:
+        ConfigError: naming the folder, what is needed and what is free.
+    """
+    import shutil
+
+    from rlt_bringup.budget import estimate_bag_bytes, human_bytes
+    from rlt_common.errors import ConfigError
+    held = sum(f.stat().st_size for b in prep.bags for f in b.rglob('*') if f.is_file())
+    need = int(max(0, estimate_bag_bytes(prep.rc, 'mcap') - held) * 1.05) + (16 << 20)
+    free = shutil.disk_usage(out).free
+    if free < need:
+        raise ConfigError(str(out), '', f'the rest of run {prep.rc.label} needs about {human_bytes(need)} of bag, and '
+                          f'only {human_bytes(free)} are free there')
+
+
 def other_runs(out: Path, case: Case, runs: Mapping[str, list[Path]], skip: str
                ) -> tuple[dict[str, RunConfig], dict[str, StepHistory]]:
     """The folder's runs but ``skip``, as their last segment's configuration (``params/<tag>.run_config.json``)
@@ -90,6 +109,7 @@ def resume_command(out: Path, run: str | None, allow: list[str], sets: list[str]
         label = prep.rc.label
         owner = {'command': 'resume', 'case': prep.rc.case_name, 'runs': label, 'pid': os.getpid(),
                  'out': str(out.resolve()), 'started': time.time()}
+        check_space(out, prep)
         results_lock = lock_results(out, owner)  # a run or a resume writing it: refused, naming it
         locks.append(results_lock)
         for line in describe(prep):
