@@ -39,21 +39,29 @@ def run_domain(out: Path, proc: subprocess.Popen | None = None, timeout: float =
         time.sleep(0.05)
 
 
+def procs(marker: str) -> dict[int, str]:
+    """Every process (but this one) whose command line holds ``marker`` (a run's folder): pid -> command line."""
+    found = {}
+    for p in Path('/proc').iterdir():
+        if not p.name.isdigit() or int(p.name) == os.getpid():
+            continue
+        try:
+            cmd = (p / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
+        except OSError:
+            continue
+        if marker in cmd:
+            found[int(p.name)] = cmd
+    return found
+
+
 def node_pid(exe: str, marker: str, proc: subprocess.Popen, timeout: float = 60.0) -> int:
     """The pid of the process whose command line holds ``exe`` and ``marker`` (a run's folder), once it is
     up; fails if ``proc`` (the rlt run) ends first or nothing appears within ``timeout`` s."""
-    from pathlib import Path
     deadline = time.monotonic() + timeout
     while True:
-        for p in Path('/proc').iterdir():
-            if not p.name.isdigit():
-                continue
-            try:
-                cmd = (p / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
-            except OSError:
-                continue
-            if exe in cmd and marker in cmd:
-                return int(p.name)
+        for pid, cmd in procs(marker).items():
+            if exe in cmd:
+                return pid
         assert proc.poll() is None, proc.communicate()
         assert time.monotonic() < deadline, f'{exe} did not start'
         time.sleep(0.05)

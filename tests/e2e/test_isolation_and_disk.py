@@ -7,8 +7,6 @@ import subprocess
 import time
 from pathlib import Path
 
-import pytest
-
 from rlt_analysis.bag import BagSource
 from rlt_cli import RLT, rlt, run_domain, run_env
 
@@ -66,20 +64,6 @@ def test_rlt_stop_names_what_it_cannot_find(tmp_path):
     r = rlt('stop', '--out', str(tmp_path / 'nothing'), '--timeout', '1')
     assert r.returncode == 2
     assert r.stderr.strip() == f'rlt stop: error: no rlt run writing {tmp_path / "nothing"} is running on this host'
-
-
-@pytest.fixture
-def small_disk(tmp_path):
-    """A 64-MB file system of its own (tmpfs), unmounted afterwards."""
-    mnt = tmp_path / 'disk'
-    mnt.mkdir()
-    r = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=64m', 'tmpfs', str(mnt)], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f'cannot mount a tmpfs here ({r.stderr.strip()})')
-    try:
-        yield mnt
-    finally:
-        subprocess.run(['umount', '-l', str(mnt)], check=False)
 
 
 def test_a_bag_that_cannot_fit_is_refused_before_anything_starts(small_disk):

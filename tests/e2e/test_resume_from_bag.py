@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rlt_cli import CASE, RLT, rlt, run_env
+from rlt_bringup.processes import ShmJanitor
+from rlt_cli import CASE, RLT, procs, rlt, run_env
 
 pytestmark = pytest.mark.slow
 
@@ -41,6 +42,7 @@ REALTIME = ('--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.c
             '--set', 'restart_node.hold_lead=1.0', '--set', 'actuator_node.buffer_depth=1.2')
 #: The kinds of run a cut is made in: the rlt run's arguments, and the size of bag to cut within (bytes).
 KINDS = {'paper': (tuple(RUN), (2e6, 9e6)),
+         'early': (tuple(RUN), (2e6, 4e6)),  # the paper's, cut early: its continuation is long enough to cut too
          'udp': ((*RUN, '--backend', 'udp'), (2e6, 9e6)),  # through the UDP bridge to the controller emulator
          'opensees': (('run', 'frame-opensees-nonlinear', '--method', 'rlt', '--duration', '1.5', '--quiet'),
                       (5e5, 1.5e6)),
@@ -60,26 +62,25 @@ CUTS = [Cut('kill-numerical', 'numerical_node', 1), Cut('kill-restart', 'restart
         Cut('kill-rlt', 'rlt', 5), Cut('power-cut', 'power', 6), Cut('sigint', 'int', 7),
         Cut('rlt-stop', 'operator', 8), Cut('udp-kill-bridge', 'actuator_node', 9, 'udp'),
         Cut('opensees-kill-restart', 'restart_node', 10, 'opensees'),
-        Cut('twice', 'numerical_node', 13)]  # and its resume stopped in turn (SIGKILL of the restart node)
+        Cut('twice', 'numerical_node', 13, 'early')]  # and its resume stopped in turn (SIGKILL of the restart node)
 REALTIME_CUTS = [Cut('realtime-rlt-stop', 'operator', 11, 'realtime'),
                  Cut('realtime-kill-numerical', 'numerical_node', 12, 'realtime')]
 
 
-def _procs(marker: str) -> dict[int, str]:
-    out = {}
-    for p in Path('/proc').iterdir():
-        if p.name.isdigit() and int(p.name) != os.getpid():
-            try:
-                cmd = (p / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
-            except OSError:
-                continue
-            if marker in cmd:
-                out[int(p.name)] = cmd
-    return out
-
-
 def _history(out: Path) -> np.ndarray:
     return np.genfromtxt(out / 'histories' / 'rlt.csv', delimiter=',', names=True)
+
+
+def _start(args: list[str] | tuple[str, ...], out: Path, mcap: Path | None = None, size: float = 0.0,
+           new_session: bool = False) -> subprocess.Popen:
+    """``rlt ARGS --out OUT`` started, returned once its bag ``mcap`` (if given) holds ``size`` bytes."""
+    p = subprocess.Popen([str(RLT), *args, '--out', str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, start_new_session=new_session, env=run_env())
+    deadline = time.monotonic() + 120
+    while mcap is not None and not (mcap.exists() and mcap.stat().st_size > size):
+        assert p.poll() is None and time.monotonic() < deadline, f'{args}: did not get that far: {p.communicate()}'
+        time.sleep(0.005)
+    return p
 
 
 def _tree(out: Path) -> dict[str, tuple[int, int]]:
@@ -101,8 +102,7 @@ def _stop(cut: Cut, base: Path) -> Stopped:
     rng = np.random.default_rng(cut.seed)
     args, (lo, hi) = KINDS[cut.kind]
     size = int(rng.uniform(lo, hi))  # bytes of bag: a random point of the run (the paper's 200 steps: 13 MB)
-    p = subprocess.Popen([str(RLT), *args, '--out', str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, start_new_session=True, env=run_env())
+    p = _start(args, out, new_session=True)
     marker = str(out)
     try:
         deadline = time.monotonic() + 120
@@ -110,7 +110,7 @@ def _stop(cut: Cut, base: Path) -> Stopped:
             while '"domain"' not in ((out / '.rlt.lock').read_text() if (out / '.rlt.lock').is_file() else ''):
                 assert p.poll() is None and time.monotonic() < deadline, 'no domain claimed'
                 time.sleep(0.01)
-            after = int(rng.integers(3, 7)) if cut.kind == 'realtime' else int(rng.integers(40, 150))
+            after = int(rng.integers(3, 7)) if cut.kind == 'realtime' else int(rng.integers(20, 60))
             r = rlt('stop', '--out', str(out), '--after-step', str(after), '--timeout', '60', timeout=150)
             assert r.returncode == 0, r.stderr
         else:
@@ -126,20 +126,24 @@ def _stop(cut: Cut, base: Path) -> Stopped:
             if cut.target == 'rlt':
                 os.kill(p.pid, signal.SIGKILL)
             elif cut.target == 'power':
+                janitor = ShmJanitor(every=0.0)
+                janitor.note(list(procs(marker)))
                 os.killpg(p.pid, signal.SIGKILL)
             elif cut.target == 'int':
                 os.kill(p.pid, signal.SIGINT)
             else:
-                pid = next(pid for pid, cmd in _procs(marker).items() if EXE[cut.target] in cmd)
+                pid = next(pid for pid, cmd in procs(marker).items() if EXE[cut.target] in cmd)
                 os.kill(pid, signal.SIGKILL)
         _out, err = p.communicate(timeout=150)
         end = time.monotonic() + 60
-        while _procs(marker) and time.monotonic() < end:
+        while procs(marker) and time.monotonic() < end:
             time.sleep(0.1)
-        assert not _procs(marker), f'left running: {_procs(marker)}'
+        assert not procs(marker), f'left running: {procs(marker)}'
+        if cut.target == 'power':  # the power is back: /dev/shm is empty after a reboot (nobody was left to clean)
+            janitor.clean()
         return Stopped(out, p.returncode, err)
     except Exception as exc:  # noqa: BLE001 - recorded, asserted by the cut's test
-        for pid in _procs(marker):
+        for pid in procs(marker):
             os.kill(pid, signal.SIGKILL)
         return Stopped(out, p.poll(), '', error=f'{type(exc).__name__}: {exc}')
 
@@ -163,11 +167,11 @@ def _stop_resume(out: Path) -> str:
         if p.poll() is not None or time.monotonic() > deadline:
             return f'the first resume ended before it was stopped: {p.communicate()[1][-2000:]}'
         time.sleep(0.005)
-    pid = next(pid for pid, cmd in _procs(str(out)).items() if EXE['restart_node'] in cmd)
+    pid = next(pid for pid, cmd in procs(str(out)).items() if EXE['restart_node'] in cmd)
     os.kill(pid, signal.SIGKILL)
     _out, err = p.communicate(timeout=150)
     end = time.monotonic() + 60
-    while _procs(str(out)) and time.monotonic() < end:
+    while procs(str(out)) and time.monotonic() < end:
         time.sleep(0.1)
     return '' if p.returncode == 1 and 'to go on: rlt resume' in err else f'exit {p.returncode}: {err[-2000:]}'
 
@@ -223,7 +227,7 @@ def resumed_realtime(resumed, tmp_path_factory) -> tuple[Path, dict[str, Stopped
 
 @pytest.mark.parametrize('cut', CUTS, ids=[c.name for c in CUTS])
 def test_a_stopped_run_resumes_to_the_uninterrupted_result(references, resumed, cut):
-    st, reference = resumed[cut.name], references[cut.kind]
+    st, reference = resumed[cut.name], references['paper' if cut.kind == 'early' else cut.kind]
     assert not st.error, st.error
     assert st.resume is not None and st.resume.returncode == 0, st.resume.stderr if st.resume else ''
     said = st.resume.stderr
@@ -284,21 +288,20 @@ def test_bad_input_to_resume_is_one_line_and_writes_nothing(reference, resumed, 
     cases.append((['resume', str(reference)], 'finished (200/200 steps)', reference))
     st = resumed['kill-restart']
     cases.append((['resume', str(st.out), '--run', 'rtht'], "no run 'rtht'", None))
-    # a bag cut in its first chunk: no message of the graph is left in it
+    # a bag cut inside its first chunk (1 kB of it: the header and a part of the chunk): no message is left in it
     early = tmp_path / 'early'
     shutil.copytree(st.out, early)
     shutil.rmtree(early / 'bags' / 'rlt.2')
     mcap = early / 'bags' / 'rlt' / 'rlt.mcap'
-    mcap.write_bytes(mcap.read_bytes()[:200_000])
+    mcap.write_bytes(mcap.read_bytes()[:1024])
     (early / 'bags' / 'rlt' / 'metadata.yaml').unlink()
     cases.append((['resume', str(early)], ('no /rlt/ topics: not a bag of the RTHT-RLT graph',  # as cut
                                            'no step was accepted in the record'), early))
     # a run stopped before its first step: its bag has the graph's statuses and no accepted step
     never = tmp_path / 'never'
-    p = subprocess.Popen([str(RLT), *RUN, '--out', str(never)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env=run_env())
+    p = _start(RUN, never)
     deadline = time.monotonic() + 60
-    while not any('rlt_actuator_sim/actuator_node' in c for c in _procs(str(never)).values()):
+    while not any('rlt_actuator_sim/actuator_node' in c for c in procs(str(never)).values()):
         assert p.poll() is None and time.monotonic() < deadline, p.communicate()
         time.sleep(0.01)
     p.send_signal(signal.SIGINT)
@@ -323,13 +326,8 @@ def test_a_changed_case_is_refused_naming_the_parameter(tmp_path):
     case = tmp_path / 'case.yaml'
     case.write_text(CASE.read_text())
     out = tmp_path / 'run'
-    p = subprocess.Popen([str(RLT), 'run', str(case), '--method', 'rlt', '--duration', '3', '--quiet', '--out',
-                          str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=run_env())
-    mcap = out / 'bags' / 'rlt' / 'rlt.mcap'
-    deadline = time.monotonic() + 120
-    while not (mcap.exists() and mcap.stat().st_size > 4e6):
-        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
-        time.sleep(0.01)
+    p = _start(['run', str(case), '--method', 'rlt', '--duration', '3', '--quiet'], out,
+               out / 'bags' / 'rlt' / 'rlt.mcap', 4e6)
     p.send_signal(signal.SIGINT)
     p.communicate(timeout=120)
     assert p.returncode == 130
@@ -367,13 +365,8 @@ def test_rlt_report_reads_the_segments_as_one_run(reference, resumed, tmp_path):
 def test_resuming_one_run_of_a_folder_keeps_the_others_results(tmp_path):
     """rlt run CASE (every run) stopped in its third run: the resume's results hold all three, compared."""
     out = tmp_path / 'all'
-    p = subprocess.Popen([str(RLT), 'run', 'paper-simulation', '--duration', '1', '--quiet', '--out', str(out)],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=run_env())
-    mcap = out / 'bags' / 'rlt-window' / 'rlt-window.mcap'
-    deadline = time.monotonic() + 180
-    while not (mcap.exists() and mcap.stat().st_size > 3e5):
-        assert p.poll() is None and time.monotonic() < deadline, p.communicate()
-        time.sleep(0.01)
+    p = _start(['run', 'paper-simulation', '--duration', '1', '--quiet'], out,
+               out / 'bags' / 'rlt-window' / 'rlt-window.mcap', 3e5)
     p.send_signal(signal.SIGINT)
     _o, err = p.communicate(timeout=120)
     assert p.returncode == 130 and 'to go on: rlt resume' in err and '--run rlt-window' in err, err
@@ -392,30 +385,16 @@ def test_resuming_one_run_of_a_folder_keeps_the_others_results(tmp_path):
     assert np.allclose(a['force'], b['force'], rtol=1e-9, atol=1e-9 * np.nanmax(np.abs(b['force'])), equal_nan=True)
 
 
-def test_a_resume_whose_rest_cannot_fit_is_refused_and_writes_nothing(tmp_path):
-    mnt = tmp_path / 'disk'
-    mnt.mkdir()
-    r = subprocess.run(['mount', '-t', 'tmpfs', '-o', 'size=64m', 'tmpfs', str(mnt)], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f'cannot mount a tmpfs here ({r.stderr.strip()})')
-    try:
-        out = mnt / 'run'
-        p = subprocess.Popen([str(RLT), *RUN, '--out', str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             text=True, env=run_env())
-        mcap = out / 'bags' / 'rlt' / 'rlt.mcap'
-        deadline = time.monotonic() + 120
-        while not (mcap.exists() and mcap.stat().st_size > 2e6):
-            assert p.poll() is None and time.monotonic() < deadline, p.communicate()
-            time.sleep(0.01)
-        p.send_signal(signal.SIGINT)
-        p.communicate(timeout=120)
-        assert p.returncode == 130
-        free = shutil.disk_usage(mnt).free
-        (mnt / 'filler').write_bytes(b'\0' * (free - (4 << 20)))  # 4 MB left: the rest of the run needs more
-        before = _tree(out)
-        r = rlt('resume', str(out))
-        lines = r.stderr.strip().splitlines()
-        assert r.returncode == 2 and len(lines) == 1 and 'of bag, and only' in lines[0], r.stderr
-        assert _tree(out) == before
-    finally:
-        subprocess.run(['umount', '-l', str(mnt)], check=False)
+def test_a_resume_whose_rest_cannot_fit_is_refused_and_writes_nothing(small_disk):
+    out = small_disk / 'run'
+    p = _start(RUN, out, out / 'bags' / 'rlt' / 'rlt.mcap', 2e6)
+    p.send_signal(signal.SIGINT)
+    p.communicate(timeout=120)
+    assert p.returncode == 130
+    free = shutil.disk_usage(small_disk).free
+    (small_disk / 'filler').write_bytes(b'\0' * (free - (4 << 20)))  # 4 MB left: the rest of the run needs more
+    before = _tree(out)
+    r = rlt('resume', str(out))
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and 'of bag, and only' in lines[0], r.stderr
+    assert _tree(out) == before

@@ -71,19 +71,18 @@ def _await_step(node: Any, ctx: Any, step: int, session: int, domain: int) -> bo
     import time
 
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from rlt_bringup.isolation import live_runs
-    from rlt_common import topics
+    from rlt_common import qos, topics
     from rlt_msgs.msg import RestoringForce
     reached: list[int] = [0]
 
     def on_force(msg: RestoringForce) -> None:
         if not session or msg.session == session:
             reached[0] = max(reached[0], int(msg.step))
-    # best effort and volatile: a watcher that never holds the test's lock-step topic back
-    node.create_subscription(RestoringForce, topics.RESTORING_FORCE, on_force,
-                             QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+    # the lock-step topic's own profile: joining late, the watcher gets the forces kept for late joiners at once
+    # (the writer keeps its last 1000: it never waits for a reader)
+    node.create_subscription(RestoringForce, topics.RESTORING_FORCE, on_force, qos.LOCKSTEP)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     checked = time.monotonic()

@@ -241,11 +241,11 @@ def _point(read: SegmentRead, rc: RunConfig, segment: int, where: str) -> tuple[
     when the record was cut in them), and what was lost after it."""
     import numpy as np
 
-    from rlt_restart_module.core import make_core
+    from rlt_restart_module.core import RestartLoadingCore
     from rlt_restart_module.params import config_from_params
     from rlt_restart_module.resume import RecordedLoad, RecordedSteps, resume_point
     total = int(read.config['ground_motion']['steps']) if read.config else 0
-    core = make_core('rlt', config_from_params(rc.restart_params), paced=False)
+    core = RestartLoadingCore(config_from_params(rc.restart_params), paced=False)
     last = _accepted(read)
     if last < 1:
         raise ResumeError(where, 'no step was accepted in the record: nothing to resume from (start it again '

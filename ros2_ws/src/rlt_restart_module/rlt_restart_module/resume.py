@@ -91,7 +91,7 @@ def refusal(method: str, config: StreamConfig) -> str:
     return ''
 
 
-def resume_point(core: StreamCore, steps: RecordedSteps, loads: Sequence[RecordedLoad], total_steps: int,
+def resume_point(core: RestartLoadingCore, steps: RecordedSteps, loads: Sequence[RecordedLoad], total_steps: int,
                  segment: int, source: str) -> ResumePoint:
     """The point after the last step of ``steps``, from the record.
 
@@ -115,9 +115,8 @@ def resume_point(core: StreamCore, steps: RecordedSteps, loads: Sequence[Recorde
     if not kept:
         raise ResumeError(where, f'no recorded load of this cycle ends at its force R_{i} = {r_i!r} N')
     previous, last = kept[-1], loads[-1]
-    n, cfg = core.n, core.config
-    if len(previous.command) != n * i + 1 and cfg.window.window <= 0:
-        raise ResumeError(where, f'its load has {len(previous.command)} samples, a full restart {n * i + 1}')
+    cfg = core.config
+    previous_span(core, len(previous.command), i, where)  # a load no window of the configuration gives is refused
     w0 = round(cfg.window.window / cfg.dt) if cfg.window.enabled else 0
     failed = int(np.sum(steps.checks_failed))
     since = int(np.flatnonzero(steps.checks_failed)[-1]) if failed else 0
@@ -133,7 +132,7 @@ def resume_point(core: StreamCore, steps: RecordedSteps, loads: Sequence[Recorde
                        counts=counts, segment=segment, source=source)
 
 
-def previous_span(core: RestartLoadingCore, length: int, step: int) -> tuple[LoadSpan, int]:
+def previous_span(core: RestartLoadingCore, length: int, step: int, where: str = '') -> tuple[LoadSpan, int]:
     """Where a load of ``length`` samples for d_step sat on the history, and its window (steps; 0: from t = 0).
 
     Raises:
@@ -144,8 +143,8 @@ def previous_span(core: RestartLoadingCore, length: int, step: int) -> tuple[Loa
         return LoadSpan(0, 0, n * step), 0
     w, rest = divmod(length - core._runup_samples - 1, n)
     if core._runup_samples <= 0 or rest or not 1 <= w < step:
-        raise ResumeError(f'step {step}', f'a load of {length} samples is neither a full restart ({n * step + 1}) '
-                                          f'nor a window of this configuration')
+        raise ResumeError(where or f'step {step}', f'a load of {length} samples is neither a full restart '
+                          f'({n * step + 1}) nor a window of this configuration')
     return LoadSpan(core._runup_samples, n * (step - w), n * step), w
 
 
