@@ -42,12 +42,13 @@ def main() -> int:
     u = np.linspace(0.0, 0.01, 1000)
     sp = ts.serialize_cdr(ts.types['rlt_msgs/msg/SetpointBlock'](
         session=1, header=header(ts), cycle=1, attempt=1, phase=0, sample_index=0, cycle_sample=0, sample_count=1000,
-        held=False, end_of_cycle=False, end_of_test=False, aborted=False, sample_period=0.001, command=u),
+        held=False, end_of_cycle=False, end_of_test=False, aborted=False, sample_period=0.001, command=u,
+        auth_sequence=0, auth_tag=np.zeros(32, np.uint8)),
         'rlt_msgs/msg/SetpointBlock')
     me = ts.serialize_cdr(ts.types['rlt_msgs/msg/MeasurementBlock'](
         session=1, header=header(ts), cycle=1, attempt=1, phase=0, sample_index=0, cycle_sample=0, sample_count=1000,
         held=False, end_of_cycle=False, end_of_test=False, aborted=False, underruns=0, displacement=u, velocity=u,
-        force=u),
+        force=u, auth_sequence=0, auth_tag=np.zeros(32, np.uint8)),
         'rlt_msgs/msg/MeasurementBlock')
     gb = args.blocks * (len(sp) + len(me)) / 1e9
     results: dict[str, list[float]] = {k: [] for k in ('write rosbags', 'write checked', 'read rosbags',

@@ -4,6 +4,13 @@
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/scripts/setup.sh"
+# The multi-host tests drop packets at random with nftables (this kernel may have no netem): from Debian, as root.
+if ! command -v nft >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+  echo "test: installing nftables with apt-get" >&2
+  { DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nftables >/dev/null 2>&1 \
+    || { apt-get update -qq >/dev/null 2>&1 && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nftables >/dev/null; }; } \
+    || echo "test: nftables could not be installed: the multi-host tests will skip" >&2
+fi
 source "$ROOT/scripts/env.sh"
 cd "$ROOT"
 # Stale Fast DDS shared-memory files left by killed processes make new participants spin: remove ours that

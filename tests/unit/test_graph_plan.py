@@ -24,7 +24,9 @@ def test_the_supervisor_and_the_launch_file_start_the_same_processes_with_the_sa
         mine, theirs = run.parameters[name]['ros__parameters'], launch.parameters[name]['ros__parameters']
         assert mine['session'] == 42 and theirs['session'] == 0
         assert mine['recorded'] is theirs['recorded'] is True
-        assert {k: v for k, v in mine.items() if k != 'session'} == {k: v for k, v in theirs.items() if k != 'session'}
+        assert {k: v for k, v in mine.items() if k not in ('session', 'key_file')} == {
+            k: v for k, v in theirs.items() if k not in ('session', 'key_file')}
+        assert theirs['key_file'].endswith('bag.launch/run.key')  # each start has its run key
     assert launch.parameters['numerical_node']['ros__parameters']['wait_for_start'] is True
     assert launch.parameters['restart_node']['ros__parameters']['record_window'] == RECORD_WINDOW  # accelerated
     rec = launch.parameters[RECORDER_NAME]['ros__parameters']

@@ -47,14 +47,16 @@ def measurement(ts, k, n=5, session=0):
     return ts.serialize_cdr(ts.types['rlt_msgs/msg/MeasurementBlock'](
         session=session, header=header(ts, k), cycle=k, attempt=1, phase=0, sample_index=k * n, cycle_sample=0, sample_count=n,
         held=False, end_of_cycle=True, end_of_test=False, aborted=False, underruns=0, displacement=x, velocity=-x,
-        force=2 * x),
+        force=2 * x, auth_sequence=0, auth_tag=np.zeros(32, np.uint8)),
         'rlt_msgs/msg/MeasurementBlock')
 
 
 def counts(ts, node, topics, values):
     return ts.serialize_cdr(ts.types['rlt_msgs/msg/PublicationCount'](
         session=0, header=header(ts), node=node, topics=topics, counts=np.array(values, dtype=np.uint64),
-        complete=True, dropped_topics=[], dropped_counts=np.array([], dtype=np.uint64)),
+        complete=True, dropped_topics=[], dropped_counts=np.array([], dtype=np.uint64), authenticated=False,
+        refused_topics=[], refused_unauthenticated=np.array([], dtype=np.uint64),
+        refused_replayed=np.array([], dtype=np.uint64)),
         'rlt_msgs/msg/PublicationCount')
 
 

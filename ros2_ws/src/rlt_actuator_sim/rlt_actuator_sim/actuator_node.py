@@ -27,7 +27,7 @@ from rlt_common import qos, topics
 from rlt_common.convert import setpoints_from_msg
 from rlt_common.errors import ProtocolError, RltError
 from rlt_common.modes import ClockMode
-from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
+from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_key, run_node
 from rlt_common.stopping import ABORTING
 from rlt_msgs.msg import SetpointBlock, TestStatus
 
@@ -53,7 +53,7 @@ class ActuatorNode(LifecycleNode):
         self._stopping = ''
         self._exiting_now = False
         self._stream_abort = ''  # the restart node's cause, once its controlled stop has begun
-        self.ledger = PublicationLedger(self, p.session, p.recorded)
+        self.ledger = PublicationLedger(self, p.session, p.recorded, run_key(self, p.key_file))
         self.status = StatusReporter(self, '', p.clock, self.ledger)
         self.out = ActuatorOutputs(self, self.ledger, p.clock, p.session, self.Ts, p.hardware is HardwareKind.UDP)
         self.sub_sp: Any = None

@@ -14,62 +14,18 @@ from __future__ import annotations
 import argparse
 import hashlib
 import hmac
-import os
 import secrets
-import stat
 import sys
 from pathlib import Path
 
 from rlt_common.errors import ConfigError
+from rlt_common.keys import KEY_BYTES, ReplayWindow, generate_key_file, read_key_file
 
-KEY_BYTES = 32   #: the lab key: 256 random bits
+__all__ = ['KEY_BYTES', 'LinkKey', 'ReplayWindow', 'SequenceMonitor', 'generate_key_file', 'new_nonce',
+           'read_key_file']
 TAG_SIZE = 32    #: HMAC-SHA256
 NONCE_SIZE = 16  #: per session and side
 _SESSION_LABEL = b'RLTB session'
-
-
-def generate_key_file(path: Path, force: bool = False) -> None:
-    """Write a new random key to ``path`` (64 hex digits and a newline), readable by its owner only (0600).
-
-    Raises:
-        ConfigError: If ``path`` exists (and not ``force``) or cannot be written.
-    """
-    flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if force else os.O_EXCL)
-    try:
-        fd = os.open(path, flags, 0o600)
-    except FileExistsError:
-        raise ConfigError(str(path), '', 'exists; a key is never overwritten (remove it first, or --force)') from None
-    except OSError as exc:
-        raise ConfigError(str(path), '', f'cannot write the key: {exc.strerror}') from None
-    with os.fdopen(fd, 'w') as f:
-        os.fchmod(f.fileno(), 0o600)  # also when an existing file was replaced with --force
-        f.write(secrets.token_hex(KEY_BYTES) + '\n')
-
-
-def read_key_file(path: Path) -> bytes:
-    """The lab key in ``path``.
-
-    Raises:
-        ConfigError: One line naming the file: missing, readable or writable by group or others (as ssh
-            refuses such a key), or not 64 hex digits.
-    """
-    try:
-        st = path.stat()
-        text = path.read_text(encoding='ascii', errors='replace').strip()
-    except OSError as exc:
-        raise ConfigError(str(path), '', f'cannot read the key file: {exc.strerror}') from None
-    if not stat.S_ISREG(st.st_mode):
-        raise ConfigError(str(path), '', 'the key file is not a regular file')
-    if st.st_mode & 0o077:
-        raise ConfigError(str(path), '', f'the key file is open to others (mode {stat.S_IMODE(st.st_mode):04o}); '
-                                         f'chmod 600 {path}')
-    try:
-        key = bytes.fromhex(text)
-    except ValueError:
-        key = b''
-    if len(key) != KEY_BYTES:
-        raise ConfigError(str(path), '', f'not a key: {2 * KEY_BYTES} hex digits expected (make one with rlt keygen)')
-    return key
 
 
 class LinkKey:
@@ -127,40 +83,6 @@ def new_nonce() -> bytes:
     return secrets.token_bytes(NONCE_SIZE)
 
 
-class ReplayWindow:
-    """Refuses a sequence number seen before, or older than the newest by ``size`` or more (as IPsec does), so a
-    datagram recorded earlier in the session cannot be played again; reordering within the window is accepted.
-
-    Args:
-        size: Sequence numbers behind the newest that are still accepted once each.
-    """
-
-    def __init__(self, size: int = 1024) -> None:
-        self.size = size
-        self.reset()
-
-    def reset(self) -> None:
-        self.highest = -1
-        self._bits = 0  # bit i: highest - i was seen
-
-    def accept(self, seq: int) -> str:
-        """Enter ``seq``: ``'new'`` (accept it), ``'repeated'`` (seen within the window: a network duplicate or
-        a replay, dropped either way) or ``'replayed'`` (older than the window: no network keeps a datagram
-        that long)."""
-        if seq > self.highest:
-            shift = seq - self.highest
-            self._bits = ((self._bits << shift) | 1) & ((1 << self.size) - 1) if shift < self.size else 1
-            self.highest = seq
-            return 'new'
-        back = self.highest - seq
-        if back >= self.size:
-            return 'replayed'
-        if self._bits >> back & 1:
-            return 'repeated'
-        self._bits |= 1 << back
-        return 'new'
-
-
 class SequenceMonitor:
     """Classifies the datagrams of one direction by their sequence number: in order, duplicate, reordered
     (older than one already seen), and the gaps left by missing ones (some may be filled later by reordered
@@ -200,10 +122,12 @@ class SequenceMonitor:
 
 
 def main(argv: list[str] | None = None, prog: str = 'keygen') -> int:
-    """``rlt keygen FILE [--force]`` / ``ros2 run rlt_actuator_sim keygen FILE``: a new lab key, mode 0600."""
-    ap = argparse.ArgumentParser(prog=prog, description='Write a new key of the controller link (protocol version '
-                                 '2): 256 random bits as 64 hex digits, readable by its owner only. Give the same '
-                                 'file to the bridge (actuator_node.controller_key_file) and to the controller.')
+    """``rlt keygen FILE [--force]`` / ``ros2 run rlt_actuator_sim keygen FILE``: a new run key, mode 0600."""
+    ap = argparse.ArgumentParser(prog=prog, description='Write a new run key: 256 random bits as 64 hex digits, '
+                                 'readable by its owner only. The graph authenticates its setpoints, measurements, '
+                                 'targets and forces with it (every node: key_file; rlt run --key-file), and the '
+                                 'controller link (protocol version 2) too: give the same file to the bridge '
+                                 '(actuator_node.controller_key_file) and to the controller.')
     ap.add_argument('file', type=Path, help='where to write it (never overwritten without --force)')
     ap.add_argument('--force', action='store_true', help='replace an existing file')
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)

@@ -204,6 +204,7 @@ class ActuatorParams(Params):
     exit_on_finish: bool
     session: int
     recorded: bool
+    key_file: str
 
     @property
     def stop_time(self) -> float:

@@ -73,6 +73,11 @@ LINK_DIAG = 'actuator_node: controller link'
 
 
 # -- metrics ----------------------------------------------------------------------------------------------
+#: What a run's metrics keep of the bag's loss account (rlt_recorder.recording: the account).
+RECORDING_KEYS = ('lossless', 'lost_messages', 'messages', 'stopped_by', 'nodes_announced', 'foreign_messages',
+                  'dropped_by_nodes', 'refused_messages', 'refused_by_nodes', 'authenticated_nodes', 'write_error')
+
+
 def longest_kept(rec: RunRecord) -> tuple[int, int] | None:
     """The kept (cycle, attempt) with the most load samples (RLT: the whole history), or ``None``."""
     return max(rec.kept, key=lambda k: int(np.sum(rec.kept[k].phase == LOAD)), default=None)
@@ -147,10 +152,7 @@ def run_metrics(rec: RunRecord) -> dict[str, Any]:
         'case': (rec.config or {}).get('case', {}).get('name', ''),
         'ended': rec.ended, 'stop': rec.stop, 'completed_steps': done, 'total_steps': rec.total_steps,
         'numerical_model': _model_summary(rec.config or {}),
-        'recording': None if acc is None else {k: acc.get(k) for k in ('lossless', 'lost_messages', 'messages',
-                                                                       'stopped_by', 'nodes_announced',
-                                                                       'foreign_messages', 'dropped_by_nodes',
-                                                                       'write_error')},
+        'recording': None if acc is None else {k: acc.get(k) for k in RECORDING_KEYS},
         'integrity': dict(rec.bag.integrity, summary=rec.bag.integrity_line()),
         # a resumed run: its bag segments, and each interruption (cause, test time, lab time lost)
         'segments': [{k: v for k, v in s.items() if k != 'interruption'} for s in rec.segments],

@@ -7,6 +7,9 @@
     ros2 lifecycle set /actuator_node configure && ros2 lifecycle set /actuator_node activate
     ros2 launch rlt_bringup rlt_graph.launch.py hardware:=udp        # through the UDP bridge and the emulator
     ros2 launch rlt_bringup rlt_graph.launch.py hardware:=udp emulator:=false controller:=192.168.1.20:47000
+    # a run across hosts (docs/multi_host.md), the same on both with ROS_DOMAIN_ID set:
+    ros2 launch rlt_bringup rlt_graph.launch.py role:=numerical session_file:=run.session key_file:=run.key
+    ros2 launch rlt_bringup rlt_graph.launch.py role:=lab session_file:=run.session key_file:=run.key
 
 The case file is validated and expanded into one ROS parameter file by the same code the ``rlt``
 command uses (:func:`rlt_bringup.launch_plan.graph_plan`: the processes of :mod:`rlt_bringup.topology`, their
@@ -24,7 +27,7 @@ stop: a controlled return to the initial state.
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
 
@@ -34,8 +37,12 @@ def _nodes(context):
     arg = lambda name: LaunchConfiguration(name).perform(context)  # noqa: E731
     p = plan(arg('case'), arg('method'), bag=arg('bag'), storage=arg('storage'), hardware=arg('hardware'),
              controller=arg('controller'), emulator=arg('emulator') == 'true', arm=arg('arm') == 'true',
-             duration=float(arg('duration')) if arg('duration') else None)
+             duration=float(arg('duration')) if arg('duration') else None, role=arg('role'),
+             session_file=arg('session_file'), key_file=arg('key_file'))
     out = []
+    if arg('role') != 'all':  # the hosts' DDS settings (UDP on every interface, the SUBNET range)
+        from rlt_bringup.dds import dds_environment
+        out += [SetEnvironmentVariable(k, v) for k, v in dds_environment('hosts').items()]
     for proc in p.processes:
         kind = LifecycleNode if proc.lifecycle else Node
         extra = {'namespace': ''} if proc.lifecycle else {}
@@ -61,5 +68,11 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('controller', default_value='', description='udp: HOST:PORT of the controller.'),
         DeclareLaunchArgument('emulator', default_value='true', description='udp: start the controller emulator '
                               '(on controller_port of the case, 47000 by default).'),
+        DeclareLaunchArgument('role', default_value='all', description='all (one host), or the host of a run '
+                              'across hosts: numerical (the numerical node) or lab (the others, recorder, gate).'),
+        DeclareLaunchArgument('session_file', default_value='', description='role numerical or lab: the session '
+                              '(rlt session FILE).'),
+        DeclareLaunchArgument('key_file', default_value='', description='role numerical or lab: the run key '
+                              '(rlt keygen FILE).'),
         OpaqueFunction(function=_nodes),
     ])

@@ -10,7 +10,10 @@
     rlt stop                 operator stop of the running test (rlt/stop): a controlled abort
     rlt resume DIR [--run RUN] [--allow-change NODE.PARAM --set NODE.PARAM=V]   go on with an interrupted run
     rlt controller-test HOST:PORT [--mode stream|upload] [--key-file F]   the controller protocol's conformance kit
-    rlt keygen FILE          a new key of the controller link (mode 0600)
+    rlt keygen FILE          a new run key: the graph's and the controller link's (mode 0600)
+    rlt session FILE         a new session id for one run across hosts
+    rlt node NODE --case CASE --session-file F --key-file K [--print]   one node of a run across hosts
+    rlt run CASE --method RUN --remote NODE[,NODE] --session-file F --key-file K   the rest of it, here
 
 ``run`` starts the three node processes over DDS for each method (``--backend udp``: the actuator node
 bridges to a controller over UDP, by default the controller emulator started on a free loopback port);
@@ -46,7 +49,8 @@ if TYPE_CHECKING:
 
 #: Commands that are programs of their own, by module (``main(argv, prog)``).
 _OWN_OPTIONS = {'emulator': 'rlt_actuator_sim.emulator', 'controller-test': 'rlt_actuator_sim.controller_test',
-                'keygen': 'rlt_actuator_sim.linkauth'}
+                'keygen': 'rlt_actuator_sim.linkauth', 'node': 'rlt_bringup.host_node',
+                'session': 'rlt_bringup.host_node:session_main'}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -77,10 +81,16 @@ def _parser() -> argparse.ArgumentParser:
                            help='udp: a running controller to bridge to (default: start the emulator)')
             p.add_argument('--emulator-args', default='', metavar='ARGS',
                            help="udp: extra arguments of the emulator, e.g. '--drop 0.05 --reorder 0.05'")
+            p.add_argument('--remote', default='', metavar='NODE[,NODE]',
+                           help='nodes started on other hosts (rlt node): waited for and checked, not started here')
+            p.add_argument('--session-file', type=Path, default=None, help='--remote: the session (rlt session)')
+            p.add_argument('--key-file', type=Path, default=None, help='the run key (rlt keygen; default: a new one)')
     for name, helptext in (('emulator', 'the controller emulator: a UDP actuator controller running the model'),
                            ('controller-test', "the conformance kit of a lab's controller: rlt controller-test "
                                                'HOST:PORT [--mode stream|upload] [--key-file F]'),
-                           ('keygen', 'a new key of the controller link (protocol version 2): rlt keygen FILE')):
+                           ('keygen', "a new run key, the graph's and the controller link's: rlt keygen FILE"),
+                           ('session', 'a new session id for one run across hosts: rlt session FILE'),
+                           ('node', 'one node of a case on this host, for a run across hosts (rlt node -h)')):
         sub.add_parser(name, help=helptext, add_help=False).add_argument('args', nargs=argparse.REMAINDER)
     p = sub.add_parser('stop', help='operator stop of the running test (rlt/stop): a controlled abort')
     p.add_argument('--timeout', type=float, default=10.0, help='wait this long for the restart node (s)')
@@ -166,13 +176,16 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] and argv[0] in _OWN_OPTIONS:  # their options are their own (argparse would take them as rlt's)
         import importlib
-        return int(importlib.import_module(_OWN_OPTIONS[argv[0]]).main(argv[1:], prog=f'rlt {argv[0]}'))
+        module, _, function = _OWN_OPTIONS[argv[0]].partition(':')
+        command = getattr(importlib.import_module(module), function or 'main')
+        return int(command(argv[1:], prog=f'rlt {argv[0]}'))
     args = _parser().parse_args(argv)
     if args.command in ('run', 'stop'):
         import os
 
         from rlt_bringup.graph import dds_environment
-        os.environ.update(dds_environment())  # before any participant: the run's own DDS settings
+        # before any participant: the run's own DDS settings (a run across hosts: the hosts')
+        os.environ.update(dds_environment('hosts' if getattr(args, 'remote', '') else 'supervisor'))
     if args.command == 'stop':
         from rlt_bringup.operator_stop import operator_stop
         return operator_stop(args.timeout, args.out, args.after_step)
@@ -265,9 +278,11 @@ def main(argv: list[str] | None = None) -> int:
             results_lock = lock_results(out, owner)
             locks.append(results_lock)
             _check_space(out, configs, args.storage)
+            from rlt_bringup.remote import multi_host_options
+            hosts = multi_host_options(args.remote, args.session_file, args.key_file, runs)
             claim = claim_domain(explicit_domain(), owner)
             locks.append(claim)
-            domain, session = claim.domain, new_session()
+            domain, session = claim.domain, hosts.session or new_session()
             owner.update(domain=domain, session=f'{session:#018x}')
             results_lock.update(owner)  # where a tool (or rlt stop --out) finds the run's graph
             claim.lock.update(owner)
@@ -296,8 +311,10 @@ def main(argv: list[str] | None = None) -> int:
                 try:
                     h = run_graph(rc, out, show_progress=not args.quiet, storage=args.storage,
                                   emulate_controller=emulate, emulator_args=emulator_args, domain=domain,
-                                  session=session, signals=signals, eta=etas.get(m))
+                                  session=session, signals=signals, eta=etas.get(m), remote=hosts.remote,
+                                  key_file=hosts.key_file)
                 finally:
+                    hosts.used(out)
                     # the results are written from the record whatever the first two signals said; a third skips
                     signals.interrupt_after = 3
                 if signals.exit_now:

@@ -32,7 +32,9 @@ def dds_environment(role: str = 'supervisor') -> dict[str, str]:
     (``FASTRTPS_DEFAULT_PROFILES_FILE``).
 
     Args:
-        role: ``node`` for the node processes: ``share/rlt_bringup/config/fastdds_nodes.xml`` with ROS 2's
+        role: ``hosts`` for every participant of a run across hosts: ``fastdds_hosts.xml`` (UDPv4 on every
+            interface, no shared memory) with the SUBNET range (:mod:`rlt_bringup.remote`); ``node`` for the
+            node processes: ``share/rlt_bringup/config/fastdds_nodes.xml`` with ROS 2's
             LOCALHOST range (shared memory and loopback UDP; a 50-ms writer heartbeat); ``supervisor`` for
             ``rlt``'s own participants (the monitor, ``rlt stop``, test probes): ``fastdds.xml``, loopback UDP
             only, so that a killed ``rlt`` leaves nothing in ``/dev/shm`` (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``
@@ -46,7 +48,8 @@ def dds_environment(role: str = 'supervisor') -> dict[str, str]:
     given = os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', '')
     if given and Path(given).parent != config:
         return {}  # the user's own profiles: theirs to keep
-    name, scope = ('fastdds_nodes.xml', 'LOCALHOST') if role == 'node' else ('fastdds.xml', 'SUBNET')
+    name, scope = {'node': ('fastdds_nodes.xml', 'LOCALHOST'),
+                   'hosts': ('fastdds_hosts.xml', 'SUBNET')}.get(role, ('fastdds.xml', 'SUBNET'))
     if not (config / name).is_file():
         return {}
     return {'FASTRTPS_DEFAULT_PROFILES_FILE': str(config / name), 'ROS_AUTOMATIC_DISCOVERY_RANGE': scope}
@@ -74,13 +77,13 @@ def explicit_domain() -> int | None:
     return int(env)
 
 
-def node_environment(domain: int) -> dict[str, str]:
-    """The environment of a run's processes: this one's, in ``domain``, with the nodes' DDS settings, unbuffered
-    output (their logs are read while they run), and this process named as their supervisor (they stop when
-    it dies, :func:`rlt_common.stopping.watch_supervisor`)."""
+def node_environment(domain: int, hosts: bool = False) -> dict[str, str]:
+    """The environment of a run's processes: this one's, in ``domain``, with the nodes' DDS settings (``hosts``:
+    those of a run across hosts), unbuffered output (their logs are read while they run), and this process named
+    as their supervisor (they stop when it dies, :func:`rlt_common.stopping.watch_supervisor`)."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
     env[SUPERVISOR_ENV] = str(os.getpid())
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    env.update(dds_environment('node'))
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET' if hosts else 'LOCALHOST')
+    env.update(dds_environment('hosts' if hosts else 'node'))
     env.pop(NICE_ENV, None)  # a niceness is given to a process by name (the recorder's), not inherited
     return env

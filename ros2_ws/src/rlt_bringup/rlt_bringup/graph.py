@@ -50,7 +50,8 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
               emulate_controller: bool = True, emulator_args: tuple[str, ...] = (), domain: int | None = None,
               session: int | None = None, signals: StopSignals | None = None,
               eta: Callable[[int, float], float] | None = None,
-              resume: dict[str, Any] | None = None) -> StepHistory:
+              resume: dict[str, Any] | None = None, remote: tuple[str, ...] = (),
+              key_file: Path | None = None) -> StepHistory:
     """Run one method of a case through the three-process graph (:class:`Supervisor`).
 
     Args:
@@ -72,12 +73,14 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
             test under control, a third makes every process exit at once.
         eta: The progress line's ETA ``(step, elapsed s) -> s`` left, from the run's plan (``None``: extrapolated).
         resume: A resumed run's ``resume`` section (``rlt resume``: its segment, point file and origin).
+        remote: Nodes started on other hosts (``rlt node``): waited for and checked, not started here.
+        key_file: The run key (``None``: a new one in ``params/``).
 
     Returns:
         The per-step history, with ``info`` holding the outcome (``aborted``, ``reason``, ``interrupted``)
         and timings.
     """
     options = RunOptions(show_progress, timeout, log_level, record, storage, emulate_controller, emulator_args, eta,
-                         resume)
+                         resume, remote, key_file)
     return Supervisor(rc, out_dir, options, domain, session, signals).run()
 

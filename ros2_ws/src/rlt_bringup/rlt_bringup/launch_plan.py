@@ -64,7 +64,8 @@ def stop_bound(rc: RunConfig) -> float:
 
 def graph_parameters(rc: RunConfig, *, session: int = 0, record: bool = True, bag: Path | None = None,
                      storage: str = 'mcap', run_config_file: Path | None = None,
-                     actuator: dict[str, Any] | None = None, resume: dict[str, Any] | None = None) -> dict[str, Any]:
+                     actuator: dict[str, Any] | None = None, resume: dict[str, Any] | None = None,
+                     key_file: Path | None = None) -> dict[str, Any]:
     """The ROS parameter file of one run of the graph.
 
     Args:
@@ -73,8 +74,10 @@ def graph_parameters(rc: RunConfig, *, session: int = 0, record: bool = True, ba
         record: A recorder is in the graph (``bag``, ``storage`` and ``run_config_file`` are its).
         actuator: Actuator parameters that replace the case's (the hardware, the controller's address).
         resume: A resumed run's ``resume`` section (its ``point_file`` goes to the numerical and restart nodes).
+        key_file: The run key every node and the recorder authenticate the graph with (``None``: none).
     """
     params: dict[str, Any] = rc.ros_parameters()
+    key = str(key_file) if key_file is not None else ''
     if resume:
         for name in ('numerical_node', 'restart_node'):
             params[name]['ros__parameters']['resume_file'] = str(resume['point_file'])
@@ -83,27 +86,29 @@ def graph_parameters(rc: RunConfig, *, session: int = 0, record: bool = True, ba
     for name in NODE_NAMES:
         params[name]['ros__parameters']['session'] = session
         params[name]['ros__parameters']['recorded'] = record  # each waits for the recorder before it ends
+        params[name]['ros__parameters']['key_file'] = key
     if record:
         if rc.clock == ClockMode.ACCELERATED:
             params['restart_node']['ros__parameters']['record_window'] = RECORD_WINDOW
         params[RECORDER_NAME] = {'ros__parameters': {
             'bag_path': str(bag), 'storage': storage, 'run_config_file': str(run_config_file), 'session': session,
-            'stop_after_nodes': ','.join(NODE_NAMES), 'stop_timeout': stop_bound(rc) + RECORDER_STOP_MARGIN}}
+            'stop_after_nodes': ','.join(NODE_NAMES), 'stop_timeout': stop_bound(rc) + RECORDER_STOP_MARGIN,
+            'key_file': key}}
     return params
 
 
-def emulated_controller(rc: RunConfig, params_dir: Path) -> dict[str, object]:
+def emulated_controller(rc: RunConfig, key_file: Path) -> dict[str, object]:
     """The actuator node's settings for the controller emulator ``rlt run`` starts (``hardware: udp``): a free
-    loopback port and, unless the case names a key, a key of this run's own (``params/<run>.key``, 0600), so the
-    link is authenticated (protocol version 2) as a lab's is. Empty for another hardware.
+    loopback port and, unless the case names a key, the run key ``key_file`` (the graph's, 0600), so the link is
+    authenticated (protocol version 2) as a lab's is. Empty for another hardware.
 
     Raises:
         ConfigError: A key file the case names that cannot be used (one line naming it).
     """
     if rc.actuator.get('hardware') != 'udp':
         return {}
-    from rlt_actuator_sim.linkauth import generate_key_file, read_key_file
     from rlt_bringup.dds import free_udp_port
+    from rlt_common.keys import read_key_file
     out: dict[str, object] = {'controller_host': '127.0.0.1', 'controller_port': free_udp_port()}
     if rc.actuator.get('controller_key_file'):  # the case's key: checked here, before anything starts
         try:
@@ -111,16 +116,23 @@ def emulated_controller(rc: RunConfig, params_dir: Path) -> dict[str, object]:
         except ConfigError as exc:
             raise ConfigError('actuator_node', 'controller_key_file', str(exc)) from None
     else:
-        key = params_dir / f'{rc.label}.key'
-        generate_key_file(key, force=True)
-        out['controller_key_file'] = str(key)
+        out['controller_key_file'] = str(key_file)
     return out
+
+
+def run_key_file(path: Path) -> Path:
+    """A new run key at ``path`` (mode 0600; one left by an earlier start of the same run is replaced)."""
+    from rlt_common.keys import generate_key_file
+    path.parent.mkdir(parents=True, exist_ok=True)
+    generate_key_file(path, force=True)
+    return path
 
 
 def graph_plan(rc: RunConfig, *, bag: Path, params_file: Path, run_config_file: Path, record: bool = True,
                storage: str = 'mcap', session: int = 0, actuator: dict[str, Any] | None = None,
                emulator: bool = True, emulator_args: tuple[str, ...] = (),
-               gate: tuple[str, ...] | None = None, resume: dict[str, Any] | None = None) -> GraphPlan:
+               gate: tuple[str, ...] | None = None, resume: dict[str, Any] | None = None,
+               key_file: Path | None = None) -> GraphPlan:
     """Write the parameter file (and, recorded, the run configuration) of one run; return its processes.
 
     Args:
@@ -130,9 +142,10 @@ def graph_plan(rc: RunConfig, *, bag: Path, params_file: Path, run_config_file: 
         gate: Start the ``start_gate`` executable last, with these arguments (``ros2 launch``; ``rlt run``
             gates the graph itself).
         resume: A resumed run's ``resume`` section (:func:`graph_parameters`; it goes into the run configuration).
+        key_file: The run key (:func:`graph_parameters`).
     """
     params = graph_parameters(rc, session=session, record=record, bag=bag, storage=storage,
-                              run_config_file=run_config_file, actuator=actuator, resume=resume)
+                              run_config_file=run_config_file, actuator=actuator, resume=resume, key_file=key_file)
     if record:
         write_run_config(rc, run_config_file, parameters={n: dict(params[n]['ros__parameters']) for n in NODE_NAMES},
                          extra={'resume': resume} if resume else None)
@@ -151,9 +164,14 @@ def graph_plan(rc: RunConfig, *, bag: Path, params_file: Path, run_config_file: 
     return GraphPlan(bag, params_file.parent, params_file, tuple(procs), params)
 
 
+#: The hosts of a run across hosts, as the launch file's ``role`` names them, and the nodes each starts
+#: (``lab`` also starts the recorder and the start gate; ``all`` is the single-host graph).
+ROLES = {'all': NODE_NAMES, 'numerical': ('numerical_node',), 'lab': ('actuator_node', 'restart_node')}
+
+
 def plan(case: str, method: str, bag: str = '', storage: str = 'mcap', hardware: str = '', controller: str = '',
          emulator: bool = True, arm: bool = True, duration: float | None = None,
-         here: Path | None = None) -> GraphPlan:
+         here: Path | None = None, role: str = 'all', session_file: str = '', key_file: str = '') -> GraphPlan:
     """The launch of ``method`` of ``case``, as ``rlt run`` validates and expands it.
 
     Args:
@@ -164,10 +182,18 @@ def plan(case: str, method: str, bag: str = '', storage: str = 'mcap', hardware:
         arm: The start gate arms the actuator; false: arm it by hand (``ros2 lifecycle set``).
         duration: Seconds of the excitation to run (default the case's).
         here: Directory of a relative ``bag`` (default the working directory).
+        role: ``all`` (one host), or the host of a run across hosts (:data:`ROLES`): ``numerical`` starts the
+            numerical node alone (as ``rlt node numerical_node``), ``lab`` the others with the recorder and the
+            gate (as ``rlt run --remote numerical_node``, less its configuration check); both take the run's
+            ``session_file`` and ``key_file``.
 
     Raises:
-        ConfigError: A bad case, run or argument (one line), or a bag that exists.
+        ConfigError: A bad case, run, role or argument (one line), or a bag that exists.
     """
+    if role not in ROLES:
+        raise ConfigError('launch', 'role', f'{role!r}: expected one of {", ".join(ROLES)}')
+    if role != 'all' and not (session_file and key_file):
+        raise ConfigError('launch', 'role', f'{role}: a run across hosts needs session_file and key_file')
     c = load_case(case)
     rc = c.run_config(method, duration=duration)
     act: dict[str, Any] = {}
@@ -183,5 +209,21 @@ def plan(case: str, method: str, bag: str = '', storage: str = 'mcap', hardware:
     if bag_path.exists():
         raise ConfigError('launch', 'bag', f'{bag_path} exists already; a bag is never overwritten')
     folder = bag_path.with_name(bag_path.name + '.launch')
-    return graph_plan(rc, bag=bag_path, params_file=folder / 'params.yaml', run_config_file=folder / 'run_config.json',
-                      storage=storage, actuator=act, emulator=emulator, gate=() if arm else ('--no-arm',))
+    session = 0
+    if role == 'all':
+        key = run_key_file(folder / 'run.key')
+    else:
+        from rlt_bringup.remote import read_session_file
+        from rlt_common.graphauth import GraphKey
+        key = Path(key_file).expanduser().resolve()
+        GraphKey.from_file(key)
+        session = read_session_file(Path(session_file).expanduser())
+    if act.get('hardware', rc.actuator.get('hardware')) == 'udp' and not rc.actuator.get('controller_key_file'):
+        act.setdefault('controller_key_file', str(key))  # the emulator and the bridge share the run key
+    full = graph_plan(rc, bag=bag_path, params_file=folder / 'params.yaml', run_config_file=folder / 'run_config.json',
+                      storage=storage, actuator=act, emulator=emulator, gate=() if arm else ('--no-arm',),
+                      key_file=key, session=session)
+    here_nodes = set(ROLES[role])
+    keep = tuple(p for p in full.processes
+                 if p.name in here_nodes or (role != 'numerical' and p.name not in NODE_NAMES))
+    return GraphPlan(full.bag, full.folder, full.params_file, keep, full.parameters)

@@ -9,6 +9,7 @@ import math
 import os
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 from rlt_analysis.history import StepHistory
@@ -80,16 +81,20 @@ class Monitor:
     """The monitor node of one run, in a ROS context of its own in ``domain``, seeing ``session`` only.
 
     Its participant uses ``rlt``'s DDS settings (loopback UDP, no shared memory: a killed ``rlt`` leaves
-    nothing in ``/dev/shm``). Every restoring force goes into ``hist``.
+    nothing in ``/dev/shm``; ``dds_role`` ``hosts``: a run across hosts'). Every restoring force goes into
+    ``hist``; with ``key_file`` (the run key) only authentic ones.
 
     Attributes:
         states: The latest ``(state, message)`` of each source on the status topic.
         aborts: ``(source, message)`` of each ABORTED status, in the order they came.
         last_step: The highest step of a restoring force received.
         timing: The latest ``/diagnostics`` values by status name.
+        config_hashes: The latest ``config_hash`` of each source's statuses.
+        heard: When each source was last heard (a status or heartbeat; monotonic s).
     """
 
-    def __init__(self, method: str, clock: str, domain: int, session: int, hist: StepHistory) -> None:
+    def __init__(self, method: str, clock: str, domain: int, session: int, hist: StepHistory,
+                 key_file: Path | None = None, dds_role: str = 'supervisor') -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.experimental import EventsExecutor
@@ -97,23 +102,28 @@ class Monitor:
 
         from rlt_common import qos, topics
         from rlt_common.convert import from_time
+        from rlt_common.graphauth import GraphKey
         from rlt_common.ros import SessionFence, StatusReporter
-        from rlt_msgs.msg import LoadingTarget, RestoringForce, TestStatus
+        from rlt_msgs.msg import Heartbeat, LoadingTarget, RestoringForce, TestStatus
 
         self.states: dict[str, tuple[int, str]] = {}
         self.aborts: list[tuple[str, str]] = []
         self.last_step = 0
         self.targets = 0
         self.timing: dict[str, dict[str, str]] = {}
+        self.config_hashes: dict[str, str] = {}  # the latest config_hash of each source's statuses
+        self.heard: dict[str, float] = {}  # when each node was last heard (status or heartbeat; monotonic s)
         self._status = TestStatus
         self._trigger = Trigger
-        os.environ.update(dds_environment('supervisor'))  # read when the participant is created
+        os.environ.update(dds_environment(dds_role))  # read when the participant is created
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node(MONITOR_NAME, context=self.context)
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
-        fence = SessionFence(self.node, session)  # the monitor sees this run's messages only
+        key = GraphKey.from_file(key_file) if key_file is not None else None
+        fence = SessionFence(self.node, session, key)  # the monitor sees this run's authentic messages only
+        self.fence = fence
 
         def on_target(msg: LoadingTarget) -> None:
             hist.target[msg.step] = msg.displacement
@@ -128,6 +138,8 @@ class Monitor:
             if msg.state == TestStatus.STATE_ABORTED and self.states.get(msg.source, (0,))[0] != msg.state:
                 self.aborts.append((msg.source, msg.message))
             self.states[msg.source] = (msg.state, msg.message)
+            self.config_hashes[msg.source] = msg.config_hash
+            self.heard[msg.source] = time.monotonic()
             if msg.state == TestStatus.STATE_RUNNING and msg.source == 'restart_node':
                 hist.info['test_time_s'] = msg.test_time
 
@@ -137,7 +149,11 @@ class Monitor:
 
         self._stream = [fence.subscription(LoadingTarget, topics.TARGET, on_target, qos.LOCKSTEP),
                         fence.subscription(RestoringForce, topics.RESTORING_FORCE, on_force, qos.LOCKSTEP)]
+        def on_heartbeat(msg: Heartbeat) -> None:
+            self.heard[msg.source] = time.monotonic()
+
         self._others = [fence.subscription(TestStatus, topics.STATUS, on_status, qos.STATUS),
+                        fence.subscription(Heartbeat, topics.HEARTBEAT, on_heartbeat, qos.HEARTBEAT),
                         self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics,
                                                       qos.DIAGNOSTICS)]
         self.start_client = self.node.create_client(Trigger, topics.START)
@@ -196,3 +212,24 @@ class Monitor:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def recording_summary(bag: Path) -> dict[str, Any] | None:
+    """What the bag's metadata says of the recording (its loss account and one-line summary); ``None`` when the
+    recorder could not close the bag."""
+    from rlt_analysis.bag import read_metadata, recording_account
+    from rlt_common.errors import RltError
+    try:
+        info = read_metadata(bag)
+    except RltError:
+        info = None
+    if info is None:
+        return None
+    acc = recording_account(info.get('custom_data') or {})
+    if acc is None:
+        return None
+    from rlt_analysis.run_metrics import RECORDING_KEYS
+    from rlt_recorder.recording import summary_line
+    out = {k: acc.get(k) for k in RECORDING_KEYS}
+    out['summary'] = summary_line(acc)
+    return out

@@ -17,9 +17,10 @@ from rlt_bringup.case import RunConfig
 from rlt_bringup.dds import explicit_domain, node_environment
 from rlt_bringup.gate import ARM_GRACE, actuator_recorded, arm, ready_to_release
 from rlt_bringup.isolation import DomainClaim, claim_domain, new_session
-from rlt_bringup.launch_plan import GraphPlan, emulated_controller, graph_plan, stop_bound
-from rlt_bringup.monitor import Monitor, cause_first, progress_line, root_cause
+from rlt_bringup.launch_plan import GraphPlan, emulated_controller, graph_plan, run_key_file, stop_bound
+from rlt_bringup.monitor import Monitor, cause_first, progress_line, recording_summary, root_cause
 from rlt_bringup.processes import Launcher, Proc, ShmJanitor, end_emulator, end_nodes, end_recorder, stragglers
+from rlt_bringup.remote import remote_pending, wait_remote
 from rlt_bringup.topology import ACTUATOR, EMULATOR, RECORDER_NAME
 from rlt_common.errors import RltError
 from rlt_common.modes import ClockMode, Method
@@ -48,6 +49,8 @@ class RunOptions:
     emulator_args: tuple[str, ...] = ()
     eta: Callable[[int, float], float] | None = None  # the plan's ETA (step, elapsed s) -> s left
     resume: dict[str, Any] | None = None  # rlt resume: the run configuration's resume section (segment, point file)
+    remote: tuple[str, ...] = ()  # nodes started on other hosts (rlt node): waited for, checked, not started here
+    key_file: Path | None = None  # the run key (None: a new one in params/); a multi-host run's is the operator's
 
 
 class Supervisor:
@@ -69,6 +72,8 @@ class Supervisor:
         self.signals = signals or StopSignals(prog='rlt')
         self._claim: DomainClaim | None = None
         self.bound = stop_bound(rc)
+        # a remote node silent this long has gone (its host or link is down): the watch stops waiting for it
+        self.silence = max(rc.actuator['heartbeat_timeout'], rc.restart['heartbeat_timeout']) + 2.0
         self.tag = f'{rc.label}.{options.resume["segment"]}' if options.resume else rc.label
         self.bag = out_dir / 'bags' / self.tag
         self.log_dir = out_dir / 'logs'
@@ -109,6 +114,7 @@ class Supervisor:
             try:
                 try:
                     self.start_processes()
+                    self.wait_remote()
                     self.wait_recorder()
                     self.arm()
                     self.wait_ready()
@@ -151,11 +157,13 @@ class Supervisor:
             if self.bag.exists():
                 raise RltError(f'{self.bag}: exists already; a bag is never overwritten')
             self.bag.parent.mkdir(parents=True, exist_ok=True)
-        actuator = emulated_controller(rc, pdir) if self.opt.emulate_controller else {}
-        plan = graph_plan(rc, bag=self.bag, params_file=pdir / f'{self.tag}.yaml',
+        self.key_file = self.opt.key_file or run_key_file(pdir / f'{self.tag}.key')
+        emulate = self.opt.emulate_controller and ACTUATOR.name not in self.opt.remote
+        actuator = emulated_controller(rc, self.key_file) if emulate else {}
+        plan = graph_plan(rc, bag=self.bag, params_file=pdir / f'{self.tag}.yaml', key_file=self.key_file,
                           run_config_file=pdir / f'{self.tag}.run_config.json', record=self.opt.record,
                           storage=self.opt.storage, session=self.session, actuator=actuator,
-                          emulator=self.opt.emulate_controller, emulator_args=self.opt.emulator_args,
+                          emulator=emulate, emulator_args=self.opt.emulator_args,
                           resume=self.opt.resume)
         if self.opt.show_progress:
             print(f'rlt: {rc.label}: ROS domain {self.domain}, session {self.session:#018x} (operator stop: rlt stop)',
@@ -172,9 +180,11 @@ class Supervisor:
         held theirs back by 0.1-0.8 s on a loaded host.
         """
         assert self.domain is not None  # claimed by the first step
-        launcher = Launcher(node_environment(self.domain), self.log_dir, self.tag, self.opt.log_level)
+        remote = self.opt.remote
+        launcher = Launcher(node_environment(self.domain, hosts=bool(remote)), self.log_dir, self.tag,
+                            self.opt.log_level)
         try:
-            for p in self.plan.processes:
+            for p in (p for p in self.plan.processes if p.name not in remote):
                 started = launcher.start(p, self.plan.params_file)
                 if p.name == EMULATOR.name:
                     self.emulator = started
@@ -183,7 +193,15 @@ class Supervisor:
                 else:
                     self.procs.append(started)
         finally:
-            self.monitor = Monitor(self.rc.method, self.rc.clock, self.domain, self.session, self.hist)
+            self.monitor = Monitor(self.rc.method, self.rc.clock, self.domain, self.session, self.hist,
+                                   self.key_file, 'hosts' if remote else 'supervisor')
+
+    def wait_remote(self) -> None:
+        """The nodes of other hosts are in the run's session with its configuration (:mod:`rlt_bringup.remote`)."""
+        if self.opt.remote and not self.look():
+            from rlt_common.graphauth import GraphKey
+            self.hist.info['remote'] = wait_remote(self.monitor, self.opt.remote, self.plan.parameters,
+                                                   GraphKey.from_file(self.key_file).fingerprint, self.look)
 
     def wait_recorder(self) -> None:
         """Gate stage 1: the recorder has subscribed to the actuator's topics, then :data:`ARM_GRACE` passes,
@@ -240,7 +258,7 @@ class Supervisor:
         every = 10.0 if rc.clock == ClockMode.REALTIME else 2.0
         period = rc.restart['cycle_period'] if rc.method == Method.RLT and rc.clock == ClockMode.REALTIME else 0.0
         t_all_ended: float | None = None
-        while any(p.alive for p in self.procs):
+        while any(p.alive for p in self.procs) or remote_pending(m, self.opt.remote, self.silence):
             m.spin(0.05)
             self.look()
             if t_all_ended is None and m.all_finished():
@@ -379,22 +397,3 @@ class Supervisor:
                 self.say_aborted('; '.join(f'{n} ended before the test started (exit code {c})' for n, c in gone))
         return self.stop_at is not None
 
-
-def recording_summary(bag: Path) -> dict[str, Any] | None:
-    """What the bag's metadata says of the recording (its loss account and one-line summary); ``None`` when the
-    recorder could not close the bag."""
-    from rlt_analysis.bag import read_metadata, recording_account
-    try:
-        info = read_metadata(bag)
-    except RltError:
-        info = None
-    if info is None:
-        return None
-    acc = recording_account(info.get('custom_data') or {})
-    if acc is None:
-        return None
-    from rlt_recorder.recording import summary_line
-    out = {k: acc.get(k) for k in ('lossless', 'lost_messages', 'messages', 'nodes_announced', 'stopped_by',
-                                   'foreign_messages', 'dropped_by_nodes', 'write_error')}
-    out['summary'] = summary_line(acc)
-    return out

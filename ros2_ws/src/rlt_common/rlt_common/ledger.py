@@ -1,5 +1,6 @@
-"""Publication counting and session fencing of a node (rclpy glue): what each node publishes, counted and
-announced at its end for the recorder's loss account, and subscriptions that see one run's messages only."""
+"""Publication counting, session fencing and authentication of a node (rclpy glue): what each node publishes,
+counted, tagged (:mod:`rlt_common.graphauth`) and announced at its end for the recorder's loss account, and
+subscriptions that see one run's authentic messages only."""
 
 # mypy: disallow-untyped-calls=False, warn-return-any=False
 # (rclpy glue, as rlt_common.ros: rclpy is partly annotated, so strict calls into it cannot hold)
@@ -11,17 +12,53 @@ from collections.abc import Callable
 from typing import Any
 
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message, serialize_message
+
+from rlt_common.graphauth import GraphKey, Sealer, Verdict
+
+
+def authenticated(msg_type: type) -> bool:
+    """Whether the graph authenticates messages of ``msg_type`` (it ends with ``auth_sequence``, ``auth_tag``)."""
+    fields = list(getattr(msg_type, 'get_fields_and_field_types', dict)())
+    return fields[-2:] == ['auth_sequence', 'auth_tag']
+
+
+def run_key(node: Node, key_file: str) -> GraphKey | None:
+    """The run key a node's ``key_file`` parameter names, or ``None`` for none (logged: unauthenticated).
+
+    Raises:
+        ConfigError: One line naming the node, ``key_file`` and the file's problem (missing, open to others...).
+    """
+    from pathlib import Path
+
+    from rlt_common.errors import ConfigError
+    if not key_file:
+        node.get_logger().warning('no key_file: this graph\'s setpoints, measurements, targets and forces are '
+                                  'neither tagged nor checked (rlt run gives every node a run key)')
+        return None
+    try:
+        key = GraphKey.from_file(Path(key_file).expanduser())
+    except ConfigError as exc:
+        raise ConfigError(node.get_name(), 'key_file', str(exc)) from None
+    node.get_logger().info(f'graph authenticated with run key {key.fingerprint}')
+    return key
 
 
 class CountedPublisher:
-    """A publisher that counts what it publishes (see :class:`PublicationLedger`)."""
+    """A publisher that counts what it publishes (see :class:`PublicationLedger`) and, given a sealer, numbers
+    and tags each message (:class:`rlt_common.graphauth.Sealer`)."""
 
-    def __init__(self, publisher: Any) -> None:
+    def __init__(self, publisher: Any, sealer: Sealer | None = None) -> None:
         self.publisher = publisher
         self.count = 0
+        self._sealer = sealer
 
     def publish(self, msg: Any) -> None:
-        self.publisher.publish(msg)
+        if self._sealer is None:
+            self.publisher.publish(msg)
+        else:
+            msg.auth_sequence = self._sealer.next_sequence()
+            self.publisher.publish(self._sealer.seal(serialize_message(msg)))
         self.count += 1
 
     @property
@@ -36,27 +73,35 @@ class CountedPublisher:
 
 
 class SessionFence:
-    """Subscriptions that see only one session's messages (the first field of every ``rlt_msgs`` message).
+    """Subscriptions that see only one session's messages (the first field of every ``rlt_msgs`` message) and,
+    with the run key, only authentic ones.
 
     A message of another session (another run in the same ROS domain, or a stale transient-local sample of
     an earlier one) is dropped unread and counted in :attr:`dropped`; the first on each topic is logged as
-    a warning.
+    a warning. With ``key``, a message of an authenticated type (:func:`authenticated`) is checked on its raw
+    bytes before it is deserialized: one unauthenticated or replayed is refused, counted in :attr:`refused`
+    (per topic and :class:`~rlt_common.graphauth.Verdict`) and logged the first time on each topic.
 
     Args:
         node: The node.
         session: The run's session id; 0 for none (a graph started by hand: it drops other sessions too).
+        key: The run key; ``None``: nothing is checked.
     """
 
-    def __init__(self, node: Node, session: int) -> None:
+    def __init__(self, node: Node, session: int, key: GraphKey | None = None) -> None:
         self._node = node
         self.session = int(session)
+        self.key = key
         self.dropped: dict[str, int] = {}
+        self.refused: dict[str, dict[Verdict, int]] = {}
 
     def subscription(self, msg_type: type, topic: str, callback: Callable[[Any], None], qos_profile: Any) -> Any:
-        """``node.create_subscription`` whose callback sees only this session's messages."""
+        """``node.create_subscription`` whose callback sees only this session's (authentic) messages."""
         session = self.session
         dropped = self.dropped
         name = self._node.resolve_topic_name(topic)
+        if self.key is not None and authenticated(msg_type):
+            return self._checked(msg_type, name, callback, qos_profile)
 
         def admit(msg: Any) -> None:
             if msg.session == session:
@@ -69,6 +114,34 @@ class SessionFence:
                     f'dropped a message of session {msg.session:#x} on {name} (this run is {session:#x}): another '
                     'run shares this ROS domain; its messages are counted and ignored')
         return self._node.create_subscription(msg_type, topic, admit, qos_profile)
+
+    def _checked(self, msg_type: type, name: str, callback: Callable[[Any], None], qos_profile: Any) -> Any:
+        assert self.key is not None
+        fingerprint = self.key.fingerprint
+        verifier = self.key.verifier(name)
+        session = self.session.to_bytes(8, 'little')
+        dropped, refused = self.dropped, self.refused
+        logger = self._node.get_logger()
+
+        def admit_raw(data: bytes) -> None:
+            if data[4:12] != session:  # the session, first field (a little-endian CDR: rclpy writes no other)
+                n = dropped.get(name, 0)
+                dropped[name] = n + 1
+                if n == 0:
+                    logger.warning(f'dropped a message of another session on {name} (this run is '
+                                   f'{self.session:#x}): another run shares this ROS domain; its messages are '
+                                   'counted and ignored')
+                return
+            verdict = verifier.check(data)
+            if verdict is Verdict.OK:
+                callback(deserialize_message(data, msg_type))
+                return
+            counts = refused.setdefault(name, dict.fromkeys((Verdict.UNAUTHENTICATED, Verdict.REPLAYED), 0))
+            counts[verdict] += 1
+            if counts[verdict] == 1:
+                logger.warning(f'refused a {verdict.value} message on {name}: it did not come from this run\'s '
+                               'graph (run key ' + fingerprint + '); such messages are counted and ignored')
+        return self._node.create_subscription(msg_type, name, admit_raw, qos_profile, raw=True)
 
 
 class PublicationLedger:
@@ -86,13 +159,16 @@ class PublicationLedger:
         recorded: The run is recorded by ``recorder_node``: before announcing, wait until it has subscribed
             to every topic this node publishes (a node stopped during start-up may end before the recorder
             has seen its topics; their transient-local history then still reaches the bag).
+        key: The run key: what the node publishes of an authenticated type is tagged, what it receives is
+            checked (:class:`SessionFence`); ``None``: neither.
     """
 
-    def __init__(self, node: Node, session: int = 0, recorded: bool = False) -> None:
+    def __init__(self, node: Node, session: int = 0, recorded: bool = False, key: GraphKey | None = None) -> None:
         from rlt_common import qos, topics
         from rlt_msgs.msg import PublicationCount
         self._node = node
-        self.fence = SessionFence(node, session)
+        self.key = key
+        self.fence = SessionFence(node, session, key)
         self.session = self.fence.session
         self.dropped = self.fence.dropped
         self.recorded = recorded
@@ -103,7 +179,9 @@ class PublicationLedger:
 
     def publisher(self, msg_type: type, topic: str, qos_profile: Any) -> CountedPublisher:
         """``node.create_publisher`` with counting."""
-        p = CountedPublisher(self._node.create_publisher(msg_type, topic, qos_profile))
+        pub = self._node.create_publisher(msg_type, topic, qos_profile)
+        sealer = self.key.sealer(pub.topic_name) if self.key is not None and authenticated(msg_type) else None
+        p = CountedPublisher(pub, sealer)
         self._publishers.append(p)
         return p
 
@@ -161,6 +239,11 @@ class PublicationLedger:
         msg.complete = complete
         msg.dropped_topics = list(self.dropped)
         msg.dropped_counts = [int(c) for c in self.dropped.values()]
+        msg.authenticated = self.key is not None
+        refused = self.fence.refused
+        msg.refused_topics = list(refused)
+        msg.refused_unauthenticated = [int(c[Verdict.UNAUTHENTICATED]) for c in refused.values()]
+        msg.refused_replayed = [int(c[Verdict.REPLAYED]) for c in refused.values()]
         self._announce.publish(msg)
         left = max(0.5, deadline - time.monotonic())
         return bool(self._announce.wait_for_all_acked(Duration(seconds=left))) and complete

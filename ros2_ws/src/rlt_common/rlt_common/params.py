@@ -245,10 +245,54 @@ SESSION = ParamSpec('session', int, 0, "The run's session id (rlt run draws a ra
 RECORDED = ParamSpec('recorded', bool, False, 'The run is recorded by recorder_node: the restart node watches its '
                      'heartbeat (a dead or hung recorder stops the test), and every node waits for it to subscribe to '
                      'its topics before it ends.')
+#: The run key's file (``rlt run`` makes one per run; multi-host runs read one made by ``rlt keygen``).
+KEY_FILE = ParamSpec('key_file', str, '', 'The run key (rlt keygen; mode 0600): this node tags every setpoint block, '
+                     'measurement block, target and force it publishes (HMAC-SHA256) and refuses, counted, every one '
+                     'it receives that is unauthenticated or replayed (docs/multi_host.md). Empty: none is tagged or '
+                     'checked (a graph started by hand, warned at start).')
 #: Parameters every node of the graph takes from the runner.
-RUN_PARAMETERS: tuple[ParamSpec, ...] = (SESSION, RECORDED)
+RUN_PARAMETERS: tuple[ParamSpec, ...] = (SESSION, RECORDED, KEY_FILE)
 #: The point a resumed run goes on from (``rlt resume`` sets it on the numerical and restart nodes).
 RESUME_FILE = ParamSpec('resume_file', str, '', 'The resume point of an interrupted run (an .npz that rlt resume '
                         'writes from the bag, rlt_common.resume): the numerical node re-integrates with its recorded '
                         'forces, the restart node restores its core at the end of the last accepted cycle. Empty: a '
                         'test from step 0.')
+
+
+#: Parameters that name a file on the node's own host: their paths may differ between hosts, so the
+#: configuration hash leaves them out (the run key is in it by its fingerprint instead).
+HOST_LOCAL = frozenset({'key_file', 'resume_file'})
+
+
+def run_configuration(specs: Sequence[ParamSpec], values: Mapping[str, Any]) -> dict[str, ParamValue]:
+    """The values a node runs with, in ``specs``' order, each of its spec's type (a missing one: its default),
+    without the :data:`HOST_LOCAL` ones: what :func:`config_hash` hashes."""
+    out: dict[str, ParamValue] = {}
+    for s in specs:
+        if s.name in HOST_LOCAL:
+            continue
+        v = values.get(s.name, s.default)
+        out[s.name] = s.check(v, 'configuration') if not isinstance(v, enum.Enum) else str(v.value)
+    return out
+
+
+def config_hash(configuration: Mapping[str, ParamValue], key_fingerprint: str = '') -> str:
+    """16 hex digits of SHA-256 over a node's :func:`run_configuration` and its run key's fingerprint
+    (floats by ``repr``: the same double gives the same text on every host)."""
+    import hashlib
+    import json
+    text = json.dumps([[k, repr(v) if isinstance(v, float) else v] for k, v in configuration.items()]
+                      + [['key', key_fingerprint]], separators=(',', ':'))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def first_difference(expected: Mapping[str, ParamValue], actual: Mapping[str, Any]) -> str | None:
+    """The first parameter of ``expected`` whose value ``actual`` lacks or holds otherwise, as
+    ``name: VALUE here, VALUE there``; ``None`` when they agree."""
+    for k, v in expected.items():
+        if k not in actual:
+            return f'{k}: {v!r} here, not declared there'
+        a = actual[k]
+        if a != v or type(a) is not type(v):
+            return f'{k}: {v!r} here, {a!r} there'
+    return None

@@ -15,11 +15,12 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 
 from rlt_common.heartbeat import Heartbeats
-from rlt_common.ledger import CountedPublisher, PublicationLedger, SessionFence
-from rlt_common.params import ParamSpec, ParamValue
+from rlt_common.ledger import CountedPublisher, PublicationLedger, SessionFence, run_key
+from rlt_common.params import ParamSpec, ParamValue, config_hash, run_configuration
 
 __all__ = ['EXIT_SIGNALLED', 'SIGNAL_POLL', 'CountedPublisher', 'GraphNode', 'Heartbeats', 'PublicationLedger',
-           'SessionFence', 'StatusReporter', 'declare_parameters', 'descriptor', 'log_one_line_error', 'run_node']
+           'SessionFence', 'StatusReporter', 'declare_parameters', 'descriptor', 'log_one_line_error', 'run_key',
+           'run_node']
 
 _ROS_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
               float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
@@ -66,6 +67,8 @@ def declare_parameters(node: Node, specs: Sequence[ParamSpec]) -> dict[str, Para
                 spec.check(given.value, node.get_name())  # raises with the spec's own wording
             raise ConfigError(node.get_name(), spec.name, str(exc).splitlines()[0]) from exc
         out[spec.name] = spec.check(value, node.get_name())
+    # what the node's statuses say it runs with (StatusReporter.config_hash): a multi-host runner checks it
+    node.rlt_configuration = run_configuration(specs, out)  # type: ignore[attr-defined]
     return out
 
 
@@ -89,6 +92,10 @@ class StatusReporter:
         self.method = method
         self.clock = clock
         self.state = TestStatus.STATE_STARTING
+        key = ledger.key if ledger is not None else None
+        configuration = getattr(node, 'rlt_configuration', None)
+        self.config_hash = (config_hash(configuration, key.fingerprint if key is not None else '')
+                            if configuration is not None else '')
 
     def publish(self, state: int, *, step: int = 0, total_steps: int = 0, cycle: int = 0, attempt: int = 0,
                 samples: int = 0, test_time: float = 0.0, message: str = '') -> None:
@@ -104,6 +111,7 @@ class StatusReporter:
         msg.samples = samples
         msg.test_time = test_time
         msg.message = message
+        msg.config_hash = self.config_hash
         self.state = state
         self._pub.publish(msg)
 

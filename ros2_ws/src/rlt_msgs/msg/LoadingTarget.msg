@@ -8,3 +8,6 @@ float64 step_time           # i * dt: time of this step in the excitation record
 float64 displacement        # target d_i at the interface degree of freedom (m)
 float64 compute_time        # wall-clock time the numerical model spent on this step (s)
 float64 emulated_delay      # emulated computational delay charged for this step (s); 0 if none
+uint64 auth_sequence        # graph authentication (docs/multi_host.md): 1, 2, ... per publisher and topic; 0: none
+uint8[32] auth_tag          # HMAC-SHA256, with the run key's key of this topic, of the CDR serialization of every
+                            # field before this one (so it must stay the last field); zeros: unauthenticated

@@ -19,3 +19,6 @@ uint32 underruns            # real time: samples of this block not in the actuat
 float64[] displacement      # measured actuator displacement (m)
 float64[] velocity          # measured actuator velocity (m/s)
 float64[] force             # measured specimen restoring force (N)
+uint64 auth_sequence        # graph authentication (docs/multi_host.md): 1, 2, ... per publisher and topic; 0: none
+uint8[32] auth_tag          # HMAC-SHA256, with the run key's key of this topic, of the CDR serialization of every
+                            # field before this one (so it must stay the last field); zeros: unauthenticated

@@ -9,3 +9,7 @@ uint64[] counts             # messages published on topics[k]
 bool complete               # true when every reliable reader acknowledged every message in time
 string[] dropped_topics     # topics on which this node received messages of another session (another run in
 uint64[] dropped_counts     # its ROS domain) and dropped them unread: how many on dropped_topics[k]
+bool authenticated          # this node tagged and checked the graph's messages with the run key (key_file)
+string[] refused_topics     # topics on which this node refused messages of its own session: unauthenticated
+uint64[] refused_unauthenticated  # (no tag, a wrong one) and replayed (a tag seen before), per refused_topics[k]
+uint64[] refused_replayed

@@ -34,3 +34,6 @@ float64 fit_delay_std
 bool fit_confident          # within the confidence bounds: the compensator uses it
 float64 compensator_time    # wall time of the compensator for that load: its commands and its learning (s)
 uint32 replays              # loads of this step played again because the compensator had changed their commands
+uint64 auth_sequence        # graph authentication (docs/multi_host.md): 1, 2, ... per publisher and topic; 0: none
+uint8[32] auth_tag          # HMAC-SHA256, with the run key's key of this topic, of the CDR serialization of every
+                            # field before this one (so it must stay the last field); zeros: unauthenticated

@@ -20,3 +20,6 @@ bool end_of_test            # the last block of the test; it leaves the specimen
 bool aborted                # the test has been aborted: this block is part of the bounded return to rest
 float64 sample_period       # s
 float64[] command           # commanded displacement (m): sample_count values, or one value if held
+uint64 auth_sequence        # graph authentication (docs/multi_host.md): 1, 2, ... per publisher and topic; 0: none
+uint8[32] auth_tag          # HMAC-SHA256, with the run key's key of this topic, of the CDR serialization of every
+                            # field before this one (so it must stay the last field); zeros: unauthenticated

@@ -19,3 +19,4 @@ uint32 attempt
 uint64 samples              # setpoint samples streamed or played so far
 float64 test_time           # s
 string message              # human-readable, one line
+string config_hash          # sha256 (16 hex) of the parameters this node runs with and its run key (rlt_common.params.config_hash): a multi-host runner checks it

@@ -22,7 +22,7 @@ from rlt_common.convert import from_time, to_time
 from rlt_common.errors import ResumeError, RltError
 from rlt_common.modes import ClockMode
 from rlt_common.resume import ResumePoint
-from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
+from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_key, run_node
 from rlt_msgs.msg import LoadingTarget, NumericalState, RestoringForce, TestStatus
 from rlt_numerical.ground_motion import load_ground_motion
 from rlt_numerical.params import PARAMETERS, NumericalParams
@@ -69,7 +69,7 @@ class NumericalNode(Node):
         self.session = p.session
         self._slowest: float | None = None  # the longest step's computation so far (s)
 
-        self.ledger = PublicationLedger(self, p.session, p.recorded)
+        self.ledger = PublicationLedger(self, p.session, p.recorded, run_key(self, p.key_file))
         self.status = StatusReporter(self, '', p.clock, self.ledger)
         self.pub_target = self.ledger.publisher(LoadingTarget, topics.TARGET, qos.LOCKSTEP)
         self.pub_state = self.ledger.publisher(NumericalState, topics.NUMERICAL_STATE, qos.RECORD)

@@ -139,4 +139,5 @@ class NumericalParams(Params):
     peer_timeout: float  # s
     session: int
     recorded: bool
+    key_file: str
     resume_file: str

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import StrEnum
 
-from rlt_common.params import SESSION, Params, ParamSpec, choices
+from rlt_common.params import KEY_FILE, SESSION, Params, ParamSpec, choices
 
 
 class Storage(StrEnum):
@@ -36,6 +36,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('heartbeat_period', float, 0.1, "Period of this node's heartbeat on rlt/heartbeat (the restart node "
               'stops the test when it falls silent).', 's', 0.01, 10.0),
     SESSION,
+    KEY_FILE,
 )
 
 
@@ -58,3 +59,4 @@ class RecorderParams(Params):
     stop_timeout: float  # s
     heartbeat_period: float  # s
     session: int
+    key_file: str

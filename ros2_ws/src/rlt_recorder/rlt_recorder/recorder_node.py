@@ -39,7 +39,15 @@ from std_msgs.msg import String
 
 from rlt_common import qos, topics
 from rlt_common.errors import BagError, ConfigError
-from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, log_one_line_error
+from rlt_common.graphauth import AUTHENTICATED_TYPES, Verdict, Verifier
+from rlt_common.ros import (
+    Heartbeats,
+    PublicationLedger,
+    StatusReporter,
+    declare_parameters,
+    log_one_line_error,
+    run_key,
+)
 from rlt_msgs.msg import RecordProgress, TestStatus
 from rlt_recorder.params import PARAMETERS, RecorderParams
 from rlt_recorder.recording import Recording, summary_line
@@ -105,7 +113,9 @@ class RecorderNode(Node):
         self._quiet_exempt = {self._progress_topic, self.resolve_topic_name(topics.HEARTBEAT)}
         self.account: dict[str, Any] = {}
         self.rec = Recording(Path(self.p.bag_path), self.p.storage.value, find_msg_file)
-        self.ledger = PublicationLedger(self, self.session)  # its own status and configuration go into the account
+        self.key = run_key(self, self.p.key_file)
+        self._verifiers: dict[str, Verifier] = {}  # what an intruder forges or replays is kept out of the bag
+        self.ledger = PublicationLedger(self, self.session, key=self.key)  # its own status and configuration too
         self.status = StatusReporter(self, '', '', self.ledger)
         self._pub_config = None
         if self.p.run_config_file:
@@ -162,6 +172,8 @@ class RecorderNode(Node):
                 continue
             if types[0].startswith(SESSION_TYPES):
                 self._session_topics.add(topic)
+            if self.key is not None and types[0] in AUTHENTICATED_TYPES:
+                self._verifiers[topic] = self.key.verifier(topic)
             reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
             latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
             profile = QoSProfile(
@@ -201,6 +213,17 @@ class RecorderNode(Node):
                 self.get_logger().warning(f'dropped a message of another session on {topic}: another run shares '
                                           'this ROS domain; its messages are kept out of this bag')
             return
+        verifier = self._verifiers.get(topic)
+        if verifier is not None:
+            verdict = verifier.check(data)
+            if verdict is not Verdict.OK:
+                counts = self.rec.refused.setdefault(topic, {v.value: 0 for v in (Verdict.UNAUTHENTICATED,
+                                                                                   Verdict.REPLAYED)})
+                counts[verdict.value] += 1
+                if counts[verdict.value] == 1:
+                    self.get_logger().warning(f'refused a {verdict.value} message on {topic}: it did not come from '
+                                              "this run's graph; such messages are counted and kept out of the bag")
+                return
         try:
             self.rec.write(topic, time.time_ns(), data)
         except BagError:

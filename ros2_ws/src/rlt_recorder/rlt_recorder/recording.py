@@ -123,6 +123,10 @@ class Recording:
         self.custom: dict[str, str] = {}
         self.foreign: dict[str, int] = {}  # messages of another session, per topic, dropped by the recorder
         self.dropped_by_nodes: dict[str, dict[str, int]] = {}  # what each node announced it dropped
+        # graph authentication: what the recorder refused per topic and verdict, and what each node announced
+        self.refused: dict[str, dict[str, int]] = {}
+        self.refused_by_nodes: dict[str, dict[str, dict[str, int]]] = {}
+        self.authenticated_nodes: dict[str, bool] = {}
         self.failed = ''  # why writing stopped (a write error); nothing more is written then
         self.closed = False
 
@@ -197,6 +201,12 @@ class Recording:
         dropped = {t: int(c) for t, c in zip(getattr(msg, 'dropped_topics', ()), getattr(msg, 'dropped_counts', ()))}
         if dropped:
             self.dropped_by_nodes[msg.node] = dropped
+        self.authenticated_nodes[msg.node] = bool(getattr(msg, 'authenticated', False))
+        refused = {t: {'unauthenticated': int(u), 'replayed': int(r)} for t, u, r in zip(
+            getattr(msg, 'refused_topics', ()), getattr(msg, 'refused_unauthenticated', ()),
+            getattr(msg, 'refused_replayed', ()))}
+        if refused:
+            self.refused_by_nodes[msg.node] = refused
         if not msg.complete:
             self.incomplete_announcements.append(msg.node)
 
@@ -234,6 +244,9 @@ class Recording:
                 'unexpected_messages': unexpected,
                 'foreign_messages': dict(sorted(self.foreign.items())),
                 'dropped_by_nodes': {n: dict(sorted(d.items())) for n, d in sorted(self.dropped_by_nodes.items())},
+                'refused_messages': dict(sorted(self.refused.items())),
+                'refused_by_nodes': {n: dict(sorted(d.items())) for n, d in sorted(self.refused_by_nodes.items())},
+                'authenticated_nodes': dict(sorted(self.authenticated_nodes.items())),
                 'write_error': self.failed,
                 'lossless': bool(self.announcements) and lost == 0,
                 'messages': sum(a.recorded for a in self.accounts.values())}

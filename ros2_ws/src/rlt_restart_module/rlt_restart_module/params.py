@@ -194,6 +194,7 @@ class RestartParams(Params):
     exit_on_finish: bool
     session: int
     recorded: bool
+    key_file: str
     resume_file: str
 
 

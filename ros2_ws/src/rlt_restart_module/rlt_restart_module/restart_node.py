@@ -29,7 +29,7 @@ from rlt_common.convert import from_time, measurements_from_msg, setpoints_to_ms
 from rlt_common.errors import RltError
 from rlt_common.looptiming import LoopStats
 from rlt_common.modes import ClockMode
-from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_node
+from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_key, run_node
 from rlt_common.stopping import ABORTING, FOLLOWED
 from rlt_common.stream import Setpoints
 from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RecordProgress, RestoringForce, SetpointBlock, TestStatus
@@ -64,7 +64,7 @@ class RestartNode(Node):
         self.session = p.session
         self._stopping = ''
 
-        self.ledger = PublicationLedger(self, p.session, p.recorded)
+        self.ledger = PublicationLedger(self, p.session, p.recorded, run_key(self, p.key_file))
         self.status = StatusReporter(self, p.method, p.clock, self.ledger)
         self.pub_sp = self.ledger.publisher(SetpointBlock, topics.SETPOINTS, qos.stream(p.clock))
         self.pub_force = self.ledger.publisher(RestoringForce, topics.RESTORING_FORCE, qos.LOCKSTEP)
