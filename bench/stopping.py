@@ -28,6 +28,9 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / 'tests' / 'e2e'))
+from rlt_cli import procs as _procs  # noqa: E402 - the e2e tests' process finder
+
 RLT = REPO / '.venv' / 'bin' / 'rlt'
 ACCELERATED = ['--duration', '15']  # long enough for rlt stop to find it running
 REALTIME = ['--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.cycle_period=1.4',
@@ -39,19 +42,6 @@ STIMULI = ('Ctrl-C (group SIGINT)', 'Ctrl-C twice', 'SIGTERM to rlt', 'rlt stop'
 
 def _env() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
-
-
-def _procs(marker: str) -> dict[int, str]:
-    out = {}
-    for p in Path('/proc').iterdir():
-        if p.name.isdigit() and int(p.name) != os.getpid():
-            try:
-                cmd = (p / 'cmdline').read_bytes().replace(b'\0', b' ').decode(errors='replace')
-            except OSError:
-                continue
-            if marker in cmd:
-                out[int(p.name)] = cmd
-    return out
 
 
 def _pid(exe: str, marker: str) -> int:

@@ -50,7 +50,8 @@ def _parser(prog: str) -> argparse.ArgumentParser:
 
 
 def node_command(node: str, params_file: Path, log_level: str) -> list[str]:
-    """The ``ros2 run`` of ``node`` with its parameter file, and the same as an executable path."""
+    """The ``ros2 run`` of ``node`` with its parameter file (``rlt node`` runs the executable with the same
+    arguments, ``[4:]``)."""
     proc = next(p for p in NODES if p.name == node)
     return ['ros2', 'run', proc.package, proc.executable, '--ros-args', '--params-file', str(params_file),
             '--log-level', log_level]
@@ -67,11 +68,9 @@ def prepare(args: argparse.Namespace) -> tuple[Path, dict[str, str], int]:
     from rlt_bringup.launch_plan import graph_parameters
     from rlt_bringup.remote import read_session_file, required_domain
     from rlt_common.graphauth import GraphKey
-    from rlt_common.stopping import SUPERVISOR_ENV
     domain = required_domain(f'rlt node {args.node}')
     session = read_session_file(args.session_file)
-    key_file = args.key_file.expanduser().resolve()
-    GraphKey.from_file(key_file)  # a bad key is refused here, before the node starts
+    key_file = GraphKey.checked_file(args.key_file)  # a bad key is refused here, before the node starts
     case = load_case(args.case)
     method = args.method or next(iter(case.runs))
     rc = case.run_config(method, duration=args.duration, clock=args.clock, settings=parse_settings(args.set))
@@ -80,9 +79,8 @@ def prepare(args: argparse.Namespace) -> tuple[Path, dict[str, str], int]:
     params_file = (out / 'params' / f'{rc.label}.{args.node}.yaml').resolve()
     params_file.parent.mkdir(parents=True, exist_ok=True)
     params_file.write_text(yaml.safe_dump({args.node: params[args.node]}, sort_keys=False))
-    env = node_environment(domain, hosts=True)
-    env.pop(SUPERVISOR_ENV, None)  # set below: the node's supervisor is this command
-    return params_file, env, domain
+    # the node's supervisor is this command (node_environment names this process): it stops when this one dies
+    return params_file, node_environment(domain, hosts=True), domain
 
 
 def main(argv: list[str] | None = None, prog: str = 'rlt node') -> int:
@@ -90,7 +88,6 @@ def main(argv: list[str] | None = None, prog: str = 'rlt node') -> int:
     args = _parser(prog).parse_args(sys.argv[1:] if argv is None else argv)
     from rlt_bringup.dds import executable
     from rlt_bringup.isolation import claim_domain
-    from rlt_common.stopping import SUPERVISOR_ENV
     try:
         params_file, env, domain = prepare(args)
         cmd = node_command(args.node, params_file, args.log_level)
@@ -106,7 +103,6 @@ def main(argv: list[str] | None = None, prog: str = 'rlt node') -> int:
         print(f'{prog}: error: {exc}', file=sys.stderr)
         return 2
     proc = next(p for p in NODES if p.name == args.node)
-    env[SUPERVISOR_ENV] = str(os.getpid())  # the node stops when this process dies
     try:
         child = subprocess.Popen([str(executable(proc.package, proc.executable)), *cmd[4:]], env=env)
 

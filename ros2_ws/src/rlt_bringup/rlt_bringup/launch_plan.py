@@ -215,8 +215,7 @@ def plan(case: str, method: str, bag: str = '', storage: str = 'mcap', hardware:
     else:
         from rlt_bringup.remote import read_session_file
         from rlt_common.graphauth import GraphKey
-        key = Path(key_file).expanduser().resolve()
-        GraphKey.from_file(key)
+        key = GraphKey.checked_file(Path(key_file))
         session = read_session_file(Path(session_file).expanduser())
     if act.get('hardware', rc.actuator.get('hardware')) == 'udp' and not rc.actuator.get('controller_key_file'):
         act.setdefault('controller_key_file', str(key))  # the emulator and the bridge share the run key

@@ -91,6 +91,7 @@ class Monitor:
         timing: The latest ``/diagnostics`` values by status name.
         config_hashes: The latest ``config_hash`` of each source's statuses.
         heard: When each source was last heard (a status or heartbeat; monotonic s).
+        key: The run key read from ``key_file`` (``None``: nothing is checked).
     """
 
     def __init__(self, method: str, clock: str, domain: int, session: int, hist: StepHistory,
@@ -121,9 +122,8 @@ class Monitor:
         self.node = rclpy.create_node(MONITOR_NAME, context=self.context)
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
-        key = GraphKey.from_file(key_file) if key_file is not None else None
-        fence = SessionFence(self.node, session, key)  # the monitor sees this run's authentic messages only
-        self.fence = fence
+        self.key = GraphKey.from_file(key_file) if key_file is not None else None
+        fence = SessionFence(self.node, session, self.key)  # the monitor sees this run's authentic messages only
 
         def on_target(msg: LoadingTarget) -> None:
             hist.target[msg.step] = msg.displacement

@@ -221,9 +221,7 @@ def multi_host_options(remote: str, session_file: Path | None, key_file: Path | 
             a used session file, a bad key file.
     """
     from rlt_common.graphauth import GraphKey
-    key = key_file.expanduser().resolve() if key_file is not None else None
-    if key is not None:
-        GraphKey.from_file(key)
+    key = GraphKey.checked_file(key_file) if key_file is not None else None
     if not remote:
         if session_file is not None:
             raise ConfigError('--session-file', str(session_file), 'is for a run across hosts (with --remote)')

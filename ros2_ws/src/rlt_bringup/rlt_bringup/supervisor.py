@@ -198,10 +198,10 @@ class Supervisor:
 
     def wait_remote(self) -> None:
         """The nodes of other hosts are in the run's session with its configuration (:mod:`rlt_bringup.remote`)."""
-        if self.opt.remote and not self.look():
-            from rlt_common.graphauth import GraphKey
+        key = self.monitor.key  # every run has its key (write_params)
+        if self.opt.remote and key is not None and not self.look():
             self.hist.info['remote'] = wait_remote(self.monitor, self.opt.remote, self.plan.parameters,
-                                                   GraphKey.from_file(self.key_file).fingerprint, self.look)
+                                                   key.fingerprint, self.look)
 
     def wait_recorder(self) -> None:
         """Gate stage 1: the recorder has subscribed to the actuator's topics, then :data:`ARM_GRACE` passes,

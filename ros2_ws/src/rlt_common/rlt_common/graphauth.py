@@ -19,6 +19,7 @@ from __future__ import annotations
 import enum
 import hashlib
 import hmac
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -70,6 +71,17 @@ class GraphKey:
             ConfigError: One line naming the file (:func:`rlt_common.keys.read_key_file`).
         """
         return cls(read_key_file(path), str(path))
+
+    @staticmethod
+    def checked_file(path: Path) -> Path:
+        """``path`` made absolute (other processes read it), once it has proved to hold a usable key.
+
+        Raises:
+            ConfigError: As :meth:`from_file`.
+        """
+        path = path.expanduser().resolve()
+        read_key_file(path)
+        return path
 
     def _topic_key(self, topic: str) -> hmac.HMAC:
         return hmac.new(hmac.digest(self._key, _TOPIC_LABEL + topic.encode(), 'sha256'), digestmod=hashlib.sha256)
@@ -150,3 +162,12 @@ class Verifier:
     @property
     def refused(self) -> int:
         return self.counts[Verdict.UNAUTHENTICATED] + self.counts[Verdict.REPLAYED]
+
+    def refusals(self) -> dict[str, int]:
+        """What it refused, by verdict name (``unauthenticated``, ``replayed``)."""
+        return {v.value: self.counts[v] for v in (Verdict.UNAUTHENTICATED, Verdict.REPLAYED)}
+
+
+def refusals(verifiers: Mapping[str, Verifier]) -> dict[str, dict[str, int]]:
+    """Per topic, what the verifiers of a node refused (topics with none left out)."""
+    return {t: v.refusals() for t, v in sorted(verifiers.items()) if v.refused}

@@ -14,7 +14,7 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 
-from rlt_common.graphauth import GraphKey, Sealer, Verdict
+from rlt_common.graphauth import GraphKey, Sealer, Verdict, Verifier, refusals
 
 
 def authenticated(msg_type: type) -> bool:
@@ -79,8 +79,8 @@ class SessionFence:
     A message of another session (another run in the same ROS domain, or a stale transient-local sample of
     an earlier one) is dropped unread and counted in :attr:`dropped`; the first on each topic is logged as
     a warning. With ``key``, a message of an authenticated type (:func:`authenticated`) is checked on its raw
-    bytes before it is deserialized: one unauthenticated or replayed is refused, counted in :attr:`refused`
-    (per topic and :class:`~rlt_common.graphauth.Verdict`) and logged the first time on each topic.
+    bytes before it is deserialized: one unauthenticated or replayed is refused, counted by its topic's verifier
+    (:attr:`refused`: per topic and verdict) and logged the first time on each topic.
 
     Args:
         node: The node.
@@ -93,7 +93,12 @@ class SessionFence:
         self.session = int(session)
         self.key = key
         self.dropped: dict[str, int] = {}
-        self.refused: dict[str, dict[Verdict, int]] = {}
+        self.verifiers: dict[str, Verifier] = {}
+
+    @property
+    def refused(self) -> dict[str, dict[str, int]]:
+        """What the checked subscriptions refused: ``{topic: {'unauthenticated': n, 'replayed': n}}``."""
+        return refusals(self.verifiers)
 
     def subscription(self, msg_type: type, topic: str, callback: Callable[[Any], None], qos_profile: Any) -> Any:
         """``node.create_subscription`` whose callback sees only this session's (authentic) messages."""
@@ -118,9 +123,9 @@ class SessionFence:
     def _checked(self, msg_type: type, name: str, callback: Callable[[Any], None], qos_profile: Any) -> Any:
         assert self.key is not None
         fingerprint = self.key.fingerprint
-        verifier = self.key.verifier(name)
+        verifier = self.verifiers[name] = self.key.verifier(name)
         session = self.session.to_bytes(8, 'little')
-        dropped, refused = self.dropped, self.refused
+        dropped = self.dropped
         logger = self._node.get_logger()
 
         def admit_raw(data: bytes) -> None:
@@ -136,9 +141,7 @@ class SessionFence:
             if verdict is Verdict.OK:
                 callback(deserialize_message(data, msg_type))
                 return
-            counts = refused.setdefault(name, dict.fromkeys((Verdict.UNAUTHENTICATED, Verdict.REPLAYED), 0))
-            counts[verdict] += 1
-            if counts[verdict] == 1:
+            if verifier.counts[verdict] == 1:
                 logger.warning(f'refused a {verdict.value} message on {name}: it did not come from this run\'s '
                                'graph (run key ' + fingerprint + '); such messages are counted and ignored')
         return self._node.create_subscription(msg_type, name, admit_raw, qos_profile, raw=True)
@@ -242,8 +245,8 @@ class PublicationLedger:
         msg.authenticated = self.key is not None
         refused = self.fence.refused
         msg.refused_topics = list(refused)
-        msg.refused_unauthenticated = [int(c[Verdict.UNAUTHENTICATED]) for c in refused.values()]
-        msg.refused_replayed = [int(c[Verdict.REPLAYED]) for c in refused.values()]
+        msg.refused_unauthenticated = [c['unauthenticated'] for c in refused.values()]
+        msg.refused_replayed = [c['replayed'] for c in refused.values()]
         self._announce.publish(msg)
         left = max(0.5, deadline - time.monotonic())
         return bool(self._announce.wait_for_all_acked(Duration(seconds=left))) and complete

@@ -39,7 +39,7 @@ from std_msgs.msg import String
 
 from rlt_common import qos, topics
 from rlt_common.errors import BagError, ConfigError
-from rlt_common.graphauth import AUTHENTICATED_TYPES, Verdict, Verifier
+from rlt_common.graphauth import AUTHENTICATED_TYPES, Verdict
 from rlt_common.ros import (
     Heartbeats,
     PublicationLedger,
@@ -114,7 +114,6 @@ class RecorderNode(Node):
         self.account: dict[str, Any] = {}
         self.rec = Recording(Path(self.p.bag_path), self.p.storage.value, find_msg_file)
         self.key = run_key(self, self.p.key_file)
-        self._verifiers: dict[str, Verifier] = {}  # what an intruder forges or replays is kept out of the bag
         self.ledger = PublicationLedger(self, self.session, key=self.key)  # its own status and configuration too
         self.status = StatusReporter(self, '', '', self.ledger)
         self._pub_config = None
@@ -173,7 +172,7 @@ class RecorderNode(Node):
             if types[0].startswith(SESSION_TYPES):
                 self._session_topics.add(topic)
             if self.key is not None and types[0] in AUTHENTICATED_TYPES:
-                self._verifiers[topic] = self.key.verifier(topic)
+                self.rec.verifiers[topic] = self.key.verifier(topic)  # forged or replayed: kept out of the bag
             reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
             latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
             profile = QoSProfile(
@@ -213,14 +212,11 @@ class RecorderNode(Node):
                 self.get_logger().warning(f'dropped a message of another session on {topic}: another run shares '
                                           'this ROS domain; its messages are kept out of this bag')
             return
-        verifier = self._verifiers.get(topic)
+        verifier = self.rec.verifiers.get(topic)
         if verifier is not None:
             verdict = verifier.check(data)
             if verdict is not Verdict.OK:
-                counts = self.rec.refused.setdefault(topic, {v.value: 0 for v in (Verdict.UNAUTHENTICATED,
-                                                                                   Verdict.REPLAYED)})
-                counts[verdict.value] += 1
-                if counts[verdict.value] == 1:
+                if verifier.counts[verdict] == 1:
                     self.get_logger().warning(f'refused a {verdict.value} message on {topic}: it did not come from '
                                               "this run's graph; such messages are counted and kept out of the bag")
                 return

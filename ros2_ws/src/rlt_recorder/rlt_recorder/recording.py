@@ -27,6 +27,7 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from rlt_common.errors import BagError
+from rlt_common.graphauth import Verifier, refusals
 from rlt_recorder.mcap_storage import CheckedWriter
 
 #: rosbag2 metadata version written: the one ROS 2 Jazzy's rosbag2 (0.26) writes and reads.
@@ -123,8 +124,8 @@ class Recording:
         self.custom: dict[str, str] = {}
         self.foreign: dict[str, int] = {}  # messages of another session, per topic, dropped by the recorder
         self.dropped_by_nodes: dict[str, dict[str, int]] = {}  # what each node announced it dropped
-        # graph authentication: what the recorder refused per topic and verdict, and what each node announced
-        self.refused: dict[str, dict[str, int]] = {}
+        # graph authentication: the recorder's check of each topic (what it refused), what each node announced
+        self.verifiers: dict[str, Verifier] = {}
         self.refused_by_nodes: dict[str, dict[str, dict[str, int]]] = {}
         self.authenticated_nodes: dict[str, bool] = {}
         self.failed = ''  # why writing stopped (a write error); nothing more is written then
@@ -244,7 +245,7 @@ class Recording:
                 'unexpected_messages': unexpected,
                 'foreign_messages': dict(sorted(self.foreign.items())),
                 'dropped_by_nodes': {n: dict(sorted(d.items())) for n, d in sorted(self.dropped_by_nodes.items())},
-                'refused_messages': dict(sorted(self.refused.items())),
+                'refused_messages': refusals(self.verifiers),
                 'refused_by_nodes': {n: dict(sorted(d.items())) for n, d in sorted(self.refused_by_nodes.items())},
                 'authenticated_nodes': dict(sorted(self.authenticated_nodes.items())),
                 'write_error': self.failed,
