@@ -123,20 +123,27 @@ captured = {}
 session = [0]
 def grab(topic):
     def cb(data):
-        session[0] = int.from_bytes(data[4:12], 'little')
-        captured.setdefault(topic, []).append(data)
+        if int.from_bytes(data[-40:-32], 'little') < 10**9:  # the graph's, not this node's own forgeries
+            captured.setdefault(topic, []).append(data)
     return cb
 types = {'/rlt/setpoints': SetpointBlock, '/rlt/target': LoadingTarget, '/rlt/restoring_force': RestoringForce}
 from rlt_common import topics
 names = {'/rlt/setpoints': topics.SETPOINTS, '/rlt/target': topics.TARGET, '/rlt/restoring_force': topics.RESTORING_FORCE}
 subs = [node.create_subscription(t, names[k], grab(k), qos.LOCKSTEP, raw=True) for k, t in types.items()]
+from rlt_msgs.msg import TestStatus
+def on_status(msg):  # every node's latched status gives the session away before the test starts
+    if not session[0]:
+        session[0] = msg.session
+        open(sys.argv[3], 'w').close()
+subs.append(node.create_subscription(TestStatus, topics.STATUS, on_status, qos.STATUS))
 pubs = {k: node.create_publisher(t, names[k], qos.LOCKSTEP) for k, t in types.items()}
 sent = {'forged': dict.fromkeys(types, 0), 'replayed': dict.fromkeys(types, 0)}
+import threading  # what it receives (its own forgeries too) is handled beside the 1-kHz loop, never queued behind it
+threading.Thread(target=rclpy.spin, args=(node,), daemon=True).start()
 deadline = time.monotonic() + float(sys.argv[1])
 i = 0
 next_t = time.monotonic()
 while time.monotonic() < deadline and not os.path.exists(sys.argv[2]):
-    rclpy.spin_once(node, timeout_sec=0)
     if session[0]:
         k = list(types)[i % 3]
         if i % 2 and captured.get(k):
@@ -165,15 +172,19 @@ print(json.dumps(sent), flush=True)
 
 def test_intruder_is_refused_and_counted(tmp_path, single_host):
     key, session = _files(tmp_path)
-    stop = tmp_path / 'stop-intruder'
+    stop, ready = tmp_path / 'stop-intruder', tmp_path / 'intruder-ready'
     with Hosts(['lab', 'num', 'act', 'x'], loss=1) as h:
         procs = _start_remote(h, tmp_path, key, session, False)
         # a plain ROS 2 process: Fast DDS' defaults on the subnet (no profile of rlt's)
         env = {k: v for k, v in _env(h, 'x', tmp_path, False).items() if k != 'FASTRTPS_DEFAULT_PROFILES_FILE'}
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
-        intruder = subprocess.Popen(h.command('x', [sys.executable, '-c', INTRUDER, '240', str(stop)]),
+        intruder = subprocess.Popen(h.command('x', [sys.executable, '-c', INTRUDER, '240', str(stop), str(ready)]),
                                     env=env, stdout=subprocess.PIPE,
                                     stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 60  # it has the session (and is in the graph) before the test starts
+        while not ready.exists():
+            assert time.monotonic() < deadline and intruder.poll() is None, 'the intruder found no status'
+            time.sleep(0.05)
         lab = _run_lab(h, tmp_path, key, session, False)
         codes = _finish(procs, lab, 300)
         stop.write_text('')
@@ -190,7 +201,7 @@ def test_intruder_is_refused_and_counted(tmp_path, single_host):
     for node, topic in (('/actuator_node', '/rlt/setpoints'), ('/restart_node', '/rlt/target'),
                         ('/numerical_node', '/rlt/restoring_force')):
         got = by_node[node][topic]
-        assert got['unauthenticated'] > 0 and got['replayed'] > 0, (node, got)
+        assert got['unauthenticated'] > 0 and got['replayed'] > 0, (node, got, sent)
         assert got['unauthenticated'] <= sent['forged'][topic] and got['replayed'] <= sent['replayed'][topic]
     for topic in ('/rlt/setpoints', '/rlt/target', '/rlt/restoring_force'):
         assert rec['refused_messages'][topic]['unauthenticated'] > 0  # and the recorder kept them out of the bag
