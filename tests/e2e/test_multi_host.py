@@ -308,3 +308,26 @@ def test_the_compose_services_run_as_hosts(tmp_path):
     assert m['recording']['lossless'] and not m['aborted']
     assert all(m['recording']['authenticated_nodes'].values())
     assert len((tmp_path / 'results' / 'lab' / 'histories' / 'rlt.csv').read_text().splitlines()) == 202
+
+
+def test_a_second_node_of_the_run_on_another_host_is_refused(tmp_path):
+    """Two numerical nodes with the run's session and key, on two hosts (the domain lock of each host sees one):
+    the runner refuses to start, naming the node, and nothing moves."""
+    key, session = _files(tmp_path)
+    with Hosts(['lab', 'num', 'num2'], loss=0) as h:
+        remote = []
+        for host in ('num', 'num2'):
+            cmd = [str(RLT), 'node', 'numerical_node', '--case', 'paper-simulation', '--method', 'rlt',
+                   '--duration', DURATION, '--session-file', str(session), '--key-file', str(key), '--out',
+                   str(tmp_path / host)]
+            remote.append(subprocess.Popen(h.command(host, cmd), env=_env(h, host, tmp_path, False),
+                                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        lab = _run_lab(h, tmp_path, key, session, False, remote=('numerical_node',))
+        code = lab.wait(timeout=200)
+        for p in remote:
+            p.send_signal(2)
+            assert p.wait(timeout=60) in (0, 1, 130)
+    err = (tmp_path / 'lab.log').read_text(errors='replace')
+    assert code == 2, err[-2000:]
+    assert f'rlt: error: ROS domain {DOMAIN} has two numerical_node: another run uses this domain' in err, err[-2000:]
+    assert not (tmp_path / 'lab' / 'histories' / 'rlt.csv').exists()

@@ -27,7 +27,7 @@ from types import FrameType
 import yaml
 
 from rlt_bringup.topology import NODE_NAMES, NODES
-from rlt_common.errors import RltError
+from rlt_common.errors import ConfigError, RltError
 
 
 def _parser(prog: str) -> argparse.ArgumentParser:
@@ -77,8 +77,11 @@ def prepare(args: argparse.Namespace) -> tuple[Path, dict[str, str], int]:
     params = graph_parameters(rc, session=session, record=True, key_file=key_file)
     out: Path = args.out or Path('results') / case.name
     params_file = (out / 'params' / f'{rc.label}.{args.node}.yaml').resolve()
-    params_file.parent.mkdir(parents=True, exist_ok=True)
-    params_file.write_text(yaml.safe_dump({args.node: params[args.node]}, sort_keys=False))
+    try:
+        params_file.parent.mkdir(parents=True, exist_ok=True)
+        params_file.write_text(yaml.safe_dump({args.node: params[args.node]}, sort_keys=False))
+    except OSError as exc:
+        raise ConfigError(str(params_file), '', f'cannot write the parameter file: {exc.strerror or exc}') from None
     # the node's supervisor is this command (node_environment names this process): it stops when this one dies
     return params_file, node_environment(domain, hosts=True), domain
 
@@ -102,17 +105,30 @@ def main(argv: list[str] | None = None, prog: str = 'rlt node') -> int:
     except RltError as exc:
         print(f'{prog}: error: {exc}', file=sys.stderr)
         return 2
+    from rlt_common.stopping import STOP_SIGNALS, stop_signals_blocked
     proc = next(p for p in NODES if p.name == args.node)
+    child: list[subprocess.Popen[bytes]] = []
+    held: list[int] = []  # a stop signal that came before the node was started: it gets it once it is
+
+    def forward(signum: int, _frame: FrameType | None) -> None:
+        if not child:
+            held.append(signum)
+        elif child[0].poll() is None:
+            child[0].send_signal(signum)  # the node's own handlers stop it under control
+
     try:
-        child = subprocess.Popen([str(executable(proc.package, proc.executable)), *cmd[4:]], env=env)
-
-        def forward(signum: int, _frame: FrameType | None) -> None:
-            if child.poll() is None:
-                child.send_signal(signum)  # the node's own handlers stop it under control
-
-        for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        for s in STOP_SIGNALS:
             signal.signal(s, forward)
-        return child.wait()
+        # In a process group of its own, so a Ctrl-C reaches it once (forwarded), not once from the terminal and
+        # once from here (a third stop signal makes a node exit at once); started with the stop signals blocked,
+        # as rlt starts its nodes, so one that comes during its imports is held until its handlers are in place.
+        with stop_signals_blocked():
+            child.append(subprocess.Popen([str(executable(proc.package, proc.executable)), *cmd[4:]], env=env,
+                                          process_group=0))
+        for signum in held:
+            child[0].send_signal(signum)
+        code = child[0].wait()
+        return 128 - code if code < 0 else code  # killed by signal N: 128 + N, as a shell says
     finally:
         claim.release()
 

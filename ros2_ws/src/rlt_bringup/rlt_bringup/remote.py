@@ -34,6 +34,9 @@ from rlt_common.params import SESSION_MAX, ParamValue, config_hash, first_differ
 
 #: How long the runner waits for the remote nodes to appear with the run's configuration (s).
 REMOTE_WAIT = 120.0
+#: How long the runner goes on looking for a second node of the same name once the remote nodes are seen (s):
+#: four of the participants' announcements (every 0.25 s).
+TWIN_SETTLE = 1.0
 _USED = 'used'
 
 
@@ -158,6 +161,12 @@ def remote_mismatch(ros_node: Any, executor: Any, node: str, expected: Mapping[s
         ros_node.destroy_client(client)
 
 
+def twins(ros_node: Any, names: tuple[str, ...]) -> list[str]:
+    """Those of ``names`` that two nodes in the domain bear (seen from ``ros_node``): another run's graph."""
+    seen = [n for n, _ns in ros_node.get_node_names_and_namespaces()]
+    return sorted(n for n in set(seen) & set(names) if seen.count(n) > 1)
+
+
 def wait_remote(monitor: Any, remote: tuple[str, ...], parameters: Mapping[str, Any], key_fingerprint: str,
                 stopping: Callable[[], bool], timeout: float = REMOTE_WAIT) -> dict[str, str]:
     """Wait until every remote node is in the run's session with the run's configuration.
@@ -166,13 +175,19 @@ def wait_remote(monitor: Any, remote: tuple[str, ...], parameters: Mapping[str, 
         Each remote node's configuration hash.
 
     Raises:
-        RltError: One line: a node that did not appear within ``timeout`` (with what to check), or one whose
-            configuration differs (naming the node and its first differing parameter).
+        RltError: One line: a node that did not appear within ``timeout`` (with what to check), one whose
+            configuration differs (naming the node and its first differing parameter), or a node of the graph
+            that two participants in the domain bear (another run, on another host: the host's domain lock
+            cannot see it).
     """
+    from rlt_bringup.monitor import MONITOR_NAME
+    from rlt_bringup.topology import RECORDER_NAME
+    graph = (*NODE_NAMES, RECORDER_NAME, MONITOR_NAME)
     expected = {n: expected_hash(n, parameters, key_fingerprint) for n in remote}
     deadline = time.monotonic() + timeout
     seen: dict[str, str] = {}
-    while len(seen) < len(remote) and not stopping():
+    settled: float | None = None  # once every remote node is seen: a participant announces itself every 0.25 s
+    while (settled is None or time.monotonic() < settled) and not stopping():
         monitor.spin(0.05)
         for name in remote:
             got = monitor.config_hashes.get(name)
@@ -183,13 +198,18 @@ def wait_remote(monitor: Any, remote: tuple[str, ...], parameters: Mapping[str, 
                 why = remote_mismatch(monitor.node, monitor.executor, name, configuration)
                 raise RltError(f'{name}: not the configuration of this run: {why}')
             seen[name] = got
-        if time.monotonic() > deadline:
+        double = twins(monitor.node, graph)
+        if double:
+            raise RltError(f'ROS domain {os.environ.get("ROS_DOMAIN_ID", "?")} has two {" and two ".join(double)}: '
+                           'another run uses this domain from another host; give each run a domain of its own')
+        if settled is None and len(seen) == len(remote):
+            settled = time.monotonic() + TWIN_SETTLE
+        if settled is None and time.monotonic() > deadline:
             missing = ', '.join(n for n in remote if n not in seen)
             raise RltError(f'{missing}: not in ROS domain {os.environ.get("ROS_DOMAIN_ID", "?")} with this run\'s '
                            f'session within {timeout:.0f} s (start it with rlt node NAME --case ... --session-file '
                            'F --key-file K; check ROS_DOMAIN_ID, the network, ROS_STATIC_PEERS)')
     return seen
-
 
 def remote_pending(monitor: Any, remote: tuple[str, ...], silence: float) -> bool:
     """Some remote node has not said how it ended and was heard within ``silence`` s (it is still there)."""
