@@ -71,7 +71,8 @@ def test_the_launched_graph_is_gated_recorded_without_loss_and_leaves_nothing_in
     assert {n: pr.returncode for n, pr in procs.items()} == {n: 0 for n in procs}, logs
     # what the launch left in /tmp before: rlt-params-*.yaml, rlt-run-*/ (other work on the host may add its own)
     assert not {f for f in set(os.listdir('/tmp')) - tmp_before if f.startswith(('rlt-params-', 'rlt-run-'))}
-    assert sorted(f.name for f in p.folder.iterdir()) == ['params.yaml', 'run_config.json']
+    assert sorted(f.name for f in p.folder.iterdir()) == ['params.yaml', 'run.key', 'run_config.json']
+    assert (p.folder / 'run.key').stat().st_mode & 0o777 == 0o600  # the launch's run key, its owner's only
 
 
 def test_a_plan_refuses_a_bag_that_exists_and_a_bad_controller(tmp_path):

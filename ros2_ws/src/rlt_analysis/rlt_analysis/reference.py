@@ -31,7 +31,7 @@ from rlt_numerical.substructure import reference_response
 NOT_IN_REFERENCE = frozenset({
     'clock', 'compute_delay', 'delay_includes_compute', 'wait_for_start', 'exit_on_finish', 'heartbeat_period',
     'heartbeat_timeout', 'step_timeout', 'peer_timeout', 'session', 'recorded', 'ground_motion_file',
-    'ground_motion_units', 'target_pga', 'duration'})
+    'ground_motion_units', 'target_pga', 'duration', 'key_file'})
 
 
 def _numerical(numerical: Mapping[str, Any]) -> dict[str, Any]:

@@ -29,10 +29,12 @@ from rlt_common.timebase import samples_per_step, seconds_to_samples
 
 #: Bytes per streamed sample in the bag: its command (8) and its measured d, v, f (24).
 BYTES_PER_SAMPLE = 32
-#: Bytes of one stream message besides its samples: CDR header and fields, the mcap record and its index.
-MESSAGE_OVERHEAD = 200
-#: Small messages per step (target, restoring force, numerical state), of about this many bytes each.
-STEP_MESSAGES, STEP_MESSAGE_BYTES = 3, 220
+#: Bytes of one stream message besides its samples: CDR header and fields (the graph's authentication among them:
+#: auth_sequence and auth_tag, 40), the mcap record and its index.
+MESSAGE_OVERHEAD = 240
+#: Small messages per step (target, restoring force, numerical state), of about this many bytes each (the target
+#: and the force carry 40 of authentication).
+STEP_MESSAGES, STEP_MESSAGE_BYTES = 3, 250
 #: Real time: heartbeats of four nodes at 10 Hz and two /diagnostics statuses a second (bytes per second).
 REALTIME_BYTES_PER_S = 12_000
 #: Fixed part: run configuration (with the excitation), statuses, metadata (bytes).

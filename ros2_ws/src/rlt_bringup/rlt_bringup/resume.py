@@ -27,7 +27,7 @@ from rlt_common.resume import ResumePoint
 
 #: Parameters the runner sets for each run (never compared, never carried over).
 RUNNER_KEYS = frozenset({'session', 'recorded', 'wait_for_start', 'resume_file', 'record_window', 'controller_host',
-                         'controller_port', 'controller_key_file'})
+                         'controller_port', 'controller_key_file', 'key_file'})
 #: The parameters a resume may change (``--allow-change``): how the graph streams and watches, never what the
 #: specimen or the model does. Any other difference from the run is refused.
 CHANGEABLE = {
