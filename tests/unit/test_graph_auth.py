@@ -189,3 +189,18 @@ def test_the_hosts_launch_roles_split_one_graph(tmp_path):
         plan('paper-simulation', 'rlt', bag=str(tmp_path / 'x'), role='lab')
     with pytest.raises(ConfigError, match="'gpu': expected one of all, numerical, lab"):
         plan('paper-simulation', 'rlt', bag=str(tmp_path / 'y'), role='gpu')
+
+
+def test_a_node_takes_each_message_only_as_the_next_of_its_publisher():
+    """An authentic copy that arrives before the messages ahead of it (an intruder on a faster path) is
+    refused; the same copy as the very next message is the message itself."""
+    key = GraphKey(os.urandom(32))
+    s = key.sealer('/rlt/setpoints')
+    msgs = [_sealed(key, '/rlt/setpoints', _block(2), s) for _ in range(6)]
+    v = key.verifier('/rlt/setpoints', in_order=True)
+    assert v.check(msgs[1]) is Verdict.OK  # the first seen: a late joiner's history may start anywhere
+    assert v.check(msgs[3]) is Verdict.REPLAYED  # ahead of 2, still in flight from the publisher
+    assert v.check(msgs[2]) is Verdict.OK and v.check(msgs[3]) is Verdict.OK
+    assert v.check(msgs[3]) is Verdict.REPLAYED and v.check(msgs[0]) is Verdict.REPLAYED
+    assert v.check(msgs[4]) is Verdict.OK and v.last == 5
+    assert v.refusals() == {'unauthenticated': 0, 'replayed': 3}

@@ -237,8 +237,9 @@ def _accepted(read: SegmentRead) -> int:
 
 
 def _point(read: SegmentRead, rc: RunConfig, segment: int, where: str) -> tuple[ResumePoint, list[str]]:
-    """The resume point at the last accepted step whose loads are whole in the record (one or two before it
-    when the record was cut in them), and what was lost after it."""
+    """The resume point at the last accepted step whose loads are whole in the record (some before it when the
+    record was cut in them: the recorder may be up to ``record_window`` blocks behind the stream when a node is
+    killed, and a killed node's samples in flight to it are lost), and what was lost after it."""
     import numpy as np
 
     from rlt_restart_module.core import RestartLoadingCore
@@ -251,7 +252,7 @@ def _point(read: SegmentRead, rc: RunConfig, segment: int, where: str) -> tuple[
         raise ResumeError(where, 'no step was accepted in the record: nothing to resume from (start it again '
                           'with rlt run)')
     why = ''
-    for i in range(last, max(0, last - 3), -1):
+    for i in range(last, 0, -1):
         attempts = read.cycles.get(i, {})
         row = read.steps[i]
         loads = []

@@ -7,8 +7,14 @@ sequence) under the **topic key** ``HMAC(K, b'RLTG topic ' + topic)``, K the run
 so a message cannot be moved from one topic to another, and one of another run key never verifies. The session
 id is the first field, so it is covered too: a message recorded in one run is another session's in every other
 (dropped by the session fence). Within a run a replayed message is refused by its sequence number
-(:class:`rlt_common.keys.ReplayWindow`), which is read only once the tag has verified: a forger cannot move the
-window.
+(read only once the tag has verified: a forger cannot move it).
+
+A node takes each topic's messages **in order**, each the next of its publisher's (``in_order``): DDS delivers one
+reliable writer's samples in order, so a copy of an authentic message that an intruder on a faster path replays
+before the original arrives is either that very next message, byte for byte, or refused. A window of unseen
+sequence numbers (:class:`rlt_common.keys.ReplayWindow`) let such an early copy move a node's stream ahead of the
+samples still in flight: in the multi-host intruder test the actuator's stream-gap interlock then stopped the
+test. The recorder keeps the window: it stores bytes, and one lost sample must not stop it recording the rest.
 
 A serialized message ends with the tag (``uint8[32]`` has alignment 1 and the CDR adds no trailing padding), and
 the 8 bytes before it are the sequence, aligned: a receiver checks the raw bytes before deserializing anything.
@@ -90,9 +96,14 @@ class GraphKey:
         """The sealer of one publisher on ``topic`` (its fully qualified name)."""
         return Sealer(self._topic_key(topic))
 
-    def verifier(self, topic: str, window: int = REPLAY_WINDOW) -> Verifier:
-        """The verifier of one subscription on ``topic`` (its fully qualified name)."""
-        return Verifier(self._topic_key(topic), ReplayWindow(window))
+    def verifier(self, topic: str, window: int = REPLAY_WINDOW, in_order: bool = False) -> Verifier:
+        """The verifier of one subscription on ``topic`` (its fully qualified name).
+
+        Args:
+            window: Sequence numbers behind the newest still accepted once each.
+            in_order: Accept each message only as the next of its publisher's (the first: any); ``window`` unused.
+        """
+        return Verifier(self._topic_key(topic), None if in_order else ReplayWindow(window))
 
 
 class Sealer:
@@ -134,12 +145,15 @@ class Verifier:
     """Checks what one subscription receives on one topic, and counts what it refuses.
 
     Attributes:
+        window: Unseen sequence numbers accepted in any order within it; ``None``: in order only.
         counts: Messages by verdict.
+        last: The sequence number of the last message accepted (0: none yet).
     """
 
     keyed: hmac.HMAC
-    window: ReplayWindow
+    window: ReplayWindow | None
     counts: dict[Verdict, int] = field(default_factory=lambda: dict.fromkeys(Verdict, 0))
+    last: int = 0
 
     def check(self, data: bytes | memoryview) -> Verdict:
         """The verdict on one serialized message (counted)."""
@@ -155,8 +169,14 @@ class Verifier:
         if not hmac.compare_digest(h.digest(), bytes(data[-TAG_SIZE:])):
             return Verdict.UNAUTHENTICATED
         seq = sequence_of(data)
-        if seq < 1 or self.window.accept(seq) != 'new':
+        if seq < 1:
             return Verdict.REPLAYED
+        if self.window is None:
+            if self.last and seq != self.last + 1:
+                return Verdict.REPLAYED  # seen before, or a copy that came before the samples ahead of it
+        elif self.window.accept(seq) != 'new':
+            return Verdict.REPLAYED
+        self.last = seq
         return Verdict.OK
 
     @property

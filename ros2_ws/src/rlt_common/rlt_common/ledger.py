@@ -7,6 +7,7 @@ subscriptions that see one run's authentic messages only."""
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -52,13 +53,16 @@ class CountedPublisher:
         self.publisher = publisher
         self.count = 0
         self._sealer = sealer
+        # its readers take each sealed message only as the next one: numbering and sending are one step
+        self._order = threading.Lock()
 
     def publish(self, msg: Any) -> None:
         if self._sealer is None:
             self.publisher.publish(msg)
         else:
-            msg.auth_sequence = self._sealer.next_sequence()
-            self.publisher.publish(self._sealer.seal(serialize_message(msg)))
+            with self._order:
+                msg.auth_sequence = self._sealer.next_sequence()
+                self.publisher.publish(self._sealer.seal(serialize_message(msg)))
         self.count += 1
 
     @property
@@ -123,7 +127,7 @@ class SessionFence:
     def _checked(self, msg_type: type, name: str, callback: Callable[[Any], None], qos_profile: Any) -> Any:
         assert self.key is not None
         fingerprint = self.key.fingerprint
-        verifier = self.verifiers[name] = self.key.verifier(name)
+        verifier = self.verifiers[name] = self.key.verifier(name, in_order=True)
         session = self.session.to_bytes(8, 'little')
         dropped = self.dropped
         logger = self._node.get_logger()
