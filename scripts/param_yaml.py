@@ -14,7 +14,8 @@ SRC = Path(__file__).resolve().parents[1] / 'ros2_ws' / 'src'
 NODES = {'numerical_node': ('rlt_numerical', 'rlt_numerical.params'),
          'restart_node': ('rlt_restart_module', 'rlt_restart_module.params'),
          'actuator_node': ('rlt_actuator_sim', 'rlt_actuator_sim.params'),
-         'recorder_node': ('rlt_recorder', 'rlt_recorder.params')}
+         'recorder_node': ('rlt_recorder', 'rlt_recorder.params'),
+         'dashboard_node': ('rlt_dashboard', 'rlt_dashboard.params')}
 
 
 def _value(v: object) -> str:

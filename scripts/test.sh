@@ -11,6 +11,15 @@ if ! command -v nft >/dev/null 2>&1 && [ "$(id -u)" = 0 ] && command -v apt-get 
     || { apt-get update -qq >/dev/null 2>&1 && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nftables >/dev/null; }; } \
     || echo "test: nftables could not be installed: the multi-host tests will skip" >&2
 fi
+# The dashboard's real-browser tests drive Debian's headless Chromium through its chromedriver (Selenium, PyPI).
+if ! { command -v chromium && command -v chromedriver; } >/dev/null 2>&1 && [ "$(id -u)" = 0 ] \
+    && command -v apt-get >/dev/null 2>&1; then
+  echo "test: installing chromium and chromium-driver with apt-get" >&2
+  { DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null 2>&1 \
+    || { apt-get update -qq >/dev/null 2>&1 \
+         && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null; }; } \
+    || echo "test: chromium could not be installed: the dashboard's browser tests will skip" >&2
+fi
 source "$ROOT/scripts/env.sh"
 cd "$ROOT"
 # Stale Fast DDS shared-memory files left by killed processes make new participants spin: remove ours that

@@ -12,6 +12,7 @@
     rlt controller-test HOST:PORT [--mode stream|upload] [--key-file F]   the controller protocol's conformance kit
     rlt keygen FILE          a new run key: the graph's and the controller link's (mode 0600)
     rlt session FILE         a new session id for one run across hosts
+    rlt dashboard [BAG] [--domain N] [--bind ADDR] [--port P]   the live test (or a bag) in the browser
     rlt node NODE --case CASE --session-file F --key-file K [--print]   one node of a run across hosts
     rlt run CASE --method RUN --remote NODE[,NODE] --session-file F --key-file K   the rest of it, here
 
@@ -50,7 +51,7 @@ if TYPE_CHECKING:
 #: Commands that are programs of their own, by module (``main(argv, prog)``).
 _OWN_OPTIONS = {'emulator': 'rlt_actuator_sim.emulator', 'controller-test': 'rlt_actuator_sim.controller_test',
                 'keygen': 'rlt_actuator_sim.linkauth', 'node': 'rlt_bringup.host_node',
-                'session': 'rlt_bringup.host_node:session_main'}
+                'session': 'rlt_bringup.host_node:session_main', 'dashboard': 'rlt_dashboard.cli'}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -85,12 +86,15 @@ def _parser() -> argparse.ArgumentParser:
                            help='nodes started on other hosts (rlt node): waited for and checked, not started here')
             p.add_argument('--session-file', type=Path, default=None, help='--remote: the session (rlt session)')
             p.add_argument('--key-file', type=Path, default=None, help='the run key (rlt keygen; default: a new one)')
+            p.add_argument('--dashboard', nargs='?', const='127.0.0.1:8765', default=None, metavar='[ADDRESS:]PORT',
+                           help='serve the live dashboard (default 127.0.0.1:8765; rlt dashboard -h)')
     for name, helptext in (('emulator', 'the controller emulator: a UDP actuator controller running the model'),
                            ('controller-test', "the conformance kit of a lab's controller: rlt controller-test "
                                                'HOST:PORT [--mode stream|upload] [--key-file F]'),
                            ('keygen', "a new run key, the graph's and the controller link's: rlt keygen FILE"),
                            ('session', 'a new session id for one run across hosts: rlt session FILE'),
-                           ('node', 'one node of a case on this host, for a run across hosts (rlt node -h)')):
+                           ('node', 'one node of a case on this host, for a run across hosts (rlt node -h)'),
+                           ('dashboard', 'the live test, or a bag, in the browser (rlt dashboard -h)')):
         sub.add_parser(name, help=helptext, add_help=False).add_argument('args', nargs=argparse.REMAINDER)
     p = sub.add_parser('stop', help='operator stop of the running test (rlt/stop): a controlled abort')
     p.add_argument('--timeout', type=float, default=10.0, help='wait this long for the restart node (s)')
@@ -286,6 +290,8 @@ def main(argv: list[str] | None = None) -> int:
             owner.update(domain=domain, session=f'{session:#018x}')
             results_lock.update(owner)  # where a tool (or rlt stop --out) finds the run's graph
             claim.lock.update(owner)
+            from rlt_bringup.dashboard_run import dashboard_spec
+            dash = dashboard_spec(args.dashboard, out, plans, {m: rc.clock == 'realtime' for m, rc in configs.items()})
         histories: dict[str, StepHistory] = {}
         failed = ''
         for m, rc in configs.items():
@@ -312,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
                     h = run_graph(rc, out, show_progress=not args.quiet, storage=args.storage,
                                   emulate_controller=emulate, emulator_args=emulator_args, domain=domain,
                                   session=session, signals=signals, eta=etas.get(m), remote=hosts.remote,
-                                  key_file=hosts.key_file)
+                                  key_file=hosts.key_file, dashboard=dash)
                 finally:
                     hosts.used(out)
                     # the results are written from the record whatever the first two signals said; a third skips

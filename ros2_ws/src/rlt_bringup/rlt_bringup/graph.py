@@ -32,6 +32,7 @@ from typing import Any
 
 from rlt_analysis.history import StepHistory
 from rlt_bringup.case import RunConfig
+from rlt_bringup.dashboard_run import DashboardSpec
 from rlt_bringup.dds import dds_environment, executable, explicit_domain, free_udp_port
 from rlt_bringup.launch_plan import RECORD_WINDOW, stop_bound
 from rlt_bringup.monitor import cause_first, progress_line, root_cause
@@ -51,7 +52,7 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
               session: int | None = None, signals: StopSignals | None = None,
               eta: Callable[[int, float], float] | None = None,
               resume: dict[str, Any] | None = None, remote: tuple[str, ...] = (),
-              key_file: Path | None = None) -> StepHistory:
+              key_file: Path | None = None, dashboard: DashboardSpec | None = None) -> StepHistory:
     """Run one method of a case through the three-process graph (:class:`Supervisor`).
 
     Args:
@@ -75,12 +76,13 @@ def run_graph(rc: RunConfig, out_dir: Path, *, show_progress: bool = True, timeo
         resume: A resumed run's ``resume`` section (``rlt resume``: its segment, point file and origin).
         remote: Nodes started on other hosts (``rlt node``): waited for and checked, not started here.
         key_file: The run key (``None``: a new one in ``params/``).
+        dashboard: Serve the run's live dashboard there (:mod:`rlt_bringup.dashboard_run`); ``None``: none.
 
     Returns:
         The per-step history, with ``info`` holding the outcome (``aborted``, ``reason``, ``interrupted``)
         and timings.
     """
     options = RunOptions(show_progress, timeout, log_level, record, storage, emulate_controller, emulator_args, eta,
-                         resume, remote, key_file)
+                         resume, remote, key_file, dashboard)
     return Supervisor(rc, out_dir, options, domain, session, signals).run()
 

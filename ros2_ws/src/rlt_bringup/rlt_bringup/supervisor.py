@@ -14,6 +14,7 @@ from typing import Any
 
 from rlt_analysis.history import StepHistory
 from rlt_bringup.case import RunConfig
+from rlt_bringup.dashboard_run import DashboardSpec, end_dashboard, start_dashboard
 from rlt_bringup.dds import explicit_domain, node_environment
 from rlt_bringup.gate import ARM_GRACE, actuator_recorded, arm, ready_to_release
 from rlt_bringup.isolation import DomainClaim, claim_domain, new_session
@@ -51,6 +52,7 @@ class RunOptions:
     resume: dict[str, Any] | None = None  # rlt resume: the run configuration's resume section (segment, point file)
     remote: tuple[str, ...] = ()  # nodes started on other hosts (rlt node): waited for, checked, not started here
     key_file: Path | None = None  # the run key (None: a new one in params/); a multi-host run's is the operator's
+    dashboard: DashboardSpec | None = None  # rlt run --dashboard: where the run's dashboard serves
 
 
 class Supervisor:
@@ -80,6 +82,7 @@ class Supervisor:
         self.procs: list[Proc] = []  # the nodes
         self.recorder: Proc | None = None
         self.emulator: Proc | None = None
+        self.dashboard: Proc | None = None
         self.janitor = ShmJanitor()
         self.released = False
         self.stop_at: float | None = None  # when the graph was told to stop
@@ -171,13 +174,11 @@ class Supervisor:
         return plan
 
     def start_processes(self) -> None:
-        """Start the emulator, the recorder and the nodes, in the plan's order, then the monitor.
+        """Start the emulator, the recorder and the nodes, in the plan's order, the dashboard, then the monitor.
 
-        The recorder and the nodes start together (their imports take most of a second each): nothing of the test
-        is lost meanwhile, since it is released only once the recorder has subscribed to every topic the nodes
-        publish, and what they publish before (statuses) is transient-local. The monitor comes up while they
-        import, and reads their statuses from that latched history: made before them (as it was), its own start
-        held theirs back by 0.1-0.8 s on a loaded host.
+        They start together (imports take most of a second each): nothing is lost, since the test is released
+        only once the recorder has subscribed to every topic, and statuses are transient-local. The monitor reads
+        the nodes' statuses from that latched history (made first, it held theirs back by 0.1-0.8 s).
         """
         assert self.domain is not None  # claimed by the first step
         remote = self.opt.remote
@@ -192,6 +193,9 @@ class Supervisor:
                     self.recorder = started
                 else:
                     self.procs.append(started)
+            if self.opt.dashboard is not None:
+                self.dashboard = start_dashboard(self.opt.dashboard, launcher, self.tag, self.rc.label, self.session,
+                                                 self.key_file)
         finally:
             self.monitor = Monitor(self.rc.method, self.rc.clock, self.domain, self.session, self.hist,
                                    self.key_file, 'hosts' if remote else 'supervisor')
@@ -284,13 +288,13 @@ class Supervisor:
         self.run_wall = time.perf_counter() - self.t_run0
 
     def stop(self) -> None:
-        """End what is left: the nodes (reached only once each has exited, unless a step raised), the recorder,
-        the emulator; close the monitor; remove what killed processes left in ``/dev/shm``."""
+        """End the nodes (exited, unless a step raised), recorder, emulator, dashboard, monitor; clean /dev/shm."""
         end_nodes(self.procs, self.bound)
         if self.recorder is not None:
             end_recorder(self.recorder, any(p.returncode is not None and p.returncode < 0 for p in self.procs))
         if self.emulator is not None:
             end_emulator(self.emulator)
+        end_dashboard(self.dashboard)
         if getattr(self, 'monitor', None) is not None:
             self.monitor.close()
         # What a killed process left in /dev/shm (a clean exit removes its own): not for the next run to meet.
@@ -334,13 +338,11 @@ class Supervisor:
                           'aborts': [f'{s}: {msg}' for s, msg in cause_first(m.aborts)],
                           'final_status': {n: msg for n, (_state, msg) in m.states.items()}})
         if self.emulator is not None:
-            hist.info['controller_emulator'] = {
-                'exit_code': self.emulator.returncode,
-                'port': self.plan.parameters['actuator_node']['ros__parameters']['controller_port']}
+            act = self.plan.parameters['actuator_node']['ros__parameters']
+            hist.info['controller_emulator'] = {'exit_code': self.emulator.returncode, 'port': act['controller_port']}
         refused = [p.name for p in self.procs if p.returncode == 2]
         if failure is None and not self.released and refused and m.aborts:
-            # A node refused to start (the controller does not answer, a bad file...): a one-line error. A stop
-            # signal before the start is no refusal: that run ends as interrupted.
+            # A node refused to start (no controller, a bad file...): one line; a stop signal is no refusal.
             src, msg = next(((s, msg) for s, msg in m.aborts if s in refused), m.aborts[0])
             failure = RltError(f'{src}: {msg}')
         if failure is not None and not self.released:
@@ -370,13 +372,11 @@ class Supervisor:
                 p.signal(EXIT_NOW_SIGNAL)
         if signals.requested and not self.why_stopped:
             self.say_aborted(f'rlt stopped by {signals.first}: the test is stopped with the specimen at rest')
-        # A death is news when a process exits killed, or before its node said how it ended (a node that
-        # reported ABORTED exits with code 1 or 130 as documented: no news).
+        # A death is news when killed, or before its node said how it ended (ABORTED exits 1 or 130: no news).
         dead = [(p.name, p.proc.returncode) for p in self.everyone()
                 if not p.alive and p.proc.returncode != 0 and p.name not in self.reported_dead
                 and (p.proc.returncode < 0 or not m.finished(p.name))]
-        # A node that ended FINISHED, then hung on its exit and was killed: what it published is final (the bag's
-        # account says whether all of it arrived). A fault to report, not a stop of the test.
+        # Ended FINISHED, then hung on its exit and killed: what it published is final; a fault, not a stop.
         self.exit_faults.update((n, c) for n, c in dead if m.completed(n))
         self.reported_dead.update(self.exit_faults)
         dead = [(n, c) for n, c in dead if n not in self.exit_faults]
