@@ -15,9 +15,10 @@ CHROMIUM = shutil.which('chromium') or '/usr/bin/chromium'
 CHROMEDRIVER = shutil.which('chromedriver') or '/usr/bin/chromedriver'
 
 
-def chromium(profile: Path, width: int = 1600, height: int = 2100) -> Any:
+def chromium(profile: Path, width: int = 1600, height: int = 2100, idle: bool = False) -> Any:
     """A headless Chromium with a profile of its own (``profile``), no background network; skips the test when
-    Chromium or chromedriver is not installed (``scripts/test.sh`` installs both from Debian as root)."""
+    Chromium or chromedriver is not installed (``scripts/test.sh`` installs both from Debian as root). ``idle``:
+    in the idle scheduling class (``chrt --idle 0``), as docs/dashboard.md advises for a page on the graph's host."""
     if not (Path(CHROMIUM).is_file() and Path(CHROMEDRIVER).is_file()):
         pytest.skip('Debian chromium and chromium-driver are not installed (scripts/test.sh installs them as root)')
     from selenium import webdriver
@@ -28,6 +29,11 @@ def chromium(profile: Path, width: int = 1600, height: int = 2100) -> Any:
               '--disable-dev-shm-usage', f'--window-size={width},{height}', f'--user-data-dir={profile}'):
         opts.add_argument(a)
     opts.binary_location = CHROMIUM
+    if idle:
+        wrapper = profile.with_name(profile.name + '-chromium-idle')
+        wrapper.write_text(f'#!/bin/sh\nexec chrt --idle 0 {CHROMIUM} "$@"\n')
+        wrapper.chmod(0o755)
+        opts.binary_location = str(wrapper)
     return webdriver.Chrome(service=Service(CHROMEDRIVER), options=opts)
 
 

@@ -2,8 +2,9 @@
 
 One dashboard process per run, on the same address for every run of the command: it shows that run's session
 only, checks its messages with that run's key, and knows its lab-time plan; the page reconnects by itself when
-the next run's dashboard comes up. It runs at a niceness of 10, so it never takes the CPU from the graph, and it
-stops when the run's graph has stopped (or with ``rlt``, whatever kills it).
+the next run's dashboard comes up. It runs in the idle scheduling class (it never takes a core from the graph,
+:func:`rlt_dashboard.dashboard_node.idle_priority`), and it stops when the run's graph has stopped (or with
+``rlt``, whatever kills it).
 """
 
 from __future__ import annotations
@@ -18,14 +19,12 @@ from typing import TYPE_CHECKING, Any
 
 import yaml
 
-from rlt_common.errors import ConfigError
+from rlt_common.errors import ConfigError, RltError
 
 if TYPE_CHECKING:
     from rlt_bringup.plan import RunPlan
     from rlt_bringup.processes import Launcher, Proc
 
-#: The niceness of the dashboard's process.
-DASHBOARD_NICE = 10
 #: How long ``rlt`` waits for the dashboard to say where it serves, before it says it could not (s).
 URL_TIMEOUT = 20.0
 DEFAULT_ADDRESS = '127.0.0.1:8765'
@@ -63,16 +62,20 @@ def dashboard_spec(value: str | None, out: Path, plans: dict[str, RunPlan], real
     import json
 
     from rlt_dashboard.run_facts import plan_document
-    from rlt_dashboard.web import new_token
+    from rlt_dashboard.web import checked_token
     bind, port = parse_address(value)
     folder = out / 'params'
-    folder.mkdir(parents=True, exist_ok=True)
     token_file = folder / 'dashboard.token'
-    token = os.environ.get('RLT_DASHBOARD_TOKEN', '').strip() or new_token()
-    _private(token_file, token + '\n')
-    for m, p in plans.items():
-        doc = plan_document(p.test_time_s, p.load_samples, realtime.get(m, False), p.progress)
-        (folder / f'{m}.plan.json').write_text(json.dumps(doc))
+    token = checked_token(os.environ.get('RLT_DASHBOARD_TOKEN', ''), 'RLT_DASHBOARD_TOKEN', '')
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        _private(token_file, token + '\n')
+        for m, p in plans.items():
+            doc = plan_document(p.test_time_s, p.load_samples, realtime.get(m, False), p.progress)
+            (folder / f'{m}.plan.json').write_text(json.dumps(doc))
+    except OSError as exc:
+        raise ConfigError(str(folder), '--dashboard', f'cannot write the dashboard\'s files ({exc.strerror or exc})') \
+            from None
     return DashboardSpec(bind, port, token_file, folder)
 
 
@@ -84,10 +87,19 @@ def _private(path: Path, text: str) -> None:
 
 
 def start_dashboard(spec: DashboardSpec, launcher: Launcher, tag: str, label: str, session: int,
-                    key_file: Path) -> Proc:
-    """Start the run's dashboard; a thread says its URL once it serves (or why it could not)."""
-    from rlt_bringup.dds import executable
-    from rlt_common.stopping import NICE_ENV
+                    key_file: Path) -> Proc | None:
+    """Start the run's dashboard; a thread says its URL once it serves (or why it could not). A dashboard that
+    cannot start is said in one line and the test goes on without it (``None``)."""
+    try:
+        return _start(spec, launcher, tag, label, session, key_file)
+    except (OSError, RltError) as exc:
+        print(f'rlt: {label}: warning: the dashboard did not start ({exc}); the test goes on without it',
+              file=sys.stderr, flush=True)
+        return None
+
+
+def _start(spec: DashboardSpec, launcher: Launcher, tag: str, label: str, session: int, key_file: Path) -> Proc:
+    from rlt_bringup.dds import dds_environment, executable
     plan = spec.folder / f'{label}.plan.json'
     url_file = spec.folder / f'{tag}.dashboard_url'
     url_file.unlink(missing_ok=True)
@@ -98,7 +110,10 @@ def start_dashboard(spec: DashboardSpec, launcher: Launcher, tag: str, label: st
         sort_keys=False))
     cmd = [str(executable('rlt_dashboard', 'dashboard_node')), '--ros-args', '--params-file', str(params),
            '--log-level', 'warn']
-    proc = launcher.launch('dashboard_node', cmd, {NICE_ENV: str(DASHBOARD_NICE)})
+    # UDP only, as rlt's own participants: a reader that falls behind then only loses datagrams; over shared
+    # memory it held the writers' buffers, and the accelerated graph ran 1.8 times slower beside it (measured)
+    env = dds_environment('hosts' if launcher.env.get('ROS_AUTOMATIC_DISCOVERY_RANGE') == 'SUBNET' else 'supervisor')
+    proc = launcher.launch('dashboard_node', cmd, env)
     threading.Thread(target=_say_url, args=(proc, url_file, launcher.log_file('dashboard_node'), label),
                      daemon=True).start()
     return proc

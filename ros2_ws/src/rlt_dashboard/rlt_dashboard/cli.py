@@ -59,11 +59,8 @@ def _live_run(domain: int | None) -> tuple[int, int, str]:
 
 
 def _token(args: argparse.Namespace) -> str:
-    from rlt_dashboard.web import new_token
-    token = str(args.token).strip()
-    if token and (len(token) < 8 or any(c.isspace() for c in token)):
-        raise ConfigError('rlt dashboard', '--token', 'at least 8 characters, no spaces')
-    return token or new_token()
+    from rlt_dashboard.web import checked_token
+    return checked_token(str(args.token), 'rlt dashboard', '--token')
 
 
 def _serve_bag(args: argparse.Namespace, token: str) -> int:
@@ -124,7 +121,9 @@ def _serve_live(args: argparse.Namespace, token: str) -> int:
 
 
 def main(argv: list[str] | None = None, prog: str = 'rlt dashboard') -> int:
+    from rlt_dashboard.dashboard_node import idle_priority
     args = _parser(prog).parse_args(argv)
+    idle_priority()  # before any thread: the viewer never takes a core from a test on this host
     try:
         if not 0 <= args.port <= 65535:
             raise ConfigError(prog, '--port', f'{args.port} is not a TCP port (0..65535)')

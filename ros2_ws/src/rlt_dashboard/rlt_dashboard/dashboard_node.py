@@ -7,7 +7,8 @@ lifecycle; the core (:class:`rlt_dashboard.state.DashboardState`) keeps a bounde
 
 It never loads the graph: the stream subscriptions are best effort (a writer never waits for them, nor resends
 to them; what the display misses is counted and shown), the others keep the graph's own reliable profiles whose
-writers never block; it answers no service on the graph's path; ``rlt run`` starts it at a niceness of 10.
+writers never block; it answers no service on the graph's path; it runs at the idle scheduling class
+(:func:`idle_priority`: only on CPU time nothing else wants).
 Its one control, the operator stop, calls ``rlt/stop`` with the token.
 """
 
@@ -37,6 +38,25 @@ DISPLAY_STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64, reliabili
                             durability=DurabilityPolicy.VOLATILE)
 #: How often the actuator's lifecycle state is asked (s); transitions also arrive as events.
 LIFECYCLE_POLL = 2.0
+
+
+def idle_priority() -> bool:
+    """Run this process (and every thread it starts from now on: call it first) only on CPU time nothing else
+    wants (Linux ``SCHED_IDLE``): the dashboard never takes a core from the graph, however busy the host. A busy
+    host delays the page, never the test. Returns whether it was applied."""
+    try:
+        policy, param = os.SCHED_IDLE, os.sched_param(0)  # type: ignore[attr-defined, unused-ignore]
+        tids = [int(t) for t in os.listdir('/proc/self/task')]  # those started on import (OpenBLAS's) too
+    except (AttributeError, OSError):
+        return False
+    done = False
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, policy, param)
+            done = True
+        except OSError:
+            pass
+    return done
 
 
 def web_dir() -> Path:
@@ -274,7 +294,8 @@ def serve_node(node: DashboardNode, token: str, should_stop: Any) -> None:
 
 
 def main(args: list[str] | None = None) -> int:
-    """``ros2 run rlt_dashboard dashboard_node [--ros-args ...]``: serve until SIGINT or SIGTERM (exit 0)."""
+    """``ros2 run rlt_dashboard dashboard_node [--ros-args ...]``: serve until SIGINT or SIGTERM (exit 0; under
+    ``rlt run``, until SIGTERM or the death of rlt: it outlives the terminal's Ctrl-C to show the return to rest)."""
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
@@ -282,8 +303,16 @@ def main(args: list[str] | None = None) -> int:
     from rlt_common.ros import log_one_line_error
     from rlt_common.stopping import StopSignals, watch_supervisor
     from rlt_dashboard.web import new_token
+    idle_priority()
     signals = StopSignals(prog=NAME).install()
-    watch_supervisor()
+    supervised = watch_supervisor()
+
+    def should_stop() -> bool:
+        if not supervised:
+            return signals.requested
+        # Started by rlt: a Ctrl-C of the terminal reaches the whole group, and the page must go on showing the
+        # return to rest it starts; rlt ends the dashboard with SIGTERM once the graph has stopped (or by dying).
+        return signals.exit_now or signals.orphaned or 'SIGTERM' in signals.names
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
@@ -292,7 +321,7 @@ def main(args: list[str] | None = None) -> int:
         node.state.capacity, node.state.max_points = node.p.cycle_points, node.p.history_points
         node.state.stream.capacity = node.p.cycle_points
         token = read_token(node.p.token_file) if node.p.token_file else new_token()
-        serve_node(node, token, lambda: signals.requested or signals.exit_now)
+        serve_node(node, token, should_stop)
         return 0
     except RltError as exc:
         log_one_line_error(NAME, exc)

@@ -19,7 +19,7 @@ PARAMETERS: tuple[ParamSpec, ...] = (
     ParamSpec('plan_file', str, '', "The run's lab-time plan (rlt run --dashboard writes it) for the time left. "
               'Empty: extrapolated from the progress.'),
     ParamSpec('url_file', str, '', 'File the URL of the page is written to once it is served (empty: none).'),
-    ParamSpec('update_period', float, 0.25, 'Period of the page updates.', 's', 0.05, 10.0),
+    ParamSpec('update_period', float, 0.5, 'Period of the page updates.', 's', 0.05, 10.0),
     ParamSpec('cycle_points', int, 2000, 'Most samples of a cycle kept for display (a stride keeps them).', '', 16,
               100000),
     ParamSpec('history_points', int, 2000, 'Most points of a per-step series sent to the page (each bucket keeps '

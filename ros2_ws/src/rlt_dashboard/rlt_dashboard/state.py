@@ -77,6 +77,7 @@ class DashboardState:
         self.refused: dict[str, dict[str, int]] = {}
         self.stop_request: dict[str, Any] = {}
         self.history_version = 0
+        self._series: dict[str, tuple[str, dict[str, Any]]] = {}  # name -> (version, data): built once per version
         self.reference_version = 0
         self.last_t = math.nan
 
@@ -261,17 +262,24 @@ class DashboardState:
                 else None, 'stop_request': self.stop_request}
 
     def series(self) -> dict[str, dict[str, Any]]:
-        """The plots' data, each with a version (the page is sent only those that changed)."""
+        """The plots' data, each with a version (the page is sent only those that changed); each is built again
+        only when its version changed (a 3700-step history costs tens of ms)."""
         from rlt_dashboard.plots import cycle_series, history_series, return_series
-        out = {'history': {'version': self.history_version + 1000003 * self.reference_version,
-                           **history_series(self)}}
         cur, prev = self.stream.current()
-        v = self.stream.version
-        out['cycle'] = {'version': v, **cycle_series(cur, self.facts.sample_period)}
-        out['prev_cycle'] = {'version': (prev.cycle, prev.attempt) if prev else None,
-                             **cycle_series(prev, self.facts.sample_period)}
-        out['return'] = {'version': len(self.stream.return_trace) + self.stream.return_trace.received,
-                         **return_series(self.stream.return_trace, self.facts.sample_period)}
+        ret = self.stream.return_trace
+        Ts = self.facts.sample_period
+        build = {'history': ((self.history_version, self.reference_version), lambda: history_series(self)),
+                 'cycle': ((cur.cycle, cur.attempt, self.stream.version) if cur else None,
+                           lambda: cycle_series(cur, Ts)),
+                 'prev_cycle': ((prev.cycle, prev.attempt) if prev else None, lambda: cycle_series(prev, Ts)),
+                 'return': ((len(ret), ret.received), lambda: return_series(ret, Ts))}
+        out = {}
+        for name, (version, make) in build.items():
+            key = json.dumps(version)
+            got = self._series.get(name)
+            if got is None or got[0] != key:
+                got = self._series[name] = (key, {'version': key, **make()})
+            out[name] = got[1]
         return out
 
     def snapshot(self, now: float) -> dict[str, Any]:

@@ -68,6 +68,18 @@ def new_token() -> str:
     return secrets.token_urlsafe(16)
 
 
+def checked_token(token: str, source: str, key: str) -> str:
+    """``token`` if it can be one (8 characters or more, no spaces), else a :class:`ConfigError` naming ``source``
+    and ``key``; empty: a new one."""
+    from rlt_common.errors import ConfigError
+    token = token.strip()
+    if not token:
+        return new_token()
+    if len(token) < 8 or any(c.isspace() for c in token):
+        raise ConfigError(source, key, 'at least 8 characters, no spaces')
+    return token
+
+
 def _finite(obj: Any) -> Any:
     """JSON has no NaN: NaN and infinities become ``null`` (the page shows a dash)."""
     if isinstance(obj, float):

@@ -111,6 +111,7 @@
   }
 
   function render(s) {
+    const t0 = performance.now();
     dash.state = s;
     for (const [k, v] of Object.entries(s.series)) if (!v.same) dash.series[k] = v;
     const p = s.progress;
@@ -164,6 +165,8 @@
     const live = s.mode === 'live' && (p.state === 'running' || p.state === 'ready' || p.state === 'starting');
     $('stop').disabled = !(dash.controls && dash.authorized && live && !ab.aborted);
     dash.messages += 1;
+    dash.renderMs = performance.now() - t0; // what one update costs the page (bench/dashboard.py reads it)
+    dash.renderMsMax = Math.max(dash.renderMsMax || 0, dash.renderMs);
   }
 
   fetch('/api/info', { headers: token ? { 'X-RLT-Token': token } : {} }).then((r) => r.json()).then((i) => {
