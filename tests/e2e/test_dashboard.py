@@ -158,7 +158,7 @@ def test_non_local_bind_needs_the_token_for_the_controls(tmp_path, held_domain):
     bad = subprocess.run([str(RLT), 'dashboard', '--domain', str(held_domain), '--bind', '0.0.0.0', '--token', 'short'],
                          capture_output=True, text=True, timeout=60, env=run_env())
     assert bad.returncode == 2 and bad.stderr.strip().splitlines() == [
-        'rlt dashboard: error: rlt dashboard: --token: at least 8 characters, no spaces'], bad.stderr
+        'rlt dashboard: error: --token: at least 8 characters, no spaces'], bad.stderr
     url_file = tmp_path / 'url'
     proc = subprocess.Popen([str(RLT), 'dashboard', '--domain', str(held_domain), '--bind', '0.0.0.0', '--port', '0',
                              '--url-file', str(url_file)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -185,7 +185,7 @@ def test_non_local_bind_needs_the_token_for_the_controls(tmp_path, held_domain):
                                    ('static/%2e%2e/%2e%2e/etc/passwd', 'GET', 404), ('api/state', 'POST', 405),
                                    ('ws', 'GET', 400), ('api/stop', 'GET', 405)):
             code, body = _get(base + path, method=method)
-            assert code in (want, 403) and 'Traceback' not in body and set(json.loads(body)) == {'error'}, (
+            assert code == want and 'Traceback' not in body and set(json.loads(body)) == {'error'}, (
                 path, code, body)
         code, body = _get(base + 'api/stop', token=token, method='POST', body=b'x' * 200_000)
         assert code == 413 and 'Traceback' not in body

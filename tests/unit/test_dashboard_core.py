@@ -97,6 +97,42 @@ def test_state_follows_the_newest_run_and_drops_other_sessions():
     assert fixed.session == S and not fixed.nodes  # given a session, it shows that one only
 
 
+def test_the_next_run_of_one_command_starts_afresh_and_keeps_a_configuration_that_came_first():
+    s = DashboardState()
+    s.run_config(json.dumps(CONFIG))  # latched: it may come before the first status
+    s.status(status('restart_node', 0), 0.0)
+    assert s.facts.run == 'rlt-1' and s.facts.limits['stroke_limit'] == 0.25
+    s.status(status('restart_node', 2), 1.0)
+    s.force(force(1, 5.0), 1.5)
+    s.status(status('restart_node', 3, message='done'), 2.0)
+    s.status(status('restart_node', 4), 2.5)  # a late ABORTED of the same run changes nothing
+    assert s.last_step() == 1
+    s.status(status('restart_node', 0), 3.0)  # the command's next run: the same session, a new start
+    assert s.last_step() == 0 and s.progress(3.0)['state'] == 'starting' and not s.aborts
+    assert s.facts.run == 'rlt-1'  # the configuration stays until the next run's comes
+
+
+def test_a_malformed_message_is_counted_and_the_others_go_on():
+    from rlt_dashboard.state import fed
+    s = DashboardState(session=S)
+    bad = block(1, 0, 10, values=np.zeros(3), kind='measurements')  # 10 samples announced, 3 values
+    fed(s, s.measurements, bad, 0.0)
+    fed(s, s.measurements, block(1, 0, 10, kind='measurements'), 0.1)
+    snap = s.snapshot(1.0)
+    assert snap['feed_errors']['count'] == 1 and 'carries 3 values' in snap['feed_errors']['last']
+    assert snap['series']['cycle']['samples'] == 10
+
+
+def test_the_streams_own_sample_period_sets_the_time_axis_and_the_rates():
+    s = DashboardState(session=S)
+    sp = block(1, 0, 5, values=np.arange(5) * 1e-4)
+    sp.sample_period = 2e-3  # a 500-Hz stream: the configuration (absent here) would have said 1 kHz
+    s.setpoints(sp, 0.0)
+    c = s.snapshot(0.0)['series']['cycle']
+    assert c['t'] == [0.0, 0.002, 0.004, 0.006, 0.008]
+    assert s.stream._peaks.values['velocity_limit'] == pytest.approx(1e-4 / 2e-3)
+
+
 def test_snapshot_of_a_run_progress_limits_errors_and_the_return_to_rest():
     s = DashboardState(session=S)
     s.run_config(json.dumps(CONFIG))

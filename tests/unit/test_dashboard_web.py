@@ -77,8 +77,20 @@ def test_bad_requests_get_one_line_errors_never_a_traceback():
             headers = {TOKEN_HEADER: TOKEN} if path == '/api/stop' else {}
             r = await client.request(method, path, headers=headers)
             body = await r.text()
-            assert r.status in (want, 403, 404) and 'Traceback' not in body, (path, r.status, body)
-            assert set(json.loads(body)) == {'error'}, body
+            assert r.status == want and 'Traceback' not in body, (path, r.status, body)
+            error = json.loads(body)['error']
+            assert set(json.loads(body)) == {'error'} and '\n' not in error and error, body
+        # Another site's page can neither read nor control it; on loopback a rebound DNS name gets nothing.
+        r = await client.get('/api/state', headers={'Origin': 'http://evil.example'})
+        assert r.status == 403 and 'another origin' in (await r.json())['error']
+        r = await client.get('/ws', headers={'Origin': 'http://evil.example', 'Upgrade': 'websocket',
+                                             'Connection': 'Upgrade', 'Sec-WebSocket-Version': '13',
+                                             'Sec-WebSocket-Key': 'dGhlIHNhbXBsZSBub25jZQ=='})
+        assert r.status == 403
+        r = await client.get('/api/state', headers={'Host': 'rebound.example:8765'})
+        assert r.status == 403 and 'loopback only' in (await r.json())['error']
+        r = await client.get('/api/state', headers={'Origin': f'http://{client.host}:{client.port}'})
+        assert r.status == 200  # its own page
         r = await client.post('/api/stop', headers={TOKEN_HEADER: TOKEN}, data=b'x' * 100_000)
         assert r.status == 413 and 'Traceback' not in await r.text()
         src.fail = True
@@ -103,6 +115,13 @@ def test_the_websocket_sends_a_plot_only_when_it_changed():
         assert m['series']['history']['force'] == [1.0, 1.0, 1.0] and m['series']['cycle'] == {'version': 7,
                                                                                                 'same': True}
         await ws.close()
+        import rlt_dashboard.web as webmod
+        socks = [await client.ws_connect('/ws') for _ in range(webmod.MAX_CLIENTS)]
+        r = await client.get('/ws', headers={'Upgrade': 'websocket', 'Connection': 'Upgrade',
+                                              'Sec-WebSocket-Version': '13', 'Sec-WebSocket-Key': 'dGhlIHNhbXBsZSBub25jZQ=='})
+        assert r.status == 503 and 'pages are open already' in (await r.json())['error']
+        for w in socks:
+            await w.close()
     run(scenario)
 
 

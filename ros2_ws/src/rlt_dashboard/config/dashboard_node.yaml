@@ -8,6 +8,6 @@ dashboard_node:
     key_file: ""                                # The run's key (rlt keygen): only authentic setpoints, measurements, targets and forces are shown, the others counted. Empty: nothing is checked (the page says so).
     plan_file: ""                               # The run's lab-time plan (rlt run --dashboard writes it) for the time left. Empty: extrapolated from the progress.
     url_file: ""                                # File the URL of the page is written to once it is served (empty: none).
-    update_period: 0.25                         # Period of the page updates. [s] (>= 0.05, <= 10.0)
+    update_period: 0.5                          # Period of the page updates. [s] (>= 0.05, <= 10.0)
     cycle_points: 2000                          # Most samples of a cycle kept for display (a stride keeps them). (>= 16, <= 100000)
     history_points: 2000                        # Most points of a per-step series sent to the page (each bucket keeps its extremes). (>= 16, <= 100000)

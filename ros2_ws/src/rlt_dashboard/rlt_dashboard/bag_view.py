@@ -13,7 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from rlt_dashboard.state import DashboardState
+from rlt_dashboard.state import DashboardState, fed
 
 #: Topic -> the core's method for it, for the small topics read first.
 _FIRST: dict[str, Callable[[DashboardState, Any, float], None]] = {
@@ -58,7 +58,7 @@ class BagFeed:
             for _topic, ts, msg in src.messages(set(_FIRST) & set(src.topics)):
                 t = ts * 1e-9
                 self.end_t = max(self.end_t, t)
-                _FIRST[_topic](s, msg, t)
+                fed(s, lambda m, tt, f=_FIRST[_topic]: f(s, m, tt), msg, t)
             if cfg is not None:
                 import json
                 s.run_config(json.dumps(cfg))
@@ -86,11 +86,12 @@ class BagFeed:
                 t = ts * 1e-9
                 with self.lock:
                     if topic == '/rlt/setpoints':
-                        s.setpoints(msg, t)
+                        fed(s, s.setpoints, msg, t)
                     elif topic == '/rlt/measurements':
-                        s.measurements(msg, t)
+                        fed(s, s.measurements, msg, t)
                     else:
-                        s.abort_block(msg, t, measured=topic.endswith('measurements'))
+                        measured = topic.endswith('measurements')
+                        fed(s, lambda m, tt, k=measured: s.abort_block(m, tt, measured=k), msg, t)
         except RltError as exc:
             self.error = str(exc)
         finally:

@@ -4,9 +4,9 @@
     rlt dashboard BAG [--bind ...] [--port ...]
 
 Live, it joins the ROS domain ``--domain`` (default ``ROS_DOMAIN_ID``, else the one run on this host, with its
-session and run key) as ``dashboard_node``. A bind address other than loopback needs ``--token`` (or the
-``RLT_DASHBOARD_TOKEN`` variable), else a token is drawn and printed; the controls always need the token, the
-views never do.
+session and run key) as ``dashboard_node``. The controls always need the token (``--token``, the
+``RLT_DASHBOARD_TOKEN`` variable, else one drawn and printed with the URL), on loopback as on any other address;
+the views never do. On loopback a request must name a loopback host.
 """
 
 from __future__ import annotations
@@ -44,13 +44,13 @@ def _live_run(domain: int | None) -> tuple[int, int, str]:
         domain = int(os.environ['ROS_DOMAIN_ID'])
     if domain is not None:
         if not 0 <= domain <= 232:
-            raise ConfigError('rlt dashboard', '--domain', f'{domain} is not a ROS domain (0..232)')
+            raise ConfigError('--domain', str(domain), 'not a ROS domain (0..232)')
         return domain, 0, ''
     from rlt_bringup.isolation import live_runs
     runs = live_runs()
     if len(runs) != 1:
         what = 'no rlt run is running' if not runs else f'{len(runs)} runs are running'
-        raise ConfigError('rlt dashboard', '--domain', f'{what} on this host: name the test\'s domain')
+        raise ConfigError('--domain', '', f'{what} on this host: name the test\'s domain')
     r = runs[0]
     session = int(str(r.get('session', '0')), 0)
     out, label = Path(str(r.get('out', ''))), str(r.get('runs', ''))
@@ -60,7 +60,7 @@ def _live_run(domain: int | None) -> tuple[int, int, str]:
 
 def _token(args: argparse.Namespace) -> str:
     from rlt_dashboard.web import checked_token
-    return checked_token(str(args.token), 'rlt dashboard', '--token')
+    return checked_token(str(args.token), '--token', '')
 
 
 def _serve_bag(args: argparse.Namespace, token: str) -> int:
@@ -70,7 +70,7 @@ def _serve_bag(args: argparse.Namespace, token: str) -> int:
     from rlt_dashboard.bag_view import BagFeed
     from rlt_dashboard.dashboard_node import LockedSource, announce, web_dir
     from rlt_dashboard.state import DashboardState
-    from rlt_dashboard.web import make_app, serve
+    from rlt_dashboard.web import is_local, make_app, serve
     signals = StopSignals(prog='rlt dashboard').install()
     lock = threading.Lock()
     state = DashboardState()
@@ -80,7 +80,8 @@ def _serve_bag(args: argparse.Namespace, token: str) -> int:
     print(f'rlt dashboard: {args.bag}: {state.last_step()} steps read in {time.monotonic() - t0:.1f} s; the '
           'streams are read on', file=sys.stderr, flush=True)
     feed.start()
-    app = make_app(LockedSource(state, lock, now=lambda: feed.end_t), web_dir(), token, None)
+    app = make_app(LockedSource(state, lock, now=lambda: feed.end_t), web_dir(), token, None,
+                   local=is_local(args.bind))
     asyncio.run(serve(app, args.bind, args.port, lambda port: announce(args.bind, port, token, args.url_file),
                       lambda: signals.requested or signals.exit_now))
     return 0
@@ -99,7 +100,7 @@ def _serve_live(args: argparse.Namespace, token: str) -> int:
     try:
         given = int(str(args.session), 0)
     except ValueError:
-        raise ConfigError('rlt dashboard', '--session', f'{args.session!r} is not a session id') from None
+        raise ConfigError('--session', str(args.session), 'not a session id') from None
     os.environ.update(dds_environment('supervisor'))  # as rlt's own participant: read before it is created
     signals = StopSignals(prog='rlt dashboard').install()
     ctx = rclpy.Context()
@@ -126,7 +127,7 @@ def main(argv: list[str] | None = None, prog: str = 'rlt dashboard') -> int:
     idle_priority()  # before any thread: the viewer never takes a core from a test on this host
     try:
         if not 0 <= args.port <= 65535:
-            raise ConfigError(prog, '--port', f'{args.port} is not a TCP port (0..65535)')
+            raise ConfigError('--port', str(args.port), 'not a TCP port (0..65535)')
         token = _token(args)
         return _serve_bag(args, token) if args.bag is not None else _serve_live(args, token)
     except RltError as exc:

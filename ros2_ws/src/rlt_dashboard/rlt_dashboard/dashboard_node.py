@@ -30,7 +30,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from rlt_common.errors import ConfigError
 from rlt_dashboard.params import PARAMETERS, DashboardParams
-from rlt_dashboard.state import DashboardState
+from rlt_dashboard.state import DashboardState, fed
 
 NAME = 'dashboard_node'
 #: The stream blocks, for display: best effort, latest 64 (0.64 s of a real-time stream's 10-sample blocks).
@@ -116,6 +116,8 @@ class DashboardNode(Node):
         super().__init__(NAME, **kwargs)
         self.p = DashboardParams.from_values(declare_parameters(self, PARAMETERS))
         self.state, self.lock = state, lock
+        state.capacity, state.max_points = self.p.cycle_points, self.p.history_points
+        state.stream.capacity = self.p.cycle_points
         self.key = GraphKey.from_file(Path(self.p.key_file).expanduser()) if self.p.key_file else None
         state.authenticated = self.key is not None
         state.follow, state.session = self.p.session == 0, self.p.session
@@ -128,7 +130,7 @@ class DashboardNode(Node):
         def feed(method: Any) -> Any:
             def cb(msg: Any) -> None:
                 with lock:
-                    method(msg, time.monotonic())
+                    fed(state, method, msg, time.monotonic())
             return cb
 
         self._subs = [
@@ -164,7 +166,7 @@ class DashboardNode(Node):
         if self.key is None:
             def plain(msg: Any) -> None:
                 with lock:
-                    method(msg, time.monotonic())
+                    fed(state, method, msg, time.monotonic())
             return self.create_subscription(msg_type, topic, plain, profile)
         from rclpy.serialization import deserialize_message
 
@@ -175,10 +177,9 @@ class DashboardNode(Node):
 
         def raw(data: bytes) -> None:
             ok = verifier.check(data) is Verdict.OK
-            msg = deserialize_message(data, msg_type) if ok else None
             with lock:
-                if msg is not None:
-                    method(msg, time.monotonic())
+                if ok:
+                    fed(state, lambda m, t: method(deserialize_message(m, msg_type), t), data, time.monotonic())
                 else:
                     state.refused = refusals(verifiers)
         return self.create_subscription(msg_type, name, raw, profile, raw=True)
@@ -199,6 +200,8 @@ class DashboardNode(Node):
         except ValueError:
             got = None
         with self.lock:
+            if text != self._reference_for:
+                return  # a newer configuration came meanwhile: its own thread sets its reference
             if got is not None:
                 self.state.set_reference(*got)
             else:
@@ -257,14 +260,21 @@ def announce(bind: str, port: int, token: str, url_file: str, out: Any = sys.std
         bind = socket.gethostname()
     host = f'[{bind}]' if ':' in bind else bind
     url = f'http://{host}:{port}/'
-    print(f'rlt dashboard: {url}?token={token}  (read-only without the token: {url})', file=out, flush=True)
     if url_file:
         p = Path(url_file)
         tmp = p.with_name(p.name + '.tmp')
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-        with os.fdopen(fd, 'w') as f:
-            f.write(f'{url}?token={token}\n')
-        os.replace(tmp, p)
+        try:
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            with os.fdopen(fd, 'w') as f:
+                f.write(f'{url}?token={token}\n')
+            os.replace(tmp, p)
+        except OSError as exc:
+            from rlt_dashboard.web import DashboardError
+            raise DashboardError(f'{p}: cannot write the URL ({exc.strerror or exc})') from None
+        # the token is in that file (mode 0600) only: this output may be a log others can read
+        print(f'rlt dashboard: {url} (the URL with the token to control: {p})', file=out, flush=True)
+    else:
+        print(f'rlt dashboard: {url}?token={token}  (read-only without the token: {url})', file=out, flush=True)
     return url
 
 
@@ -272,7 +282,7 @@ def serve_node(node: DashboardNode, token: str, should_stop: Any) -> None:
     """Spin ``node`` on a thread and serve its page on this one until ``should_stop()``."""
     from rclpy.experimental import EventsExecutor
 
-    from rlt_dashboard.web import make_app, serve
+    from rlt_dashboard.web import is_local, make_app, serve
     executor = EventsExecutor(context=node.context)
     executor.add_node(node)
     ending = threading.Event()
@@ -283,14 +293,16 @@ def serve_node(node: DashboardNode, token: str, should_stop: Any) -> None:
     spinner = threading.Thread(target=spin, name='ros', daemon=True)
     spinner.start()
     p = node.p
-    app = make_app(LockedSource(node.state, node.lock), web_dir(), token, node.stop, p.update_period)
+    app = make_app(LockedSource(node.state, node.lock), web_dir(), token, node.stop, p.update_period,
+                   local=is_local(p.bind))
     try:
         asyncio.run(serve(app, p.bind, p.port, lambda port: announce(p.bind, port, token, p.url_file),
                           lambda: should_stop() or not node.context.ok()))
     finally:
         ending.set()
         spinner.join(timeout=2.0)  # an executor is shut down only once it no longer spins
-        executor.shutdown(timeout_sec=1.0)
+        if not spinner.is_alive():
+            executor.shutdown(timeout_sec=1.0)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -304,7 +316,7 @@ def main(args: list[str] | None = None) -> int:
     from rlt_common.stopping import StopSignals, watch_supervisor
     from rlt_dashboard.web import new_token
     idle_priority()
-    signals = StopSignals(prog=NAME).install()
+    signals = StopSignals(prog=NAME, quiet=True).install()
     supervised = watch_supervisor()
 
     def should_stop() -> bool:
@@ -318,8 +330,6 @@ def main(args: list[str] | None = None) -> int:
     try:
         lock = threading.Lock()
         node = DashboardNode(DashboardState(), lock)
-        node.state.capacity, node.state.max_points = node.p.cycle_points, node.p.history_points
-        node.state.stream.capacity = node.p.cycle_points
         token = read_token(node.p.token_file) if node.p.token_file else new_token()
         serve_node(node, token, should_stop)
         return 0

@@ -4,8 +4,9 @@ length of the test.
 Two reductions, both exact about what they keep:
 
 - :class:`StrideTrace` keeps the samples of one cycle whose index is a multiple of a stride, and doubles the
-  stride (dropping every other kept sample) whenever more than ``capacity`` are kept. A 37-s cycle at 1 kHz
-  (37,000 samples) is shown as 2,313-4,625 of its samples; a short one sample by sample.
+  stride (dropping every other kept sample) whenever more than ``capacity`` are kept, so between half the
+  capacity and all of it: a 37-s cycle at 1 kHz (37,000 samples) is shown as 1,157 of its samples with the
+  default capacity of 2000; a short one sample by sample.
 - :func:`extreme_indices` picks, from a per-step series, the first and last points and each bucket's minimum
   and maximum, so a peak of R_i is never decimated away (a stride would miss it).
 """

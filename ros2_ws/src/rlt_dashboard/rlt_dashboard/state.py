@@ -52,6 +52,9 @@ class DashboardState:
         self.follow = session == 0
         self.capacity, self.max_points = capacity, max_points
         self.mode = 'live'
+        self.config_text = ''  # the latest run configuration: kept across a new run's start (it may come first)
+        self.feed_errors = 0  # messages the core could not take (malformed): counted, shown, never fatal
+        self.feed_error = ''
         self.plan: PlanFacts | None = None  # given with the session it belongs to (rlt run --dashboard)
         self.authenticated: bool | None = None  # None: not known (a bag that does not say)
         self._clear(session)
@@ -80,14 +83,17 @@ class DashboardState:
         self._series: dict[str, tuple[str, dict[str, Any]]] = {}  # name -> (version, data): built once per version
         self.reference_version = 0
         self.last_t = math.nan
+        if self.config_text:
+            self.run_config(self.config_text)
 
     # -- admission ---------------------------------------------------------------------------------------
     def admit(self, msg: Any, t: float, status: bool = False) -> bool:
         """Whether a message belongs to the run shown; a node's start-up status (STARTING, READY) of a new
-        session starts showing that run (when following)."""
+        session, or the restart node's after its run ended, starts showing that run (when following)."""
         session = int(getattr(msg, 'session', 0))
-        if self.follow and status and session and session != self.session and int(msg.state) < RUNNING:
-            self._clear(session)
+        if self.follow and status and session and int(msg.state) < RUNNING and (
+                session != self.session or (str(msg.source) == 'restart_node' and self.restart[0] >= FINISHED)):
+            self._clear(session)  # a new session, or the next run of the same rlt command (it shares the session)
         if session != self.session:
             return False
         self.last_t = t if not math.isfinite(self.last_t) else max(self.last_t, t)
@@ -101,6 +107,7 @@ class DashboardState:
         except ValueError:
             return
         if isinstance(doc, dict):
+            self.config_text = text
             self.facts = facts_from_config(doc)
             self.stream.rolling = self.facts.method == 'rtht'
 
@@ -196,6 +203,9 @@ class DashboardState:
         cur, _prev = self.stream.current()
         end = self.ended_at if math.isfinite(self.ended_at) else now
         elapsed = end - self.running_since if math.isfinite(self.running_since) else 0.0
+        if self.facts.clock == 'realtime':
+            # test time is lab time here, and a dashboard that joined late saw the RUNNING status late
+            elapsed = max(elapsed, self.stream.test_time)
         if self.plan is not None:
             left = self.plan.left(step, elapsed)
             planned_left = self.plan.planned_left(step)
@@ -267,18 +277,23 @@ class DashboardState:
         from rlt_dashboard.plots import cycle_series, history_series, return_series
         cur, prev = self.stream.current()
         ret = self.stream.return_trace
-        Ts = self.facts.sample_period
-        build = {'history': ((self.history_version, self.reference_version), lambda: history_series(self)),
-                 'cycle': ((cur.cycle, cur.attempt, self.stream.version) if cur else None,
-                           lambda: cycle_series(cur, Ts)),
-                 'prev_cycle': ((prev.cycle, prev.attempt) if prev else None, lambda: cycle_series(prev, Ts)),
-                 'return': ((len(ret), ret.received), lambda: return_series(ret, Ts))}
-        out = {}
-        for name, (version, make) in build.items():
-            key = json.dumps(version)
+        Ts = self.stream.sample_period or self.facts.sample_period
+        versions = {'history': (self.history_version, self.reference_version),
+                    'cycle': (cur.cycle, cur.attempt, self.stream.version) if cur else None,
+                    'prev_cycle': (prev.cycle, prev.attempt, self.stream.version) if prev else None,
+                    'return': (len(ret), ret.received)}
+        out: dict[str, dict[str, Any]] = {}
+        for name, version in versions.items():
+            key = json.dumps([self.session, version])
             got = self._series.get(name)
             if got is None or got[0] != key:
-                got = self._series[name] = (key, {'version': key, **make()})
+                if name == 'history':
+                    data = history_series(self)
+                elif name == 'return':
+                    data = return_series(ret, Ts)
+                else:
+                    data = cycle_series(cur if name == 'cycle' else prev, Ts)
+                got = self._series[name] = (key, {'version': key, **data})
             out[name] = got[1]
         return out
 
@@ -291,8 +306,19 @@ class DashboardState:
                 'reference': self.reference_note, 'progress': self.progress(now), 'nodes': self.health(now),
                 'realtime': self.realtime(), 'limits': self.stream.margins(f.limits), 'recorder': self.recorder(),
                 'display_missed': dict(self.stream.missed), 'abort': self.abort(),
+                'feed_errors': {'count': self.feed_errors, 'last': self.feed_error},
                 'tolerance': f.repeat_tolerance if math.isfinite(f.repeat_tolerance) else None,
                 'series': self.series()}
+
+
+def fed(state: DashboardState, method: Any, msg: Any, t: float) -> None:
+    """``method(msg, t)`` of ``state``; a message the core cannot take (malformed: arrays shorter than their
+    count...) is counted and shown on the page, never fatal to the thread feeding it."""
+    try:
+        method(msg, t)
+    except Exception as exc:  # noqa: BLE001 - any malformed message: the dashboard goes on with the others
+        state.feed_errors += 1
+        state.feed_error = f'{exc.__class__.__name__}: {exc}'[:200]
 
 
 def _with_total(f: RunFacts, total: int) -> RunFacts:

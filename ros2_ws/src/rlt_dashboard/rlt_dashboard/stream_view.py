@@ -23,9 +23,16 @@ PHASE_NAMES = {PHASE_LOAD: 'load', PHASE_RESET: 'reset', PHASE_WAIT: 'wait'}
 
 
 def _array(values: Any, count: int) -> FloatArray:
+    """``count`` values: as given, or one held value repeated.
+
+    Raises:
+        ValueError: Neither (a malformed block).
+    """
     a = np.asarray(values, dtype=float).reshape(-1)
     if len(a) == 1 and count > 1:
         return np.full(count, a[0])
+    if len(a) < count:
+        raise ValueError(f'a block of {count} samples carries {len(a)} values')
     return a[:count]
 
 
@@ -93,6 +100,7 @@ class StreamView:
         self.last_displacement = math.nan
         self.test_time = 0.0
         self.version = 0
+        self.sample_period = 0.0  # s, from the setpoint blocks (0: none seen yet)
         self.return_trace = StrideTrace(capacity)  # the actuator's own return after an abort (abort streams)
         self._return_first = -1
 
@@ -120,9 +128,11 @@ class StreamView:
         n = int(msg.sample_count)
         if n <= 0:
             return
+        own = float(getattr(msg, 'sample_period', 0.0) or 0.0)
+        self.sample_period = own if own > 0 else sample_period  # the stream's own, where it says
         self._count('setpoints', msg)
         cmd = _array(msg.command, n)
-        self._peaks.commands(int(msg.sample_index), cmd, sample_period)
+        self._peaks.commands(int(msg.sample_index), cmd, self.sample_period)
         self.aborted = self.aborted or bool(msg.aborted)
         c = self._cycle(msg)
         c.phase = int(msg.phase)
@@ -146,7 +156,7 @@ class StreamView:
         first = int(msg.sample_index) if self.rolling else int(msg.cycle_sample)
         c.trace.add(first, n, displacement=x, force=f, load=1.0 if int(msg.phase) == PHASE_LOAD else 0.0)
         self.last_displacement = float(x[-1])
-        self.test_time = (int(msg.sample_index) + n) * sample_period
+        self.test_time = (int(msg.sample_index) + n) * (self.sample_period or sample_period)
         self.version += 1
 
     def abort_block(self, msg: Any, measured: bool) -> None:

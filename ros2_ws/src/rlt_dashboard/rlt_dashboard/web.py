@@ -32,6 +32,8 @@ from rlt_common.errors import RltError
 
 LOG = logging.getLogger('rlt_dashboard')
 TOKEN_HEADER = 'X-RLT-Token'
+#: Pages served live at once; one more is refused (503): a flood of sockets cannot pile up snapshots.
+MAX_CLIENTS = 32
 _SECURITY_HEADERS = {
     'Content-Security-Policy': "default-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'; "
                                "connect-src 'self'; frame-ancestors 'none'",
@@ -121,7 +123,7 @@ async def _errors(request: web.Request, handler: Callable[[web.Request], Awaitab
         if exc.status < 400:
             raise
         text = exc.text if exc.text and not exc.text.startswith(str(exc.status)) else exc.reason
-        resp = web.json_response({'error': text}, status=exc.status)
+        resp = web.json_response({'error': ' '.join(str(text).split())[:300]}, status=exc.status)  # one line
     except asyncio.CancelledError:
         raise
     except Exception as exc:  # noqa: BLE001 - whatever a handler raises, the client sees one line, no traceback
@@ -133,7 +135,7 @@ async def _errors(request: web.Request, handler: Callable[[web.Request], Awaitab
 
 
 def make_app(source: Source, web_dir: Path, token: str, stop: StopControl | None = None,
-             update_period: float = 0.25) -> web.Application:
+             update_period: float = 0.5, local: bool = True) -> web.Application:
     """The dashboard's aiohttp application.
 
     Args:
@@ -142,13 +144,25 @@ def make_app(source: Source, web_dir: Path, token: str, stop: StopControl | None
         token: The controls' token (non-empty).
         stop: The operator stop; ``None``: no controls (a bag).
         update_period: Seconds between two WebSocket messages.
+        local: It is served on loopback only: a request must name a loopback host (a page of another site
+            that a DNS name rebound to 127.0.0.1 cannot read it).
     """
     if not token:
         raise DashboardError('the dashboard needs a token for its controls')
     index = web_dir / 'index.html'
     if not index.is_file():
         raise DashboardError(f'{index}: the page is missing (is rlt_dashboard installed?)')
-    app = web.Application(middlewares=[_errors], client_max_size=64 * 1024)
+    @web.middleware
+    async def _same_origin(request: web.Request, handler: Callable[[web.Request], Awaitable[web.StreamResponse]]
+                           ) -> web.StreamResponse:
+        origin = request.headers.get('Origin')
+        if origin is not None and origin.split('://', 1)[-1].rstrip('/') != request.host:
+            raise web.HTTPForbidden(text=f'a request from another origin ({origin[:80]}) is refused')
+        if local and request.host.rsplit(':', 1)[0].strip('[]') not in ('127.0.0.1', 'localhost', '::1'):
+            raise web.HTTPForbidden(text='this dashboard serves loopback only: open it as 127.0.0.1 or localhost')
+        return await handler(request)
+
+    app = web.Application(middlewares=[_errors, _same_origin], client_max_size=64 * 1024)
     clients: set[web.WebSocketResponse] = set()
 
     async def page(_request: web.Request) -> web.StreamResponse:
@@ -173,6 +187,8 @@ def make_app(source: Source, web_dir: Path, token: str, stop: StopControl | None
         return web.json_response({'accepted': ok, 'message': message}, status=200 if ok else 409)
 
     async def socket(request: web.Request) -> web.WebSocketResponse:
+        if len(clients) >= MAX_CLIENTS:
+            raise web.HTTPServiceUnavailable(text=f'{MAX_CLIENTS} pages are open already: close one')
         ws = web.WebSocketResponse(heartbeat=10.0, max_msg_size=4096)
         await ws.prepare(request)
         clients.add(ws)
@@ -191,8 +207,12 @@ def make_app(source: Source, web_dir: Path, token: str, stop: StopControl | None
         return ws
 
     async def close_clients(_app: web.Application) -> None:
-        for ws in list(clients):
-            await ws.close(code=1001, message=b'dashboard stopped')
+        async def close(ws: web.WebSocketResponse) -> None:
+            try:
+                await asyncio.wait_for(ws.close(code=1001, message=b'dashboard stopped'), 1.0)
+            except (TimeoutError, ConnectionError):
+                pass  # a client that does not answer its close: the server stops anyway
+        await asyncio.gather(*(close(ws) for ws in list(clients)))
 
     app.on_shutdown.append(close_clients)
     app.router.add_get('/', page)
@@ -230,8 +250,8 @@ async def serve(app: web.Application, bind: str, port: int, ready: Callable[[int
         try:
             await site.start()
         except OSError as exc:
-            raise DashboardError(f'cannot listen on {bind}:{port} ({exc.strerror or exc}): choose another '
-                                 '--port or --bind') from None
+            why = exc.strerror or str(exc).rsplit(': ', 1)[-1]
+            raise DashboardError(f'cannot listen on {bind}:{port} ({why}): choose another port or address') from None
         server = getattr(site, '_server', None)
         sockets = getattr(server, 'sockets', None) or []
         ready(int(sockets[0].getsockname()[1]) if sockets else port)

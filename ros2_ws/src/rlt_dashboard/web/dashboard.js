@@ -129,13 +129,14 @@
     $('eta').textContent = (p.left_s === null || s.mode === 'bag' || p.state === 'finished' || p.state === 'aborted') ? '-' : new Date(Date.now() + 1e3 * p.left_s).toLocaleString();
     $('message').textContent = p.message;
     const rt = s.realtime;
-    $('buffer').textContent = rt.buffer_level_samples === null ? '-' : `${rt.buffer_level_samples} / ${rt.buffer_capacity_samples} samples`;
+    $('buffer').textContent = rt.buffer_level_samples === null ? '-' : `${rt.buffer_level_samples}${rt.buffer_capacity_samples === null ? '' : ` / ${rt.buffer_capacity_samples}`} samples`;
     $('buffer-min').textContent = num(rt.buffer_level_min_samples, 0);
     $('underruns').textContent = num(rt.underruns, 0);
     $('play-p99').textContent = num(rt.playback_lateness_p99_s === null ? null : rt.playback_lateness_p99_s * 1e3, 3, ' ms');
     $('stream-p99').textContent = num(rt.stream_lateness_p99_s === null ? null : rt.stream_lateness_p99_s * 1e3, 3, ' ms');
     $('misses').textContent = num(rt.playback_deadline_misses, 0);
-    $('missed').textContent = `${s.display_missed.setpoints} setpoint, ${s.display_missed.measurements} measurement`;
+    $('missed').textContent = `${s.display_missed.setpoints} setpoint, ${s.display_missed.measurements} measurement` +
+      (s.feed_errors.count ? `; ${s.feed_errors.count} malformed messages (${s.feed_errors.last})` : '');
     rows($('nodes').tBodies[0], s.nodes, (n) => [[n.node], [n.state, n.state === 'aborted' ? 'bad' : n.state === 'running' ? 'good' : ''],
       [n.heartbeat_age_s === null ? '-' : `${n.heartbeat_age_s.toFixed(2)} s`, n.heartbeat_age_s > 1.0 && n.state === 'running' ? 'warn' : ''],
       [n.lifecycle || ''], [n.message]]);
