@@ -13,7 +13,7 @@ import numpy as np
 from rlt_dashboard.series import TRACE_FIELDS, StrideTrace, extreme_indices, finite_or_none
 
 if TYPE_CHECKING:
-    from rlt_dashboard.state import DashboardState
+    from rlt_dashboard.series import FloatArray
     from rlt_dashboard.stream_view import Cycle
 
 _D, _F, _T = 8, 2, 4  # decimals: m, N, s
@@ -43,27 +43,35 @@ def return_series(trace: StrideTrace, sample_period: float) -> dict[str, Any]:
     return {'t': _r(idx * sample_period, _T), 'command': _r(vals[:, 0], _D), 'displacement': _r(vals[:, 1], _D)}
 
 
-def history_series(s: DashboardState) -> dict[str, Any]:
+def history_series(forces: dict[int, tuple[float, ...]], targets: dict[int, float],
+                   reference: tuple[FloatArray, FloatArray] | None, dt: float, max_points: int) -> dict[str, Any]:
     """The per-step history so far: targets d_i and accepted forces R_i against the reference's, and per cycle
-    the repeatability error, attempts, repeats, flags and the tracking error; decimated to ``s.max_points``
-    keeping each bucket's extremes of R_i and of the repeatability error (the dense arrays are only built here)."""
-    steps = sorted(set(s.forces) | set(s.targets))
+    the repeatability error, attempts, repeats, flags and the tracking error; decimated to ``max_points``
+    keeping each bucket's extremes of R_i and of the repeatability error (the dense arrays are only built here).
+
+    Args:
+        forces: ``{step: (R, x, command, attempts, e, flagged, repeats, tracking rms, desired rms)}`` (SI units).
+        targets: ``{step: d}`` (m).
+        reference: d and R of the reference, steps 0..N, or ``None``.
+        dt: The integration step (s).
+    """
+    steps = sorted(set(forces) | set(targets))
     n = len(steps)
     f = np.full((n, 9), math.nan)
     d = np.full(n, math.nan)
     for k, i in enumerate(steps):
-        if i in s.forces:
-            f[k] = s.forces[i]
-        d[k] = s.targets.get(i, math.nan)
+        if i in forces:
+            f[k] = forces[i]
+        d[k] = targets.get(i, math.nan)
     idx = np.arange(0)
     if n:  # the extremes of R_i and of the repeatability error, and every flagged or repeated step (to a bound)
-        half = max(4, s.max_points // 2)
-        marks = np.flatnonzero((f[:, 5] > 0) | (f[:, 6] > 0))[:s.max_points // 4]
+        half = max(4, max_points // 2)
+        marks = np.flatnonzero((f[:, 5] > 0) | (f[:, 6] > 0))[:max_points // 4]
         idx = np.union1d(np.union1d(extreme_indices(f[:, 0], half), extreme_indices(f[:, 4], half)), marks)
     st = np.asarray(steps, dtype=float)[idx]
     ref_d = ref_f = np.full(len(idx), math.nan)
-    if s.reference is not None:
-        rd, rf = s.reference
+    if reference is not None:
+        rd, rf = reference
         ok = st.astype(int) < len(rd)
         sel = np.where(ok, st.astype(int), 0)
         ref_d = np.where(ok, rd[sel], math.nan)
@@ -73,8 +81,8 @@ def history_series(s: DashboardState) -> dict[str, Any]:
         tracking = np.where(fi[:, 8] > 0, 100.0 * fi[:, 7] / fi[:, 8], math.nan)
     flagged = [int(v) for v, ok in zip(st.tolist(), (fi[:, 5] > 0).tolist(), strict=True) if ok]
     repeated = [int(v) for v, ok in zip(st.tolist(), (fi[:, 6] > 0).tolist(), strict=True) if ok]
-    return {'steps': n, 'forces': len(s.forces), 'targets': len(s.targets), 'shown': len(idx),
-            't': _r(st * s.facts.dt, _T), 'step': [int(v) for v in st.tolist()],
+    return {'steps': n, 'forces': len(forces), 'targets': len(targets), 'shown': len(idx),
+            't': _r(st * dt, _T), 'step': [int(v) for v in st.tolist()],
             'target': _r(d[idx], _D), 'force': _r(fi[:, 0], _F), 'ref_target': _r(ref_d, _D),
             'ref_force': _r(ref_f, _F), 'repeatability': _r(fi[:, 4], 6), 'attempts': _r(fi[:, 3], 0),
             'tracking_pct': _r(tracking, 3), 'tracking_rms': _r(fi[:, 7], 9), 'flagged': flagged,

@@ -288,7 +288,7 @@ class DashboardState:
             got = self._series.get(name)
             if got is None or got[0] != key:
                 if name == 'history':
-                    data = history_series(self)
+                    data = history_series(self.forces, self.targets, self.reference, self.facts.dt, self.max_points)
                 elif name == 'return':
                     data = return_series(ret, Ts)
                 else:
