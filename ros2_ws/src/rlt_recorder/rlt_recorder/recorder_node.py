@@ -354,6 +354,13 @@ def main(args: list[str] | None = None) -> int:
                 log_one_line_error(NODE_NAME, exc)
             node.heartbeats.stop()
             node.destroy_node()
+        # The bag is closed: rlt's graph-ended notice (sent when the recorder has not exited within its grace)
+        # means nothing now. Ignored, not handled: Python restores a handled signal's default action while the
+        # interpreter finalizes, and SIGUSR2's default kills (a fresh-clone suite saw exit code -12 so).
+        import signal
+
+        from rlt_common.stopping import GRAPH_ENDED_SIGNAL
+        signal.signal(GRAPH_ENDED_SIGNAL, signal.SIG_IGN)
         rclpy.try_shutdown()
 
 
