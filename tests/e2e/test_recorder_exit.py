@@ -9,9 +9,9 @@ import subprocess
 import time
 
 import yaml
-from rlt_cli import REPO, run_env
 
 from rlt_bringup.isolation import claim_domain
+from rlt_cli import REPO, run_env
 
 EXE = REPO / 'ros2_ws' / 'install' / 'lib' / 'rlt_recorder' / 'recorder_node'
 
