@@ -38,11 +38,6 @@ CASES = {
 }
 
 
-def _env() -> dict[str, str]:
-    import os
-    return {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
-
-
 #: What runs beside the graph: nothing; the dashboard alone; the dashboard and a page open in Chromium on this host,
 #: at the normal priority or in the idle scheduling class (chrt --idle 0, as docs/dashboard.md advises).
 MODES = ('without', 'dashboard', 'dashboard+page', 'dashboard+idle page')
@@ -51,11 +46,13 @@ MODES = ('without', 'dashboard', 'dashboard+page', 'dashboard+idle page')
 def one_run(kind: str, mode: str, work: Path) -> dict[str, float]:
     """One run; its wall time and the loops' timing from its report."""
     from browser import chromium, url_from
+
+    from rlt_cli import run_env
     dashboard = mode != 'without'
     out = work / f'{kind}-{mode}-{time.monotonic_ns()}'
     cmd = [str(RLT), 'run', *CASES[kind], '--out', str(out), '--quiet'] + (['--dashboard', '0'] if dashboard else [])
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_env())
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=run_env())
     driver = None
     try:
         if 'page' in mode:

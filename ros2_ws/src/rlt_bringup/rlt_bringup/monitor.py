@@ -15,7 +15,7 @@ from typing import Any
 from rlt_analysis.history import StepHistory
 from rlt_bringup.dds import dds_environment
 from rlt_bringup.topology import NODE_NAMES, RECORDER_NAME
-from rlt_common.stopping import FOLLOWED
+from rlt_common.stopping import root_abort
 
 #: The monitor's node name (it publishes ABORTED statuses under it).
 MONITOR_NAME = 'rlt_monitor'
@@ -59,13 +59,7 @@ def progress_line(label: str, step: int, total: int, elapsed: float, timing: dic
 def root_cause(aborts: list[tuple[str, str]]) -> tuple[str, str]:
     """The abort that stopped the test, of ``(source, message)`` in the order they came: the first that is
     not another's consequence (a node that followed the restart node's stop, or says ``<node> aborted:``)."""
-    names = {s for s, _ in aborts} | set(NODE_NAMES) | {RECORDER_NAME, MONITOR_NAME}
-    for a in aborts:
-        src, msg = a
-        if msg.startswith(FOLLOWED) or any(msg.startswith(f'{n} aborted') for n in names - {src}):
-            continue
-        return a
-    return aborts[0]
+    return root_abort(aborts, set(NODE_NAMES) | {RECORDER_NAME, MONITOR_NAME})
 
 
 def cause_first(aborts: list[tuple[str, str]]) -> list[tuple[str, str]]:

@@ -48,6 +48,20 @@ ABORTING = 'aborting: '
 #: An ABORTED status that only followed the restart node's controlled stop (the node played or took the
 #: streamed return to its end) starts so: a consequence, never the cause the run reports.
 FOLLOWED = "followed the restart node's stop"
+
+
+def root_abort(aborts: list[tuple[str, str]], names: set[str]) -> tuple[str, str]:
+    """The abort that stopped the test, of ``(source, message)`` in the order they came (non-empty): the first
+    that is not another's consequence (a node that followed the restart node's stop, or says ``<name> aborted``
+    of another of ``names``, the graph's processes)."""
+    names = names | {s for s, _m in aborts}
+    for src, msg in aborts:
+        if msg.startswith(FOLLOWED) or any(msg.startswith(f'{n} aborted') for n in names - {src}):
+            continue
+        return src, msg
+    return aborts[0]
+
+
 #: Environment variable holding the supervisor's pid (set by ``rlt run`` for its children).
 SUPERVISOR_ENV = 'RLT_SUPERVISOR_PID'
 #: Environment variable holding a niceness the process applies to itself (the recorder's, set by ``rlt``).

@@ -126,13 +126,7 @@ class DashboardNode(Node):
             state.plan = read_plan(Path(self.p.plan_file).expanduser())
         self.verifiers: dict[str, Any] = {}
         self._reference_for = ''
-
-        def feed(method: Any) -> Any:
-            def cb(msg: Any) -> None:
-                with lock:
-                    fed(state, method, msg, time.monotonic())
-            return cb
-
+        feed = self._feed
         self._subs = [
             self.create_subscription(TestStatus, topics.STATUS, feed(state.status), qos.STATUS),
             self.create_subscription(Heartbeat, topics.HEARTBEAT, feed(state.heartbeat), qos.HEARTBEAT),
@@ -159,15 +153,21 @@ class DashboardNode(Node):
         self._get_state = GetState
         self._poll = self.create_timer(LIFECYCLE_POLL, self._ask_lifecycle)
 
+    def _feed(self, method: Any) -> Any:
+        """A callback that gives each message to ``method`` of the core, under the lock, stamped now."""
+        lock, state = self.lock, self.state
+
+        def cb(msg: Any) -> None:
+            with lock:
+                fed(state, method, msg, time.monotonic())
+        return cb
+
     def _checked(self, msg_type: type, topic: str, method: Any, profile: Any) -> Any:
         """A subscription that, with the run key, takes only authentic messages (checked on their bytes; a
         replay window, not the nodes' in-order rule: a best-effort reader may miss some)."""
         lock, state = self.lock, self.state
         if self.key is None:
-            def plain(msg: Any) -> None:
-                with lock:
-                    fed(state, method, msg, time.monotonic())
-            return self.create_subscription(msg_type, topic, plain, profile)
+            return self.create_subscription(msg_type, topic, self._feed(method), profile)
         from rclpy.serialization import deserialize_message
 
         from rlt_common.graphauth import Verdict, refusals

@@ -327,11 +327,6 @@ def _with_total(f: RunFacts, total: int) -> RunFacts:
 
 
 def _first_cause(aborts: list[tuple[str, str]]) -> str:
-    """The abort that stopped the test: the first that does not only follow another's (as ``rlt`` reports it)."""
-    from rlt_common.stopping import FOLLOWED
-    names = {s for s, _m in aborts} | set(NODES)
-    for src, msg in aborts:
-        if msg.startswith(FOLLOWED) or any(msg.startswith(f'{n} aborted') for n in names - {src}):
-            continue
-        return f'{src}: {msg}'
-    return f'{aborts[0][0]}: {aborts[0][1]}' if aborts else ''
+    """The abort that stopped the test, as ``rlt`` reports it (``source: message``; ``''`` before any)."""
+    from rlt_common.stopping import root_abort
+    return ': '.join(root_abort(aborts, set(NODES))) if aborts else ''

@@ -60,8 +60,6 @@ class _Peaks:
         seq = cmd
         if self.prev is not None and self.prev[0] == first:
             seq = np.concatenate([[self.prev[1], self.prev[2]], cmd])
-        elif len(cmd) == 1:
-            seq = cmd
         if len(seq) >= 2:
             d = np.diff(seq)
             v['jump_limit'] = max(v['jump_limit'], float(np.max(np.abs(d))))
