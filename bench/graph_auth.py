@@ -30,11 +30,12 @@ def _per_call(fn, n: int) -> float:
 def _row(name: str, msg, key: GraphKey, n: int) -> None:
     """One message type's line."""
     sealer = key.sealer('/t')
+    sealer.stamp(msg)
     data = sealer.seal(serialize_message(msg))
     ser = _per_call(lambda: serialize_message(msg), n)
 
     def seal() -> None:
-        msg.auth_sequence = sealer.next_sequence()
+        sealer.stamp(msg)
         sealer.seal(serialize_message(msg))
     sealed = _per_call(seal, n)
     deser = _per_call(lambda: deserialize_message(data, type(msg)), n)
@@ -42,7 +43,7 @@ def _row(name: str, msg, key: GraphKey, n: int) -> None:
     msgs = []
     s2 = key.sealer('/t')
     for _ in range(n):
-        msg.auth_sequence = s2.next_sequence()
+        s2.stamp(msg)
         msgs.append(s2.seal(serialize_message(msg)))
     it = iter(msgs)
 

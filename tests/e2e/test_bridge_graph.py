@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from rlt_analysis.bag import BagSource
-from rlt_cli import RLT, node_pid, rlt, run_env
+from rlt_cli import RLT, node_pid, procs, rlt, run_env
 from rlt_common.stopping import FOLLOWED
 
 FAULTS = '--drop 0.03 --duplicate 0.03 --reorder 0.03 --fault-seed 7'
@@ -143,6 +143,32 @@ def test_a_hung_node_is_lost_by_the_heartbeats_of_its_watchers(tmp_path, node, w
         ret = [m for _t, _ts, m in BagSource(out / 'bags' / 'rlt').messages({'/rlt/abort_setpoints'})]
         u = np.array(ret[-1].command)
         assert u[-1] == 0.0 and np.abs(np.diff(u, 2)).max() / 1e-6 <= 10.0 * (1 + 1e-6)
+
+
+def test_a_whole_host_stall_is_no_lost_node(tmp_path):
+    """Every process of the run stopped together for 3 s (SIGSTOP: a host that froze, a paused VM, a swap storm),
+    then resumed, under a 1-s heartbeat timeout: every heartbeat was late, the watchers' own among them, so no
+    node is lost (rlt_common.liveness); the test goes on and finishes every step, nothing aborted."""
+    out = tmp_path / 'stall'
+    p = _start(out, *(f'--set={n}.heartbeat_timeout=1.0' for n in ('restart_node', 'actuator_node', 'numerical_node')))
+    node_pid('rlt_recorder/recorder_node', str(out), p)
+    _wait_bag(out, p)
+    pids = set(procs(str(out))) | {p.pid}  # rlt, the three nodes and the recorder
+    assert len(pids) >= 5, pids
+    for pid in pids:
+        os.kill(pid, signal.SIGSTOP)
+    try:
+        time.sleep(3.0)
+    finally:
+        for pid in pids:
+            os.kill(pid, signal.SIGCONT)
+    _, err = p.communicate(timeout=180)
+    assert p.returncode == 0, err
+    st = _statuses(out / 'bags' / 'rlt')
+    assert not [s.message for s in st if s.state == 4]  # nobody aborted
+    assert {s.source for s in st if s.state == 3} >= {'numerical_node', 'restart_node', 'actuator_node'}
+    run = json.loads((out / 'report' / 'metrics.json').read_text())['runs']['rlt']
+    assert run['ended'] == 'finished' and run['completed_steps'] == 800, run
 
 
 def test_a_realtime_graph_uploading_to_the_controller_clock_equals_the_accelerated_run(tmp_path):

@@ -114,30 +114,32 @@ def test_three_hosts_equal_one(tmp_path, single_host, discovery):
 INTRUDER = r'''
 import sys, time, os, secrets
 import rclpy
-from rclpy.serialization import serialize_message
-from rlt_msgs.msg import SetpointBlock, LoadingTarget, RestoringForce
+from rlt_msgs.msg import SetpointBlock, LoadingTarget, RestoringForce, TestStatus, Heartbeat
+from rlt_msgs.srv import Command
 rclpy.init()
 node = rclpy.create_node('intruder')
-from rlt_common import qos
+from rlt_common import qos, topics
 captured = {}
 session = [0]
 def grab(topic):
     def cb(data):
-        if int.from_bytes(data[-40:-32], 'little') < 10**9:  # the graph's, not this node's own forgeries
+        if int.from_bytes(data[-40:-32], 'little'):  # the graph's, not this node's own forgeries (sequence 0)
             captured.setdefault(topic, []).append(data)
     return cb
-types = {'/rlt/setpoints': SetpointBlock, '/rlt/target': LoadingTarget, '/rlt/restoring_force': RestoringForce}
-from rlt_common import topics
-names = {'/rlt/setpoints': topics.SETPOINTS, '/rlt/target': topics.TARGET, '/rlt/restoring_force': topics.RESTORING_FORCE}
-subs = [node.create_subscription(t, names[k], grab(k), qos.LOCKSTEP, raw=True) for k, t in types.items()]
-from rlt_msgs.msg import TestStatus
+types = {'/rlt/setpoints': SetpointBlock, '/rlt/target': LoadingTarget, '/rlt/restoring_force': RestoringForce,
+         '/rlt/status': TestStatus, '/rlt/heartbeat': Heartbeat}
+names = {'/rlt/setpoints': topics.SETPOINTS, '/rlt/target': topics.TARGET, '/rlt/restoring_force': topics.RESTORING_FORCE,
+         '/rlt/status': topics.STATUS, '/rlt/heartbeat': topics.HEARTBEAT}
+profile = {'/rlt/status': qos.STATUS, '/rlt/heartbeat': qos.HEARTBEAT}
+subs = [node.create_subscription(t, names[k], grab(k), profile.get(k, qos.LOCKSTEP), raw=True) for k, t in types.items()]
 def on_status(msg):  # every node's latched status gives the session away before the test starts
     if not session[0]:
         session[0] = msg.session
         open(sys.argv[3], 'w').close()
 subs.append(node.create_subscription(TestStatus, topics.STATUS, on_status, qos.STATUS))
 pubs = {k: node.create_publisher(t, names[k], qos.LOCKSTEP) for k, t in types.items()}
-sent = {'forged': dict.fromkeys(types, 0), 'replayed': dict.fromkeys(types, 0)}
+stop = node.create_client(Command, topics.STOP)
+sent = {'forged': dict.fromkeys(types, 0), 'replayed': dict.fromkeys(types, 0), 'stop_requests': 0}
 import threading  # what it receives (its own forgeries too) is handled beside the 1-kHz loop, never queued behind it
 threading.Thread(target=rclpy.spin, args=(node,), daemon=True).start()
 deadline = time.monotonic() + float(sys.argv[1])
@@ -145,23 +147,29 @@ i = 0
 next_t = time.monotonic()
 while time.monotonic() < deadline and not os.path.exists(sys.argv[2]):
     if session[0]:
-        k = list(types)[i % 3]
+        k = list(types)[i % len(types)]
         if i % 2 and captured.get(k):
-            pubs[k].publish(captured[k][-1 - (i // 6) % len(captured[k])])
+            pubs[k].publish(captured[k][-1 - (i // 10) % len(captured[k])])
             sent['replayed'][k] += 1
         else:
             m = types[k]()
             m.session = session[0]
-            m.auth_sequence = 10**9 + i
             m.auth_tag = list(secrets.token_bytes(32))
             if k == '/rlt/setpoints':
                 m.sample_count = 1; m.held = True; m.command = [0.05]; m.sample_period = 0.001
             elif k == '/rlt/target':
                 m.step = 5; m.displacement = 0.05
-            else:
+            elif k == '/rlt/restoring_force':
                 m.step = 5; m.force = 1e5
+            elif k == '/rlt/status':  # the restart node aborts: every node would stop the test
+                m.source = 'restart_node'; m.state = TestStatus.STATE_ABORTED; m.message = 'forged'
+            else:  # the actuator says it has finished: its watchers would stop watching it
+                m.source = 'actuator_node'; m.state = TestStatus.STATE_FINISHED
             pubs[k].publish(m)
             sent['forged'][k] += 1
+        if i % 500 == 0 and stop.service_is_ready():  # a stop without the run's proof, twice a second
+            stop.call_async(Command.Request(session=session[0], requester='intruder'))
+            sent['stop_requests'] += 1
         i += 1
     next_t += 0.001
     time.sleep(max(0.0, next_t - time.monotonic()))
@@ -203,7 +211,16 @@ def test_intruder_is_refused_and_counted(tmp_path, single_host):
         got = by_node[node][topic]
         assert got['unauthenticated'] > 0 and got['replayed'] > 0, (node, got, sent)
         assert got['unauthenticated'] <= sent['forged'][topic] and got['replayed'] <= sent['replayed'][topic]
-    for topic in ('/rlt/setpoints', '/rlt/target', '/rlt/restoring_force'):
+    # statuses and heartbeats too: every node refused the forged and the replayed ones (none stopped the test or
+    # excused a peer from its watch), and the restart node every stop request without the run's proof
+    for node in ('/actuator_node', '/restart_node', '/numerical_node'):
+        for topic in ('/rlt/status', '/rlt/heartbeat'):
+            got = by_node[node][topic]
+            assert got['unauthenticated'] > 0 and got['replayed'] > 0, (node, topic, got, sent)
+            assert got['unauthenticated'] <= sent['forged'][topic]
+    assert sent['stop_requests'] > 0
+    assert 0 < by_node['/restart_node']['/rlt/stop']['unauthenticated'] <= sent['stop_requests']
+    for topic in ('/rlt/setpoints', '/rlt/target', '/rlt/restoring_force', '/rlt/status', '/rlt/heartbeat'):
         assert rec['refused_messages'][topic]['unauthenticated'] > 0  # and the recorder kept them out of the bag
     assert rec['lossless']
 

@@ -39,5 +39,5 @@ def test_a_model_silent_while_it_steps_is_waited_for_within_step_timeout(tmp_pat
     # announcing nothing, the same silence is a lost node: the test stops at rest
     b = rlt('run', *args, '--set', 'numerical_node.step_timeout=0', '--out', str(tmp_path / 'b'))
     assert b.returncode != 0
-    assert 'numerical_node lost: no heartbeat for' in b.stderr and '(heartbeat_timeout 0.3 s)' in b.stderr, b.stderr
+    assert 'numerical_node lost: no heartbeat for' in b.stderr and '(heartbeat_timeout 0.3 s' in b.stderr, b.stderr
     assert 'at rest' in b.stderr

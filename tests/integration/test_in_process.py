@@ -9,7 +9,6 @@ import pytest
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
-from std_srvs.srv import Trigger
 
 from rlt_actuator_sim.actuator_node import ActuatorNode, arm
 from rlt_bringup.case import load_case
@@ -172,7 +171,7 @@ def test_recorder_in_process_records_the_graph_without_loss(tmp_path):
         while not wanted <= set(rec.recorded_topics()):  # start only once the recorder subscribed to all
             assert time.monotonic() < t_end, set(rec.recorded_topics())
             ex.spin_once(timeout_sec=0.01)
-        assert nodes[2]._on_start(Trigger.Request(), Trigger.Response()).success  # as the start service
+        assert nodes[2]._on_start('test')[0]  # as the start service, for a proved request
         while not nodes[1].done.done():
             assert time.monotonic() < t_end, 'the test did not end'
             ex.spin_once(timeout_sec=0.01)
@@ -192,7 +191,12 @@ def test_recorder_in_process_records_the_graph_without_loss(tmp_path):
         for n in nodes + [rec]:
             n.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    assert acc['lossless'], acc
+    # the actuator was armed in-process before the recorder existed: its four transition events (configure and
+    # activate, two each) are in no bag, and the account says so; everything else is there
+    arming = acc['topics']['/actuator_node/transition_event']
+    assert (arming['published'], arming['recorded'], arming['lost']) == (4, 0, 4), acc
+    assert acc['lost_messages'] == 4 and not acc['lossless']
+    assert {t: v['lost'] for t, v in acc['topics'].items() if v['lost']} == {'/actuator_node/transition_event': 4}
     assert acc['topics']['/rlt/target']['recorded'] == acc['topics']['/rlt/restoring_force']['recorded'] == 10
     assert acc['topics']['/rlt/setpoints']['recorded'] == acc['topics']['/rlt/setpoints']['published'] > 10
     src = BagSource(tmp_path / 'bag')

@@ -11,7 +11,6 @@ import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from std_srvs.srv import Trigger
 
 from rlt_actuator_sim.actuator_node import ActuatorNode, arm
 from rlt_bringup.case import load_case
@@ -180,7 +179,7 @@ def test_a_lost_restart_node_heartbeat_aborts_the_actuator():
     finally:
         rig.close()
     msg = rig.status('actuator_node', TestStatus.STATE_ABORTED)[-1].message
-    assert 'restart_node lost: no heartbeat for' in msg and '(heartbeat_timeout 0.3 s)' in msg
+    assert 'restart_node lost: no heartbeat for' in msg and '(heartbeat_timeout 0.3 s' in msg
     assert 0.25 <= waited < 1.5  # the timeout, plus one check period and the executor's latency
     assert act.exit_code == 1
 
@@ -195,8 +194,8 @@ def test_operator_stop_is_a_controlled_abort_of_the_whole_graph():
         restart = rig.add(RestartNode(context=rig.ctx, parameter_overrides=_params(rc, 'restart_node')))
         num = rig.add(NumericalNode(context=rig.ctx, parameter_overrides=_params(rc, 'numerical_node')))
         rig.spin_until(lambda: restart._step >= 20, 30.0, 'the test did not reach step 20')
-        res = restart._on_stop(Trigger.Request(), Trigger.Response())  # as the rlt/stop service
-        assert res.success and 'returning the specimen' in res.message
+        ok, answer = restart._on_stop('test')  # as the rlt/stop service, for a proved request
+        assert ok and 'returning the specimen' in answer
         rig.spin_until(lambda: restart.done.done() and act.done.done() and num.done.done(), 20.0,
                        'the graph did not stop')
         rig.spin_until(lambda: rig.status('numerical_node', TestStatus.STATE_ABORTED)
@@ -231,8 +230,7 @@ def test_an_operator_stop_in_a_windowed_cycle_returns_within_the_abort_bounds():
         num = rig.add(NumericalNode(context=rig.ctx, parameter_overrides=_params(rc, 'numerical_node')))
         rig.spin_until(lambda: restart._step >= 101 and restart.core.load_span.offset > 0, 60.0,
                        'no windowed cycle reached')
-        res = restart._on_stop(Trigger.Request(), Trigger.Response())
-        assert res.success
+        assert restart._on_stop('test')[0]
         rig.spin_until(lambda: restart.done.done() and act.done.done() and num.done.done(), 20.0,
                        'the graph did not stop')
         rig.spin_until(lambda: rig.status('actuator_node', TestStatus.STATE_ABORTED), 5.0, 'no ABORTED status')

@@ -4,9 +4,11 @@ configuration hash of a run across hosts (rlt_common.params, rlt_bringup.remote)
 import os
 
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from hypothesis import given
 from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
+from std_msgs.msg import String
 
 from rlt_bringup.remote import (
     mark_session_used,
@@ -15,18 +17,39 @@ from rlt_bringup.remote import (
     read_session_file,
     write_session_file,
 )
+from rlt_common.commandauth import COMMAND_FRESHNESS, command_guard, command_signer
 from rlt_common.errors import ConfigError
-from rlt_common.graphauth import GraphKey, Verdict, sequence_of
+from rlt_common.graphauth import (
+    AUTH_KEY,
+    GraphKey,
+    Layout,
+    Order,
+    Verdict,
+    publisher_id,
+    sequence_of,
+    session_of,
+    strip_auth,
+)
 from rlt_common.keys import generate_key_file
 from rlt_common.ledger import authenticated
 from rlt_common.params import config_hash, first_difference, run_configuration
-from rlt_msgs.msg import Heartbeat, LoadingTarget, MeasurementBlock, RestoringForce, SetpointBlock
+from rlt_msgs.msg import (
+    Heartbeat,
+    LoadingTarget,
+    MeasurementBlock,
+    NumericalState,
+    PublicationCount,
+    RecordProgress,
+    RestoringForce,
+    SetpointBlock,
+    TestStatus,
+)
 from rlt_numerical.params import PARAMETERS as NUMERICAL
 
 
 def _sealed(key: GraphKey, topic: str, msg, sealer=None) -> bytes:
     sealer = sealer or key.sealer(topic)
-    msg.auth_sequence = sealer.next_sequence()
+    sealer.stamp(msg)
     return sealer.seal(serialize_message(msg))
 
 
@@ -36,9 +59,10 @@ def _block(n: int = 10) -> SetpointBlock:
     return m
 
 
-def test_the_four_graph_types_and_only_they_are_authenticated():
-    assert all(authenticated(t) for t in (SetpointBlock, MeasurementBlock, LoadingTarget, RestoringForce))
-    assert not authenticated(Heartbeat)
+def test_the_graph_types_and_only_they_are_authenticated():
+    assert all(authenticated(t) for t in (SetpointBlock, MeasurementBlock, LoadingTarget, RestoringForce, TestStatus,
+                                          Heartbeat, PublicationCount, RecordProgress, DiagnosticArray))
+    assert not authenticated(NumericalState) and not authenticated(String)  # records, recorded as they are
 
 
 def test_a_sealed_message_verifies_once_and_deserializes_unchanged():
@@ -202,5 +226,140 @@ def test_a_node_takes_each_message_only_as_the_next_of_its_publisher():
     assert v.check(msgs[3]) is Verdict.REPLAYED  # ahead of 2, still in flight from the publisher
     assert v.check(msgs[2]) is Verdict.OK and v.check(msgs[3]) is Verdict.OK
     assert v.check(msgs[3]) is Verdict.REPLAYED and v.check(msgs[0]) is Verdict.REPLAYED
-    assert v.check(msgs[4]) is Verdict.OK and v.last == 5
+    assert v.check(msgs[4]) is Verdict.OK and v.last == {0: 5}
     assert v.refusals() == {'unauthenticated': 0, 'replayed': 3}
+
+
+def _sealed_as(key: GraphKey, topic: str, publisher: str, msg, sealer=None, layout=Layout.FIELDS, session=0):
+    sealer = sealer or key.sealer(topic, publisher, layout, session)
+    sealer.stamp(msg)
+    return sealer.seal(serialize_message(msg))
+
+
+def test_each_publisher_of_a_shared_topic_keeps_its_own_order():
+    """Every node publishes its statuses on one topic: their sequence numbers carry the publisher's id, and a
+    receiver takes each publisher's in its own order (a replay of one node's is refused, the other's go on)."""
+    key = GraphKey(os.urandom(32))
+    a, b = key.sealer('/rlt/status', '/restart_node'), key.sealer('/rlt/status', '/actuator_node')
+    msgs = {n: [_sealed_as(key, '/rlt/status', '', TestStatus(session=1, source=n), s) for _ in range(3)]
+            for n, s in (('a', a), ('b', b))}
+    assert publisher_id('/restart_node') != publisher_id('/actuator_node') != 0
+    assert sequence_of(msgs['a'][1]) == publisher_id('/restart_node') << 40 | 2
+    for order in (Order.IN_ORDER, Order.INCREASING, Order.WINDOW):
+        v = key.verifier('/rlt/status', order=order)
+        got = [v.check(m).value for m in (msgs['a'][0], msgs['b'][0], msgs['b'][1], msgs['a'][1], msgs['a'][0],
+                                           msgs['b'][2], msgs['a'][2])]
+        assert got == ['ok', 'ok', 'ok', 'ok', 'replayed', 'ok', 'ok'], (order, got)
+
+
+def test_a_state_topic_takes_newer_messages_after_a_loss():
+    """Heartbeats are volatile and a stalled reader loses the oldest: a state topic takes any newer one, never an
+    older one (in order only, the loss would refuse everything after it)."""
+    key = GraphKey(os.urandom(32))
+    s = key.sealer('/rlt/heartbeat', '/numerical_node')
+    msgs = [_sealed_as(key, '/rlt/heartbeat', '', Heartbeat(session=2, source='numerical_node'), s) for _ in range(5)]
+    inc, strict = (key.verifier('/rlt/heartbeat', order=o) for o in (Order.INCREASING, Order.IN_ORDER))
+    assert [inc.check(msgs[i]).value for i in (0, 3, 2, 4)] == ['ok', 'ok', 'replayed', 'ok']
+    assert [strict.check(msgs[i]).value for i in (0, 3, 4)] == ['ok', 'replayed', 'replayed']
+
+
+def _diagnostics(n: int = 2) -> DiagnosticArray:
+    status = DiagnosticStatus(name='actuator_node: playback', hardware_id='actuator_node', message='ok')
+    status.values = [KeyValue(key=f'k{i}', value=str(0.5 * i)) for i in range(n)]
+    return DiagnosticArray(status=[status])
+
+
+def test_diagnostics_carry_their_tag_in_a_last_key_value():
+    key = GraphKey(os.urandom(32))
+    data = _sealed_as(key, '/diagnostics', '/actuator_node', _diagnostics(), layout=Layout.KEYVALUE, session=0xAB)
+    v = key.verifier('/diagnostics', layout=Layout.KEYVALUE, order=Order.INCREASING)
+    assert v.check(data) is Verdict.OK and v.check(data) is Verdict.REPLAYED
+    assert session_of(data, Layout.KEYVALUE) == 0xAB
+    assert sequence_of(data, Layout.KEYVALUE) == publisher_id('/actuator_node') << 40 | 1
+    # DDS pads a payload to 4 bytes: the same message with its padding is the same message (and a replay)
+    for pad in (b'\0', b'\0\0\0'):
+        assert session_of(data + pad, Layout.KEYVALUE) == 0xAB
+        assert v.check(data + pad) is Verdict.REPLAYED
+    fresh = key.verifier('/diagnostics', layout=Layout.KEYVALUE)
+    assert fresh.check(data + b'\0\0') is Verdict.OK
+    assert fresh.check(data[:-1] + b'x') is Verdict.UNAUTHENTICATED  # no NUL: not a string's end
+    msg = deserialize_message(data, DiagnosticArray)
+    assert msg.status[-1].values[-1].key == AUTH_KEY
+    shown = strip_auth(msg)
+    assert [kv.key for kv in shown.status[0].values] == ['k0', 'k1']  # what readers show: the figures alone
+    # one of another key, an untagged array, a ROS tool's plain one: refused
+    assert other_key_refuses(data)
+    plain = serialize_message(_diagnostics())
+    assert key.verifier('/diagnostics', layout=Layout.KEYVALUE).check(plain) is Verdict.UNAUTHENTICATED
+    assert session_of(plain, Layout.KEYVALUE) is None or session_of(plain, Layout.KEYVALUE) != 0xAB
+    with pytest.raises(ValueError, match='without a status'):
+        key.sealer('/diagnostics', 'x', Layout.KEYVALUE).stamp(DiagnosticArray())
+
+
+def other_key_refuses(data: bytes) -> bool:
+    return GraphKey(os.urandom(32)).verifier('/diagnostics', layout=Layout.KEYVALUE).check(data) \
+        is Verdict.UNAUTHENTICATED
+
+
+@given(st.integers(min_value=0, max_value=10**6), st.integers(min_value=0, max_value=7),
+       st.integers(min_value=0, max_value=5))
+def test_any_flipped_bit_of_a_diagnostics_array_is_refused(position, bit, n):
+    key = GraphKey(b'd' * 32)
+    data = bytearray(_sealed_as(key, '/diagnostics', '/restart_node', _diagnostics(n), layout=Layout.KEYVALUE,
+                                session=9))
+    data[position % len(data)] ^= 1 << bit
+    assert key.verifier('/diagnostics', layout=Layout.KEYVALUE).check(bytes(data)) is Verdict.UNAUTHENTICATED
+
+
+def test_a_command_is_taken_once_fresh_and_proved():
+    key, other = GraphKey(os.urandom(32)), GraphKey(os.urandom(32))
+    guard = command_guard(key, '/rlt/stop', 77)
+    signer = command_signer(key, '/rlt/stop', 77, 'rlt stop')
+    t = 1.7e9
+    nonce, stamp, tag = signer.sign(t)
+    assert guard.check(77, nonce, stamp, 'rlt stop', tag, t + 1.0) is Verdict.OK
+    assert guard.check(77, nonce, stamp, 'rlt stop', tag, t + 2.0) is Verdict.REPLAYED  # the same request again
+    n2, s2, t2 = signer.sign(t - COMMAND_FRESHNESS - 1.0)
+    assert guard.check(77, n2, s2, 'rlt stop', t2, t) is Verdict.REPLAYED  # stale: recorded long ago
+    n3, s3, t3 = signer.sign(t)
+    assert guard.check(77, n3, s3, 'dashboard', t3, t) is Verdict.UNAUTHENTICATED  # another requester's name
+    assert guard.check(78, n3, s3, 'rlt stop', t3, t) is Verdict.UNAUTHENTICATED  # another session
+    assert guard.check(77, n3, s3 + 1.0, 'rlt stop', t3, t) is Verdict.UNAUTHENTICATED  # its time moved
+    assert guard.check(77, n3, s3, 'rlt stop', b'', t) is Verdict.UNAUTHENTICATED  # no proof (a plain request)
+    n4, s4, t4 = command_signer(other, '/rlt/stop', 77, 'rlt stop').sign(t)
+    assert guard.check(77, n4, s4, 'rlt stop', t4, t) is Verdict.UNAUTHENTICATED  # another run's key
+    n5, s5, t5 = command_signer(key, '/rlt/start', 77, 'rlt stop').sign(t)
+    assert guard.check(77, n5, s5, 'rlt stop', t5, t) is Verdict.UNAUTHENTICATED  # proved for the other service
+    assert guard.refusals() == {'unauthenticated': 6, 'replayed': 2} and guard.refused == 8
+    assert guard.check(77, n3, s3, 'rlt stop', t3, t) is Verdict.OK  # refusals did not spend its nonce
+    # the answer is the run's: tagged over the request's nonce
+    answer = guard.answer(n3, True, 'stopping')
+    assert signer.answer_ok(n3, True, 'stopping', answer)
+    assert not signer.answer_ok(n3, False, 'stopping', answer) and not signer.answer_ok(nonce, True, 'stopping', answer)
+    assert not signer.answer_ok(n3, True, 'stopping', bytes(32))
+
+
+@given(st.integers(min_value=0, max_value=2**64 - 1), st.floats(allow_nan=True, allow_infinity=True),
+       st.text(max_size=40), st.binary(max_size=40))
+def test_no_made_up_command_is_taken(nonce, stamp, requester, tag):
+    guard = command_guard(GraphKey(b'c' * 32), '/rlt/start', 5)
+    assert guard.check(5, nonce, stamp, requester, tag, 1.7e9) is Verdict.UNAUTHENTICATED
+
+
+def test_a_message_whose_serialization_runs_past_its_data_is_sealed_at_its_end():
+    """rclpy serializes a message with an empty 8-byte sequence into a buffer longer than its data (here a
+    PublicationCount that refused nothing: 8 bytes more); the sealer finds the tag's place, so what is sent ends
+    with the tag, verifies, and deserializes to the same message."""
+    key = GraphKey(os.urandom(32))
+    msg = PublicationCount(session=3, node='/restart_node', topics=['/rlt/setpoints'], counts=[7])
+    sealer = key.sealer('/rlt/publication_counts', '/restart_node')
+    sealer.stamp(msg)
+    raw = serialize_message(msg)
+    data = sealer.seal(raw)
+    assert len(raw) - len(data) == 8  # the quirk this guards against (4 bytes per empty uint64[] here)
+    assert sequence_of(data) == publisher_id('/restart_node') << 40 | 1
+    assert key.verifier('/rlt/publication_counts').check(data) is Verdict.OK
+    back = deserialize_message(data, PublicationCount)
+    assert back.node == '/restart_node' and list(back.counts) == [7] and bytes(back.auth_tag) == data[-32:]
+    with pytest.raises(ValueError, match='no stamped tag'):
+        sealer.seal(serialize_message(PublicationCount()))  # not stamped: refused, never sent half-tagged

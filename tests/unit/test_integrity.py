@@ -259,7 +259,8 @@ def test_the_report_never_calls_a_damaged_record_finished(tmp_path, ts):
         st = ts.types['rlt_msgs/msg/TestStatus'](
             session=0, header=ts.types['std_msgs/msg/Header'](stamp=ts.types['builtin_interfaces/msg/Time'](
                 sec=0, nanosec=0), frame_id=''), source=node, state=3, method='rlt', clock='accelerated', step=0,
-            total_steps=0, cycle=0, attempt=0, samples=0, test_time=0.0, message='done', config_hash='')
+            total_steps=0, cycle=0, attempt=0, samples=0, test_time=0.0, message='done', config_hash='',
+            auth_sequence=0, auth_tag=np.zeros(32, np.uint8))
         rec.write('/rlt/status', 10**7, ts.serialize_cdr(st, 'rlt_msgs/msg/TestStatus'))
     from rlt_bringup.case import load_case
     from rlt_bringup.provenance import run_config_document

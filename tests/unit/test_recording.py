@@ -56,7 +56,7 @@ def counts(ts, node, topics, values):
         session=0, header=header(ts), node=node, topics=topics, counts=np.array(values, dtype=np.uint64),
         complete=True, dropped_topics=[], dropped_counts=np.array([], dtype=np.uint64), authenticated=False,
         refused_topics=[], refused_unauthenticated=np.array([], dtype=np.uint64),
-        refused_replayed=np.array([], dtype=np.uint64)),
+        refused_replayed=np.array([], dtype=np.uint64), auth_sequence=0, auth_tag=np.zeros(32, np.uint8)),
         'rlt_msgs/msg/PublicationCount')
 
 

@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import time
 
 import numpy as np
 import pytest
@@ -116,37 +117,112 @@ def test_a_return_to_rest_with_a_bad_bound_is_refused_naming_it(field, value):
         ReturnToRest(**kw)
 
 
+def _run(w, until, step=0.1, start=0.0, beats=('me',), gaps=()):
+    """Tick ``w`` every ``step`` s from ``start`` to ``until``, the watcher's own heartbeat (and each name of
+    ``beats``) arriving at every tick; no event at all within a ``(t0, t1)`` of ``gaps`` (the host stopped).
+    Returns ``{t: lost}`` of the ticks where something was lost."""
+    out = {}
+    for t in np.arange(start, until + 1e-9, step):
+        if any(t0 < t < t1 for t0, t1 in gaps):
+            continue
+        for name in beats:
+            w.observe(name, t)
+        lost = w.lost(t)
+        if lost:
+            out[round(float(t), 6)] = lost
+    return out
+
+
 def test_peer_watch_loses_a_silent_peer_only_after_the_timeout():
     w = PeerWatch(('restart_node',), timeout=1.0)
     assert w.lost(0.0) == []              # never seen: not its business
     w.observe('restart_node', 0.0)
     w.observe('stranger', 0.0)            # not watched
-    assert w.lost(0.4) == [] and w.lost(0.8) == [] and w.lost(1.0) == []
-    assert w.lost(1.3) == [('restart_node', pytest.approx(1.3))]
-    w.observe('restart_node', 1.4, finished=True)  # its last heartbeat says it ended: no longer watched
-    assert w.lost(1.8) == [] and w.lost(2.2) == [] and w.lost(2.6) == []
+    lost = _run(w, 1.4, start=0.1)        # its own heartbeats keep arriving: the restart node's alone stopped
+    assert min(lost) == pytest.approx(1.1) and lost[min(lost)] == [('restart_node', pytest.approx(1.1))]
+    w.observe('restart_node', 1.5, finished=True)  # its last heartbeat says it ended: no longer watched
+    assert _run(w, 3.0, start=1.6) == {}
 
 
-def test_peer_watch_rearms_after_a_late_check_of_its_own():
+def test_a_watcher_that_stalled_does_not_count_its_own_stall():
     w = PeerWatch(('numerical_node',), timeout=1.0)
     w.observe('numerical_node', 0.0)
     assert w.lost(0.1) == []
-    assert w.lost(5.0) == []              # this node stalled 4.9 s: heartbeats may be queued, count from now
-    assert w.lost(5.4) == []
-    assert w.lost(5.8)[0][0] == 'numerical_node'  # still silent one timeout after the late check
+    assert w.lost(5.0) == []              # this node stalled 4.9 s: heartbeats may be queued; max_gap is credited
+    # credited: up to max_gap (0.25 s) after the newest heartbeat it heard, the peer's at 0
+    assert w.silence('numerical_node') == pytest.approx(0.25)
+    lost = _run(w, 6.5, start=5.1)        # from then on it runs and hears its own: the peer's silence counts
+    assert min(lost) == pytest.approx(5.9)  # 0.25 s + 0.8 s (5.1 .. 5.9): over one timeout of counted silence
+
+
+def test_a_whole_host_stall_of_any_length_is_no_lost_node():
+    """Every process stopped together (SIGSTOP of the host's processes, a swap storm): every heartbeat is late,
+    the watcher's own among them; when they resume, no peer has been silent for more than max_gap extra."""
+    for stall in (0.5, 3.0, 60.0):
+        w = PeerWatch(('restart_node', 'recorder_node'), timeout=1.0)
+        assert _run(w, 10.0 + stall, beats=('me', 'restart_node', 'recorder_node'),
+                    gaps=[(2.0, 2.0 + stall)]) == {}, stall
+        assert w.credit < 10.0 + 0.25 + 0.1
+
+
+def test_when_every_heartbeat_stops_arriving_nothing_is_lost_but_the_first_to_stop_is():
+    """The watcher runs but hears nobody, its own heartbeats included (its transport stalled): no peer is lost.
+    A peer that stopped before, while the rest were heard, is still found once the rest are heard again."""
+    w = PeerWatch(('actuator_node', 'numerical_node'), timeout=1.0)
+    _run(w, 1.0, beats=('me', 'actuator_node', 'numerical_node'))
+    assert _run(w, 3.0, start=1.1, beats=()) == {}  # 2 s in which nothing at all arrived
+    # the actuator stopped (its process SIGSTOPped); the numerical node and the watcher's own go on
+    lost = _run(w, 4.5, start=3.1, beats=('me', 'numerical_node'))
+    first = min(lost)
+    assert lost[first][0][0] == 'actuator_node' and 3.1 < first <= 4.5
+    assert all(name == 'actuator_node' for _n in lost.values() for name, _s in _n)
+
+
+def test_of_two_silent_peers_the_one_silent_longest_comes_first():
+    w = PeerWatch(('numerical_node', 'actuator_node'), timeout=1.0)
+    _run(w, 1.0, beats=('me', 'numerical_node', 'actuator_node'))
+    _run(w, 1.5, start=1.1, beats=('me', 'numerical_node'))  # the actuator stops first
+    lost = _run(w, 3.0, start=1.6)  # then the numerical node falls silent too
+    assert [n for n, _s in lost[max(lost)]] == ['actuator_node', 'numerical_node']
 
 
 def test_an_excused_peer_may_be_silent_longer_and_only_while_excused():
-    # the numerical node computing a step with a model that holds the GIL (2 s here) cannot heartbeat
+    # the numerical node computing a step with a model that holds the GIL (10 s here) cannot heartbeat
     w = PeerWatch(('numerical_node',), timeout=1.0)
     w.observe('numerical_node', 0.0)
     w.excuse('numerical_node', 10.0)
-    assert all(w.lost(t) == [] for t in np.arange(0.3, 11.0, 0.3))  # within 1 + 10 s of its last heartbeat
-    assert w.lost(11.1) == [('numerical_node', pytest.approx(11.1))]  # a hang is still found
-    w.observe('numerical_node', 11.2)
+    lost = _run(w, 11.5, start=0.1)
+    assert min(lost) == pytest.approx(11.1)  # a hang is still found, 1 + 10 s after its last heartbeat
+    w.observe('numerical_node', 11.6)
     w.excuse('numerical_node', 0.0)  # its target arrived: the plain timeout again
-    assert w.lost(11.5) == [] and w.lost(11.8) == [] and w.lost(12.1) == []
-    assert w.lost(12.4) == [('numerical_node', pytest.approx(1.2))]
+    lost = _run(w, 13.0, start=11.7)
+    assert min(lost) == pytest.approx(12.7)
+
+
+def test_a_local_process_state_is_read_from_proc():
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from rlt_common.liveness import process_start, process_state
+    assert process_state(os.getpid(), process_start()) == 'running'
+    assert process_state(os.getpid(), process_start() + 1) == 'exited'  # the pid names another process now
+    assert process_state(0, 0) is None and process_state(os.getpid(), 0) is None
+    child = subprocess.Popen([sys.executable, '-c', 'import time; time.sleep(30)'])
+    try:
+        start = process_start(child.pid)
+        os.kill(child.pid, signal.SIGSTOP)
+        deadline = time.monotonic() + 5.0
+        while process_state(child.pid, start) != 'stopped':
+            assert time.monotonic() < deadline, process_state(child.pid, start)
+            time.sleep(0.01)
+        os.kill(child.pid, signal.SIGKILL)
+        child.wait(timeout=5)
+        assert process_state(child.pid, start) == 'exited'
+    finally:
+        if child.poll() is None:
+            child.kill()
 
 
 def test_core_abort_returns_within_its_bounds_from_a_moving_load():

@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PublicationCount.msg"
   "msg/RecordProgress.msg"
   "msg/Heartbeat.msg"
+  "srv/Command.srv"
   DEPENDENCIES std_msgs
 )
 

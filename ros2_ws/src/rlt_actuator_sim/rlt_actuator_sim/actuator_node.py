@@ -59,7 +59,7 @@ class ActuatorNode(LifecycleNode):
         self.sub_sp: Any = None
         self.sub_status = self.ledger.subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
         self.heartbeats = Heartbeats(self, lambda: self.status.state, ('restart_node',), p.heartbeat_period,
-                                     p.heartbeat_timeout, self._on_peer_lost, session=p.session)
+                                     p.heartbeat_timeout, self._on_peer_lost, fence=self.ledger.fence)
         self._armed_timers: list[Any] = []  # rclpy Timers while armed
         self.status.publish(TestStatus.STATE_STARTING, message='unconfigured: configure, then activate to arm')
 
@@ -165,7 +165,7 @@ class ActuatorNode(LifecycleNode):
 
     def _on_peer_lost(self, peer: str, silence: float) -> None:
         if (d := self._live()) is not None:
-            d.abort(f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout {self.p.heartbeat_timeout} s)')
+            d.abort(self.heartbeats.lost_text(peer, silence))
             self._check_outcome()
 
     def _service(self) -> None:

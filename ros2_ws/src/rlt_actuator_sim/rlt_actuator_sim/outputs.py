@@ -3,6 +3,7 @@ abort, and (real time) its driver's ``/diagnostics``."""
 
 from __future__ import annotations
 
+from lifecycle_msgs.msg import TransitionEvent
 from rclpy.node import Node
 
 from rlt_actuator_sim.driver import OK, WARN, Driver
@@ -39,6 +40,9 @@ class ActuatorOutputs:
         self.link = link
         self.diag = DiagnosticsPublisher(node, ledger) if self.realtime or link else None
         self._msg = MeasurementBlock(session=session)  # filled in place: one driver emits, from one thread
+        # rcl_lifecycle publishes the node's transition events: announced with its counts, a bag that misses the
+        # arming says so in its loss account
+        self.transitions = ledger.count_heard(TransitionEvent, '~/transition_event')
 
     def emit(self, m: Measurements) -> None:
         """One block's measurements on ``rlt/measurements``."""

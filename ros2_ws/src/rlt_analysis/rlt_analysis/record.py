@@ -19,6 +19,7 @@ import numpy as np
 
 from rlt_analysis.bag import BagSource
 from rlt_analysis.history import StepHistory
+from rlt_common.graphauth import AUTH_KEY
 
 LOAD, RESET, WAIT = 0, 1, 2
 PHASE_NAMES = {LOAD: 'load', RESET: 'reset', WAIT: 'wait'}
@@ -195,7 +196,7 @@ def read_run(path: Path, keep: set[int] | KeepRule | None = None, keep_last: boo
         if topic == '/diagnostics':
             for st in m.status:
                 diagnostics.setdefault(str(st.name), []).append(
-                    (ts * 1e-9, {str(kv.key): str(kv.value) for kv in st.values}))
+                    (ts * 1e-9, {str(kv.key): str(kv.value) for kv in st.values if kv.key != AUTH_KEY}))
             continue
         if topic == '/rlt/status':
             statuses[m.source] = (int(m.state), str(m.message), int(m.step), float(m.test_time))

@@ -22,8 +22,9 @@ topics, and releases the test once every node is READY and the recorder has subs
 nodes publish: nothing is lost before the recorder matched.
 
 The actuator node is a lifecycle node: the gate configures and activates it (``arm:=false``: arm it by hand);
-nothing moves before. ``ros2 service call /rlt/stop std_srvs/srv/Trigger`` (or ``rlt stop``) is the operator
-stop: a controlled return to the initial state.
+nothing moves before. ``rlt stop --key-file BAG.launch/run.key`` is the operator stop: a controlled return to the
+initial state. Its request (``rlt_msgs/srv/Command``) is proved with the run key: a plain ``ros2 service call``
+without the proof is refused.
 """
 
 from launch import LaunchDescription

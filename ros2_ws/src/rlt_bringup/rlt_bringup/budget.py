@@ -35,8 +35,9 @@ MESSAGE_OVERHEAD = 240
 #: Small messages per step (target, restoring force, numerical state), of about this many bytes each (the target
 #: and the force carry 40 of authentication).
 STEP_MESSAGES, STEP_MESSAGE_BYTES = 3, 250
-#: Real time: heartbeats of four nodes at 10 Hz and two /diagnostics statuses a second (bytes per second).
-REALTIME_BYTES_PER_S = 12_000
+#: Real time: heartbeats of four nodes at 10 Hz and two /diagnostics statuses a second, each with its
+#: authentication (40 bytes a heartbeat, about 120 a diagnostics status) (bytes per second).
+REALTIME_BYTES_PER_S = 14_000
 #: Fixed part: run configuration (with the excitation), statuses, metadata (bytes).
 FIXED_BYTES = 4 << 20
 

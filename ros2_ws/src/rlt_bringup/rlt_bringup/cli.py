@@ -102,6 +102,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="the run writing this results folder (needed when several runs are on this host)")
     p.add_argument('--after-step', type=int, default=0, metavar='N',
                    help='wait until the test has accepted step N, then stop (a planned pause; rlt resume goes on)')
+    p.add_argument('--key-file', type=Path, default=None, help="the run key that proves it (default: the run's)")
     p = sub.add_parser('resume', help='go on with an interrupted rlt run from its bag, as a new bag segment')
     p.add_argument('out', type=Path, metavar='DIR', help='the results folder of the interrupted run')
     p.add_argument('--run', default=None, help='the run to resume (when the folder holds several)')
@@ -192,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         os.environ.update(dds_environment('hosts' if getattr(args, 'remote', '') else 'supervisor'))
     if args.command == 'stop':
         from rlt_bringup.operator_stop import operator_stop
-        return operator_stop(args.timeout, args.out, args.after_step)
+        return operator_stop(args.timeout, args.out, args.after_step, args.key_file)
     if args.command == 'resume':
         from rlt_bringup.resume_run import resume_command
         return resume_command(args.out, args.run, args.allow_change, args.set, args.quiet)
@@ -288,6 +289,8 @@ def main(argv: list[str] | None = None) -> int:
             locks.append(claim)
             domain, session = claim.domain, hosts.session or new_session()
             owner.update(domain=domain, session=f'{session:#018x}')
+            if hosts.key_file is not None:
+                owner['key_file'] = str(hosts.key_file)  # rlt stop proves its request with it
             results_lock.update(owner)  # where a tool (or rlt stop --out) finds the run's graph
             claim.lock.update(owner)
             from rlt_bringup.dashboard_run import dashboard_spec

@@ -3,13 +3,19 @@ shared by ``rlt run`` (:mod:`rlt_bringup.graph`) and ``ros2 launch`` (the ``star
 processes it waits for are :mod:`rlt_bringup.topology`'s.
 
 1. The recorder has subscribed to every topic the actuator node publishes (its lifecycle ``transition_event``
-   is volatile), then :data:`ARM_GRACE` passes: only then is the actuator configured and activated, so the
-   bag holds the arming.
+   is volatile), and says it has the actuator's status in the bag (``RecordProgress.heard``): only then is the
+   actuator configured and activated, so the bag holds the arming. The recorder's subscriptions seen from here
+   prove nothing of the actuator's side: once the actuator's latched status reached the recorder, the actuator
+   has matched the recorder's readers. A fixed grace after the subscriptions were seen (0.3 s) missed the whole
+   arming in one of six ``ros2 launch`` runs under a load of 3: the actuator's statuses reached the recorder
+   6.9 s in. A bag that still misses a transition says so in its loss account (the actuator announces the
+   transition events it published).
 2. Every node says READY (and the recorder, when the run is recorded), and the recorder has subscribed to every
    topic the nodes publish: only then is the numerical node asked to start (``rlt/start``).
 
-``ros2 run rlt_bringup start_gate [--no-record] [--no-arm] [--timeout S]`` does this once and exits: 0 once
-the test is released, 2 with a one-line error otherwise (nothing was armed or released then).
+``ros2 run rlt_bringup start_gate [--no-record] [--no-arm] [--timeout S] [--session N --key-file K]`` does this
+once and exits: 0 once the test is released, 2 with a one-line error otherwise (nothing was armed or released
+then). With the run key it takes only the run's authentic statuses and proves its start request.
 """
 
 from __future__ import annotations
@@ -18,16 +24,13 @@ import argparse
 import sys
 import time
 from collections.abc import Callable, Iterable, Mapping
+from pathlib import Path
 from typing import Any
 
 from rlt_bringup.topology import ACTUATOR, ARMING, NODE_NAMES, RECORDER_NAME
 
-__all__ = ['ARM_GRACE', 'NODE_NAMES', 'RECORDER_NAME', 'actuator_recorded', 'arm', 'ready_to_release',
-           'recorder_missing', 'transition']
-#: Wait after the recorder's subscriptions to the actuator are seen, before arming it (s): this node sees the
-#: subscription before the actuator has matched it (each participant learns of it on its own); without a grace
-#: a run here missed the first transition.
-ARM_GRACE = 0.3
+__all__ = ['NODE_NAMES', 'RECORDER_NAME', 'actuator_recorded', 'arm', 'ready_to_release', 'recorder_missing',
+           'transition']
 
 
 def recorder_missing(node: Any, nodes: Iterable[str] = NODE_NAMES, recorder: str = RECORDER_NAME) -> list[str]:
@@ -41,8 +44,11 @@ def recorder_missing(node: Any, nodes: Iterable[str] = NODE_NAMES, recorder: str
     return missing
 
 
-def actuator_recorded(node: Any, recorder: str = RECORDER_NAME) -> bool:
-    """The actuator node is up and ``recorder`` has subscribed to every topic it publishes."""
+def actuator_recorded(node: Any, heard: Iterable[str], recorder: str = RECORDER_NAME) -> bool:
+    """The actuator node is up, ``recorder`` has subscribed to every topic it publishes, and ``heard`` (the nodes
+    whose statuses the recorder says are in the bag) names it."""
+    if ACTUATOR.name not in heard:
+        return False
     try:
         mine = node.get_publisher_names_and_types_by_node(ACTUATOR.name, '/')
     except Exception:  # noqa: BLE001 - rclpy raises while the node is not yet in the graph
@@ -165,14 +171,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--no-record', action='store_true', help='no recorder in the graph: do not wait for it')
     ap.add_argument('--no-arm', action='store_true', help='do not arm the actuator (arm it by hand)')
     ap.add_argument('--timeout', type=float, default=120.0, help='for each stage (s)')
+    ap.add_argument('--session', type=lambda s: int(s, 0), default=0, help="the run's session id (0: none)")
+    ap.add_argument('--key-file', type=Path, default=None, help="the run key: statuses checked, start proved")
     args, ros_args = ap.parse_known_args(sys.argv[1:] if argv is None else argv)
     import rclpy
     from rclpy.experimental import EventsExecutor
-    from std_srvs.srv import Trigger
 
     from rlt_common import qos, topics
     from rlt_common.errors import RltError
-    from rlt_msgs.msg import TestStatus
+    from rlt_common.graphauth import GraphKey
+    from rlt_common.ros import CommandClient, SessionFence
+    from rlt_msgs.msg import RecordProgress, TestStatus
+    try:
+        key = GraphKey.from_file(args.key_file.expanduser()) if args.key_file is not None else None
+    except RltError as exc:
+        print(f'start_gate: error: {exc}', file=sys.stderr, flush=True)
+        return 2
     rclpy.init(args=ros_args)
     node = rclpy.create_node('start_gate')
     executor = EventsExecutor()
@@ -181,7 +195,10 @@ def main(argv: list[str] | None = None) -> int:
 
     def on_status(msg: Any) -> None:
         states[msg.source] = int(msg.state)
-    node.create_subscription(TestStatus, topics.STATUS, on_status, qos.STATUS)
+    fence = SessionFence(node, args.session, key)
+    fence.subscription(TestStatus, topics.STATUS, on_status, qos.STATUS)
+    recorded: set[str] = set()
+    fence.subscription(RecordProgress, topics.RECORD_PROGRESS, lambda m: recorded.update(m.heard), qos.PROGRESS)
     record = not args.no_record
 
     def wait(what: str, done: Callable[[], bool]) -> None:
@@ -196,14 +213,14 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not args.no_arm:
             if record:
-                wait('the recorder to subscribe to the actuator node', lambda: actuator_recorded(node))
-                t_grace = time.monotonic() + ARM_GRACE
-                wait('the arming grace', lambda: time.monotonic() >= t_grace)
+                wait('the recorder to record the actuator node', lambda: actuator_recorded(node, recorded))
             arm(node, executor, args.timeout)
-        start = node.create_client(Trigger, topics.START)
+        start = CommandClient(node, topics.START, key, args.session, 'start_gate')
         wait('every node READY and recorded', lambda: ready_to_release(node, states, start, record))
-        fut = start.call_async(Trigger.Request())
+        fut, req = start.call_async()
         wait('the numerical node to accept the start', fut.done)
+        if not start.trusted(req, fut.result()):
+            raise RltError(f'the answer on {topics.START} did not come from the run\'s graph (run key)')
         if not fut.result().success:
             raise RltError(f'numerical_node refused the start: {fut.result().message}')
         print('start_gate: the test is released', file=sys.stderr, flush=True)

@@ -160,7 +160,9 @@ def graph_plan(rc: RunConfig, *, bag: Path, params_file: Path, run_config_file: 
                                                                      *emulator_args), parameters=False))
     procs += [*((RECORDER,) if record else ()), *NODES]
     if gate is not None:
-        procs.append(Process(GATE.package, GATE.executable, gate, parameters=False))
+        # the gate's statuses are checked and its start request proved with the run key, as every node's
+        proof = ('--session', str(session), '--key-file', str(key_file)) if key_file is not None else ()
+        procs.append(Process(GATE.package, GATE.executable, (*gate, *proof), parameters=False))
     return GraphPlan(bag, params_file.parent, params_file, tuple(procs), params)
 
 

@@ -85,6 +85,7 @@ class Monitor:
         timing: The latest ``/diagnostics`` values by status name.
         config_hashes: The latest ``config_hash`` of each source's statuses.
         heard: When each source was last heard (a status or heartbeat; monotonic s).
+        recorded_nodes: The nodes whose statuses the recorder says it has written (its progress reports).
         key: The run key read from ``key_file`` (``None``: nothing is checked).
     """
 
@@ -93,13 +94,12 @@ class Monitor:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.experimental import EventsExecutor
-        from std_srvs.srv import Trigger
 
         from rlt_common import qos, topics
         from rlt_common.convert import from_time
         from rlt_common.graphauth import GraphKey
-        from rlt_common.ros import SessionFence, StatusReporter
-        from rlt_msgs.msg import Heartbeat, LoadingTarget, RestoringForce, TestStatus
+        from rlt_common.ros import CommandClient, SessionFence, StatusReporter
+        from rlt_msgs.msg import Heartbeat, LoadingTarget, RecordProgress, RestoringForce, TestStatus
 
         self.states: dict[str, tuple[int, str]] = {}
         self.aborts: list[tuple[str, str]] = []
@@ -108,8 +108,8 @@ class Monitor:
         self.timing: dict[str, dict[str, str]] = {}
         self.config_hashes: dict[str, str] = {}  # the latest config_hash of each source's statuses
         self.heard: dict[str, float] = {}  # when each node was last heard (status or heartbeat; monotonic s)
+        self.recorded_nodes: set[str] = set()  # the nodes whose statuses the recorder says are in the bag
         self._status = TestStatus
-        self._trigger = Trigger
         os.environ.update(dds_environment(dds_role))  # read when the participant is created
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
@@ -146,12 +146,15 @@ class Monitor:
         def on_heartbeat(msg: Heartbeat) -> None:
             self.heard[msg.source] = time.monotonic()
 
+        def on_progress(msg: RecordProgress) -> None:
+            self.recorded_nodes.update(str(n) for n in msg.heard)
+
         self._others = [fence.subscription(TestStatus, topics.STATUS, on_status, qos.STATUS),
+                        fence.subscription(RecordProgress, topics.RECORD_PROGRESS, on_progress, qos.PROGRESS),
                         fence.subscription(Heartbeat, topics.HEARTBEAT, on_heartbeat, qos.HEARTBEAT),
-                        self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics,
-                                                      qos.DIAGNOSTICS)]
-        self.start_client = self.node.create_client(Trigger, topics.START)
-        self.reporter = StatusReporter(self.node, method, clock, session=session)
+                        fence.subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS)]
+        self.start_client = CommandClient(self.node, topics.START, self.key, session, MONITOR_NAME)
+        self.reporter = StatusReporter(self.node, method, clock, session=session, key=self.key)
 
     def spin(self, seconds: float) -> None:
         """Handle what has arrived, waiting up to ``seconds`` for something."""
@@ -192,13 +195,14 @@ class Monitor:
         Returns:
             Whether it accepted; ``None`` when ``stop`` said to give up first.
         """
-        fut: Any = self.start_client.call_async(self._trigger.Request())
+        fut, req = self.start_client.call_async()
         t_end = time.monotonic() + timeout
         while not fut.done() and time.monotonic() < t_end and not stop():
             self.spin(0.05)
         if stop():
             return None
-        return bool(fut.done() and fut.result().success)
+        # an answer that is not the run's graph's (a stranger's server in the domain) starts nothing
+        return bool(fut.done() and fut.result().success and self.start_client.trusted(req, fut.result()))
 
     def close(self) -> None:
         """Destroy the node and shut its context down."""

@@ -16,7 +16,7 @@ from rlt_analysis.history import StepHistory
 from rlt_bringup.case import RunConfig
 from rlt_bringup.dashboard_run import DashboardSpec, end_dashboard, start_dashboard
 from rlt_bringup.dds import explicit_domain, node_environment
-from rlt_bringup.gate import ARM_GRACE, actuator_recorded, arm, ready_to_release
+from rlt_bringup.gate import actuator_recorded, arm, ready_to_release
 from rlt_bringup.isolation import DomainClaim, claim_domain, new_session
 from rlt_bringup.launch_plan import GraphPlan, emulated_controller, graph_plan, run_key_file, stop_bound
 from rlt_bringup.monitor import Monitor, cause_first, progress_line, recording_summary, root_cause
@@ -208,16 +208,14 @@ class Supervisor:
                                                    key.fingerprint, self.look)
 
     def wait_recorder(self) -> None:
-        """Gate stage 1: the recorder has subscribed to the actuator's topics, then :data:`ARM_GRACE` passes,
-        so the bag holds the arming too."""
+        """Gate stage 1: the recorder has subscribed to the actuator's topics and has its status in the bag, so
+        the bag holds the arming too (:func:`rlt_bringup.gate.actuator_recorded`)."""
         deadline = time.monotonic() + START_TIMEOUT
-        while self.opt.record and not self.look() and not actuator_recorded(self.monitor.node):
+        while (self.opt.record and not self.look()
+               and not actuator_recorded(self.monitor.node, self.monitor.recorded_nodes)):
             self.monitor.spin(0.02)
             if time.monotonic() > deadline:
-                raise RltError(f'the recorder did not subscribe to the actuator node within 60 s (see {self.log_dir})')
-        t_grace = time.monotonic() + (ARM_GRACE if self.opt.record else 0.0)
-        while time.monotonic() < t_grace and not self.look():
-            self.monitor.spin(0.02)
+                raise RltError(f'the recorder did not record the actuator node within 60 s (see {self.log_dir})')
 
     def arm(self) -> None:
         """Arm the actuator (configure, then activate); it refuses if the hardware is not at rest."""

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from rclpy.node import Node
 
-from rlt_common.ledger import PublicationLedger
+from rlt_common.ledger import PublicationLedger, SessionFence, sealed_publisher
 
 
 class Heartbeats:
@@ -25,16 +26,20 @@ class Heartbeats:
         ledger: Counts the heartbeats published. The nodes pass none: heartbeats start with the node, before
             the recorder has matched, so their first ones are never in the bag, and a loss account of them
             would report that every time; they are recorded, but liveness is not test data.
-        session: The run's session id (heartbeats of other sessions are ignored); defaults to the ledger's.
+        session: The run's session id (heartbeats of other sessions are ignored); defaults to the fence's, then the
+            ledger's.
+        fence: The node's session fence (:class:`rlt_common.ledger.SessionFence`, a ledger's ``fence``): with its
+            run key, this node's heartbeats are tagged and its peers' checked, a forged or replayed one refused and
+            counted with the node's refusals. ``None``: neither.
     """
 
     def __init__(self, node: Node, state: Callable[[], int], peers: Sequence[str], period: float, timeout: float,
                  on_lost: Callable[[str, float], None], ledger: PublicationLedger | None = None,
-                 session: int | None = None) -> None:
+                 session: int | None = None, fence: SessionFence | None = None) -> None:
         import threading
 
         from rlt_common import qos, topics
-        from rlt_common.liveness import PeerWatch
+        from rlt_common.liveness import PeerWatch, process_start, this_host
         from rlt_msgs.msg import Heartbeat, TestStatus
         self._node = node
         self._state = state
@@ -42,15 +47,23 @@ class Heartbeats:
         self._finished = TestStatus.STATE_FINISHED
         self._msg = Heartbeat()
         self._msg.source = node.get_name()
-        self.session = int(session if session is not None else ledger.session if ledger is not None else 0)
+        self.session = int(session if session is not None else fence.session if fence is not None
+                           else ledger.session if ledger is not None else 0)
         self._msg.session = self.session
+        # where a watcher on this host may look at this process (the evidence of a stopped or exited node)
+        self._msg.host, self._msg.pid, self._msg.process_start = this_host(), os.getpid(), process_start()
+        self._host = self._msg.host
+        self._processes: dict[str, tuple[int, int]] = {}  # peer -> (pid, start), peers of this host only
         self._busy = 0.0
+        key = fence.key if fence is not None else ledger.key if ledger is not None else None
         self._pub = (ledger.publisher(Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT) if ledger is not None
-                     else node.create_publisher(Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT))
+                     else sealed_publisher(node, Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT, key, self.session))
         self.watch = PeerWatch(tuple(peers), timeout)
         self._on_lost = on_lost
         self._reported = False
-        self._sub = node.create_subscription(Heartbeat, topics.HEARTBEAT, self._on_heartbeat, qos.HEARTBEAT)
+        self._sub = (fence.subscription(Heartbeat, topics.HEARTBEAT, self._on_heartbeat, qos.HEARTBEAT)
+                     if fence is not None
+                     else node.create_subscription(Heartbeat, topics.HEARTBEAT, self._on_heartbeat, qos.HEARTBEAT))
         self._timer = node.create_timer(period, self._check)
         self._stop = threading.Event()
         self._lock = threading.Lock()
@@ -79,14 +92,40 @@ class Heartbeats:
     def _on_heartbeat(self, msg: Any) -> None:
         if msg.session != self.session:
             return  # another run's node of the same name must not keep a lost peer alive
+        # every heartbeat of the run, this node's own among them, shows that heartbeats are delivered
         self.watch.observe(msg.source, time.monotonic(), finished=msg.state >= self._finished)  # or aborted
         self.watch.excuse(msg.source, float(getattr(msg, 'busy_for', 0.0)))
+        if self._host and msg.host == self._host and msg.source in self.watch.peers:
+            self._processes[msg.source] = (int(msg.pid), int(msg.process_start))
+
+    def process_of(self, peer: str) -> str | None:
+        """What ``peer``'s process is doing, where it runs on this host (:func:`rlt_common.liveness.process_state`)."""
+        from rlt_common.liveness import process_state
+        pid, start = self._processes.get(peer, (0, 0))
+        return process_state(pid, start)
+
+    def describe(self, peer: str) -> str:
+        """``'; its process N is stopped'`` (or exited, or running: alive but silent, hung) for a peer of this host;
+        ``''`` for another host's."""
+        state = self.process_of(peer)
+        return f'; its process {self._processes[peer][0]} is {state}' if state is not None else ''
+
+    def lost_text(self, peer: str, silence: float) -> str:
+        """The one line that says ``peer`` is lost: its counted silence, the timeout with any excuse, and what its
+        process is doing where it runs on this host."""
+        busy = self.watch.excused.get(peer, 0.0)
+        excuse = f' + the {busy:.3g} s it announced for a computation' if busy else ''
+        return (f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout {self.watch.timeout:g} s{excuse}'
+                f'{self.describe(peer)})')
 
     def _check(self) -> None:
         lost = self.watch.lost(time.monotonic())
         if lost and not self._reported:
             self._reported = True
-            self._on_lost(*lost[0])
+            # of several silent peers, one whose process is seen stopped or gone is the one lost (the others may
+            # only have fallen behind it); otherwise the one silent longest
+            gone = [pl for pl in lost if self.process_of(pl[0]) in ('stopped', 'exited')]
+            self._on_lost(*(gone or lost)[0])
 
     def busy(self, seconds: float) -> None:
         """Say, at once, that this node may be silent for ``seconds`` from now on (its heartbeats carry it until

@@ -15,13 +15,34 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message, serialize_message
 
-from rlt_common.graphauth import GraphKey, Sealer, Verdict, Verifier, refusals
+from rlt_common.graphauth import (
+    AUTHENTICATED_TYPES,
+    STREAM_TYPES,
+    GraphKey,
+    Layout,
+    Order,
+    Refusing,
+    Sealer,
+    Verdict,
+    refusals,
+    session_of,
+    strip_auth,
+)
+
+
+def type_name(msg_type: type) -> str:
+    """The ROS name of a message class (``rlt_msgs/msg/TestStatus``)."""
+    return f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
+
+
+def layout_of(msg_type: type) -> Layout | None:
+    """Where the graph's authentication is in messages of ``msg_type``; ``None``: the type is not authenticated."""
+    return AUTHENTICATED_TYPES.get(type_name(msg_type))
 
 
 def authenticated(msg_type: type) -> bool:
-    """Whether the graph authenticates messages of ``msg_type`` (it ends with ``auth_sequence``, ``auth_tag``)."""
-    fields = list(getattr(msg_type, 'get_fields_and_field_types', dict)())
-    return fields[-2:] == ['auth_sequence', 'auth_tag']
+    """Whether the graph authenticates messages of ``msg_type`` (:data:`rlt_common.graphauth.AUTHENTICATED_TYPES`)."""
+    return layout_of(msg_type) is not None
 
 
 def run_key(node: Node, key_file: str) -> GraphKey | None:
@@ -34,8 +55,8 @@ def run_key(node: Node, key_file: str) -> GraphKey | None:
 
     from rlt_common.errors import ConfigError
     if not key_file:
-        node.get_logger().warning('no key_file: this graph\'s setpoints, measurements, targets and forces are '
-                                  'neither tagged nor checked (rlt run gives every node a run key)')
+        node.get_logger().warning('no key_file: this graph\'s messages are neither tagged nor checked, and its start '
+                                  'and stop services take any request (rlt run gives every node a run key)')
         return None
     try:
         key = GraphKey.from_file(Path(key_file).expanduser())
@@ -61,7 +82,7 @@ class CountedPublisher:
             self.publisher.publish(msg)
         else:
             with self._order:
-                msg.auth_sequence = self._sealer.next_sequence()
+                self._sealer.stamp(msg)
                 self.publisher.publish(self._sealer.seal(serialize_message(msg)))
         self.count += 1
 
@@ -74,6 +95,17 @@ class CountedPublisher:
 
     def wait_for_all_acked(self, timeout: Any) -> bool:
         return bool(self.publisher.wait_for_all_acked(timeout))
+
+
+def sealed_publisher(node: Node, msg_type: type, topic: str, qos_profile: Any, key: GraphKey | None,
+                     session: int = 0) -> CountedPublisher:
+    """``node.create_publisher`` whose messages, of an authenticated type and with ``key``, are tagged as the
+    node's (:meth:`rlt_common.graphauth.GraphKey.sealer`); counted, but in no ledger."""
+    pub = node.create_publisher(msg_type, topic, qos_profile)
+    layout = layout_of(msg_type)
+    sealer = (key.sealer(pub.topic_name, node.get_fully_qualified_name(), layout, session)
+              if key is not None and layout is not None else None)
+    return CountedPublisher(pub, sealer)
 
 
 class SessionFence:
@@ -93,11 +125,11 @@ class SessionFence:
     """
 
     def __init__(self, node: Node, session: int, key: GraphKey | None = None) -> None:
-        self._node = node
+        self._node = self.node = node
         self.session = int(session)
         self.key = key
         self.dropped: dict[str, int] = {}
-        self.verifiers: dict[str, Verifier] = {}
+        self.verifiers: dict[str, Refusing] = {}
 
     @property
     def refused(self) -> dict[str, dict[str, int]]:
@@ -109,8 +141,12 @@ class SessionFence:
         session = self.session
         dropped = self.dropped
         name = self._node.resolve_topic_name(topic)
-        if self.key is not None and authenticated(msg_type):
-            return self._checked(msg_type, name, callback, qos_profile)
+        layout = layout_of(msg_type)
+        if self.key is not None and layout is not None:
+            return self._checked(msg_type, name, callback, qos_profile, layout)
+
+        if 'session' not in getattr(msg_type, 'get_fields_and_field_types', dict)():
+            return self._node.create_subscription(msg_type, topic, callback, qos_profile)  # a ROS type, no key
 
         def admit(msg: Any) -> None:
             if msg.session == session:
@@ -124,16 +160,20 @@ class SessionFence:
                     'run shares this ROS domain; its messages are counted and ignored')
         return self._node.create_subscription(msg_type, topic, admit, qos_profile)
 
-    def _checked(self, msg_type: type, name: str, callback: Callable[[Any], None], qos_profile: Any) -> Any:
+    def _checked(self, msg_type: type, name: str, callback: Callable[[Any], None], qos_profile: Any,
+                 layout: Layout) -> Any:
         assert self.key is not None
         fingerprint = self.key.fingerprint
-        verifier = self.verifiers[name] = self.key.verifier(name, in_order=True)
-        session = self.session.to_bytes(8, 'little')
+        # the data topics in order; state topics (statuses, heartbeats...) newer than their publisher's last
+        order = Order.IN_ORDER if type_name(msg_type) in STREAM_TYPES else Order.INCREASING
+        verifier = self.key.verifier(name, order=order, layout=layout)
+        self.verifiers[name] = verifier
+        session = self.session
         dropped = self.dropped
         logger = self._node.get_logger()
 
         def admit_raw(data: bytes) -> None:
-            if data[4:12] != session:  # the session, first field (a little-endian CDR: rclpy writes no other)
+            if session_of(data, layout) != session:  # checked on the bytes (the session is inside the tag)
                 n = dropped.get(name, 0)
                 dropped[name] = n + 1
                 if n == 0:
@@ -143,13 +183,12 @@ class SessionFence:
                 return
             verdict = verifier.check(data)
             if verdict is Verdict.OK:
-                callback(deserialize_message(data, msg_type))
+                callback(strip_auth(deserialize_message(data, msg_type)))
                 return
             if verifier.counts[verdict] == 1:
                 logger.warning(f'refused a {verdict.value} message on {name}: it did not come from this run\'s '
                                'graph (run key ' + fingerprint + '); such messages are counted and ignored')
         return self._node.create_subscription(msg_type, name, admit_raw, qos_profile, raw=True)
-
 
 class PublicationLedger:
     """Counts every message a node publishes, per topic, and announces the counts when the node ends; fences
@@ -181,14 +220,14 @@ class PublicationLedger:
         self.recorded = recorded
         self._msg_type = PublicationCount
         self._publishers: list[CountedPublisher] = []
-        self._announce = node.create_publisher(PublicationCount, topics.PUBLICATION_COUNTS, qos.LATCHED)
+        self._also: dict[str, Callable[[], int]] = {}
+        self._announce = sealed_publisher(node, PublicationCount, topics.PUBLICATION_COUNTS, qos.LATCHED, key,
+                                          self.session)
         self.announced = False
 
     def publisher(self, msg_type: type, topic: str, qos_profile: Any) -> CountedPublisher:
         """``node.create_publisher`` with counting."""
-        pub = self._node.create_publisher(msg_type, topic, qos_profile)
-        sealer = self.key.sealer(pub.topic_name) if self.key is not None and authenticated(msg_type) else None
-        p = CountedPublisher(pub, sealer)
+        p = sealed_publisher(self._node, msg_type, topic, qos_profile, self.key, self.session)
         self._publishers.append(p)
         return p
 
@@ -196,11 +235,28 @@ class PublicationLedger:
         """A subscription that sees only this session's messages (:meth:`SessionFence.subscription`)."""
         return self.fence.subscription(msg_type, topic, callback, qos_profile)
 
+    def count_heard(self, msg_type: type, topic: str, depth: int = 10) -> Any:
+        """Announce what this node hears on ``topic`` as published by it: a writer of a library's in this node
+        (rcl_lifecycle's transition events), which its own subscription hears at once (one participant).
+
+        Returns:
+            The counting subscription.
+        """
+        heard = [0]
+
+        def count(_msg: Any) -> None:
+            heard[0] += 1
+        sub = self._node.create_subscription(msg_type, topic, count, depth)
+        self._also[sub.topic_name] = lambda: heard[0]
+        return sub
+
     def counts(self) -> dict[str, int]:
         """Messages published so far per fully qualified topic name."""
         out: dict[str, int] = {}
         for p in self._publishers:
             out[p.topic_name] = out.get(p.topic_name, 0) + p.count
+        for topic, count in self._also.items():
+            out[topic] = out.get(topic, 0) + int(count())
         return out
 
     def wait_for_recorder(self, timeout: float, recorder: str = 'recorder_node') -> bool:
@@ -212,7 +268,8 @@ class PublicationLedger:
         if not self.recorded:
             return True
         deadline = time.monotonic() + timeout
-        topics = {p.topic_name for p in self._publishers if p.count} | {self._announce.topic_name}
+        topics = ({p.topic_name for p in self._publishers if p.count} | {t for t, c in self._also.items() if c()}
+                  | {self._announce.topic_name})
         while True:
             missing = [t for t in topics if recorder not in
                        {i.node_name for i in self._node.get_subscriptions_info_by_topic(t)}]
@@ -253,5 +310,5 @@ class PublicationLedger:
         msg.refused_replayed = [c['replayed'] for c in refused.values()]
         self._announce.publish(msg)
         left = max(0.5, deadline - time.monotonic())
-        return bool(self._announce.wait_for_all_acked(Duration(seconds=left))) and complete
+        return self._announce.wait_for_all_acked(Duration(seconds=left)) and complete
 

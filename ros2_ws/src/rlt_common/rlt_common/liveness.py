@@ -1,5 +1,5 @@
 """Which peers are alive, from their heartbeats (pure Python; the rclpy side is
-:class:`rlt_common.ros.Heartbeats`).
+:class:`rlt_common.heartbeat.Heartbeats`).
 
 A peer counts once its first heartbeat has arrived (a peer that never appears is the connection logic's
 business: nothing moves before it is there). From then on, silence longer than ``timeout`` means it is
@@ -7,13 +7,28 @@ lost (crashed, hung, its host or network gone), unless it said it had finished, 
 longer: a peer known to be busy in a way that silences it (the numerical node computing a step with a model
 that holds Python's GIL) may be silent for ``timeout`` plus its excuse.
 
-A watcher whose own executor stalled cannot tell a silent peer from heartbeats still queued for it, so a
-check that comes late (more than ``timeout / 2`` after the previous one) only re-arms.
+**A busy or stalled host is not a lost node.** Silence is counted on a *credited* clock, not the wall clock: it
+advances only while this watcher demonstrably runs and hears the graph.
+
+* *Its own lateness.* Between two of its own events (a check, a heartbeat received) at most ``max_gap`` is
+  credited: a watcher whose process was stopped, starved or held by a long computation cannot tell a silent peer
+  from heartbeats still queued for it, so its own stall is not counted as the peers' silence.
+* *The delivery path.* Time is credited only up to ``max_gap`` after the newest heartbeat from *anyone*: the
+  watcher's own heartbeats, looped back by DDS (every node subscribes to the topic it publishes on), and the other
+  nodes'. When every heartbeat is late, the watcher's own among them, the host or its transport stalled; a peer
+  whose heartbeats alone stop, while the others' and the watcher's own keep arriving, is lost.
+
+So a whole-host stall (every process stopped together, a swap storm) of any length adds at most ``max_gap`` to a
+peer's counted silence, and a node that really stopped or hung is lost after ``timeout`` of counted silence, at the
+rate the watcher runs: on a loaded host whose watcher still runs every ``max_gap`` or sooner, that is ``timeout``
+of wall time. When several peers are silent at a check, the one silent longest comes first (it stopped first; the
+others may only have fallen behind it).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 
 @dataclass
@@ -22,15 +37,33 @@ class PeerWatch:
 
     Attributes:
         peers: Names watched.
-        timeout: Silence after which a peer is lost (s).
+        timeout: Counted silence after which a peer is lost (s).
+        max_gap: The most credited between two events of the watcher, and after the newest heartbeat heard
+            (s; default ``timeout / 4``).
+        credit: The credited clock (s): how long this watcher has run and heard the graph.
+        last_seen: The credited clock at each peer's newest heartbeat.
     """
 
     peers: tuple[str, ...]
     timeout: float
+    max_gap: float = 0.0
+    credit: float = 0.0
     last_seen: dict[str, float] = field(default_factory=dict)
     finished: set[str] = field(default_factory=set)
     excused: dict[str, float] = field(default_factory=dict)
-    _last_check: float | None = None
+    _t: float | None = None           # monotonic time of the watcher's last event
+    _heard: float | None = None       # monotonic time of the newest heartbeat from anyone
+
+    def __post_init__(self) -> None:
+        if self.max_gap <= 0.0:
+            self.max_gap = 0.25 * self.timeout
+
+    def _advance(self, now: float) -> None:
+        if self._t is not None and now > self._t and self._heard is not None:
+            until = min(now, self._heard + self.max_gap)
+            self.credit += min(max(0.0, until - self._t), self.max_gap)
+        if self._t is None or now > self._t:
+            self._t = now
 
     def excuse(self, name: str, seconds: float) -> None:
         """Allow ``name`` ``seconds`` of silence beyond ``timeout`` from now on (0: none)."""
@@ -40,20 +73,64 @@ class PeerWatch:
             self.excused.pop(name, None)
 
     def observe(self, name: str, now: float, finished: bool = False) -> None:
-        """A heartbeat of ``name`` arrived at ``now`` (s, monotonic); ``finished``: its last."""
+        """A heartbeat of ``name`` arrived at ``now`` (s, monotonic); ``finished``: its last. Any node's, the
+        watcher's own included, is evidence that heartbeats are delivered; a watched peer's is also its own."""
+        self._advance(now)
+        self._heard = now
         if name in self.peers:
-            self.last_seen[name] = now
+            self.last_seen[name] = self.credit
             if finished:
                 self.finished.add(name)
 
+    def silence(self, name: str) -> float:
+        """The counted silence of ``name`` so far (s); 0 before its first heartbeat."""
+        return self.credit - self.last_seen[name] if name in self.last_seen else 0.0
+
     def lost(self, now: float) -> list[tuple[str, float]]:
-        """Peers silent for longer than ``timeout``: ``(name, silence s)``; empty after a late check."""
-        late = self._last_check is not None and now - self._last_check > 0.5 * self.timeout
-        self._last_check = now
-        if late:
-            # This node was stalled: heartbeats may be waiting in its queue. Count from now.
-            for name in self.last_seen:
-                self.last_seen[name] = max(self.last_seen[name], now - 0.5 * self.timeout)
-            return []
-        return [(n, now - t) for n, t in self.last_seen.items()
-                if n not in self.finished and now - t > self.timeout + self.excused.get(n, 0.0)]
+        """Peers whose counted silence exceeds ``timeout`` (plus any excuse): ``(name, silence s)``, the one
+        silent longest first."""
+        self._advance(now)
+        out = [(n, self.credit - t) for n, t in self.last_seen.items()
+               if n not in self.finished and self.credit - t > self.timeout + self.excused.get(n, 0.0)]
+        return sorted(out, key=lambda nt: -nt[1])
+
+
+#: What a local peer's process is doing, from ``/proc/<pid>/stat``'s state letter.
+_STATES = {'T': 'stopped', 't': 'stopped', 'Z': 'exited', 'X': 'exited'}
+
+
+def this_host() -> str:
+    """This kernel's boot id: heartbeats of a process of this host carry it, so a watcher knows it may look at
+    that process ('' where there is none to read)."""
+    try:
+        return Path('/proc/sys/kernel/random/boot_id').read_text().strip()
+    except OSError:
+        return ''
+
+
+def _stat(pid: int | str) -> list[str] | None:
+    try:
+        text = Path(f'/proc/{pid}/stat').read_text()
+    except OSError:
+        return None
+    return text[text.rfind(')') + 2:].split()  # the name in parentheses may hold spaces
+
+
+def process_start(pid: int | str = 'self') -> int:
+    """The start time of a process (clock ticks after boot; 0: unknown): with its pid, it names one process."""
+    fields = _stat(pid)
+    return int(fields[19]) if fields and len(fields) > 19 else 0
+
+
+def process_state(pid: int, start: int) -> str | None:
+    """What the process ``pid`` that started at ``start`` is doing on this host: ``'stopped'`` (SIGSTOP, a
+    debugger), ``'exited'``, ``'running'`` (running or waiting: alive, maybe hung), or ``None`` when unknown (no
+    pid, or the pid is another process's now, as in another PID namespace)."""
+    if pid <= 0 or start <= 0:
+        return None
+    fields = _stat(pid)
+    if fields is None:
+        return 'exited'
+    if len(fields) <= 19 or int(fields[19]) != start:
+        return None if len(fields) <= 19 else 'exited'  # the pid was reused: the one watched is gone
+    return _STATES.get(fields[0], 'running')

@@ -14,13 +14,21 @@ from typing import Any, Protocol, cast
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
 
+from rlt_common.commands import CommandClient, command_service
+from rlt_common.graphauth import GraphKey
 from rlt_common.heartbeat import Heartbeats
-from rlt_common.ledger import CountedPublisher, PublicationLedger, SessionFence, run_key
+from rlt_common.ledger import (
+    CountedPublisher,
+    PublicationLedger,
+    SessionFence,
+    run_key,
+    sealed_publisher,
+)
 from rlt_common.params import ParamSpec, ParamValue, config_hash, run_configuration
 
-__all__ = ['EXIT_SIGNALLED', 'SIGNAL_POLL', 'CountedPublisher', 'GraphNode', 'Heartbeats', 'PublicationLedger',
-           'SessionFence', 'StatusReporter', 'declare_parameters', 'descriptor', 'log_one_line_error', 'run_key',
-           'run_node']
+__all__ = ['EXIT_SIGNALLED', 'SIGNAL_POLL', 'CommandClient', 'CountedPublisher', 'GraphNode', 'Heartbeats',
+           'PublicationLedger', 'SessionFence', 'StatusReporter', 'declare_parameters', 'descriptor',
+           'log_one_line_error', 'run_key', 'run_node', 'sealed_publisher', 'command_service']
 
 _ROS_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
               float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
@@ -78,21 +86,23 @@ class StatusReporter:
 
     Args:
         session: The run's session id; defaults to the ledger's.
+        key: The run key its statuses are tagged with when it has no ledger (rlt's monitor); defaults to the
+            ledger's.
     """
 
     def __init__(self, node: Node, method: str, clock: str, ledger: PublicationLedger | None = None,
-                 session: int | None = None) -> None:
+                 session: int | None = None, key: GraphKey | None = None) -> None:
         from rlt_common import qos, topics
         from rlt_msgs.msg import TestStatus
         self._msg_type = TestStatus
         self._node = node
-        self._pub = (ledger.publisher(TestStatus, topics.STATUS, qos.STATUS) if ledger is not None
-                     else node.create_publisher(TestStatus, topics.STATUS, qos.STATUS))
         self.session = int(session if session is not None else ledger.session if ledger is not None else 0)
+        key = ledger.key if ledger is not None else key
+        self._pub = (ledger.publisher(TestStatus, topics.STATUS, qos.STATUS) if ledger is not None
+                     else sealed_publisher(node, TestStatus, topics.STATUS, qos.STATUS, key, self.session))
         self.method = method
         self.clock = clock
         self.state = TestStatus.STATE_STARTING
-        key = ledger.key if ledger is not None else None
         configuration = getattr(node, 'rlt_configuration', None)
         self.config_hash = (config_hash(configuration, key.fingerprint if key is not None else '')
                             if configuration is not None else '')

@@ -98,11 +98,10 @@ class DashboardNode(Node):
         from lifecycle_msgs.msg import TransitionEvent
         from lifecycle_msgs.srv import GetState
         from std_msgs.msg import String
-        from std_srvs.srv import Trigger
 
         from rlt_common import qos, topics
         from rlt_common.graphauth import GraphKey
-        from rlt_common.ros import declare_parameters
+        from rlt_common.ros import CommandClient, declare_parameters
         from rlt_msgs.msg import (
             Heartbeat,
             LoadingTarget,
@@ -126,16 +125,12 @@ class DashboardNode(Node):
             state.plan = read_plan(Path(self.p.plan_file).expanduser())
         self.verifiers: dict[str, Any] = {}
         self._reference_for = ''
-        feed = self._feed
         self._subs = [
-            self.create_subscription(TestStatus, topics.STATUS, feed(state.status), qos.STATUS),
-            self.create_subscription(Heartbeat, topics.HEARTBEAT, feed(state.heartbeat), qos.HEARTBEAT),
-            self.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, feed(state.diagnostics_array),
-                                     qos.DIAGNOSTICS),
-            self.create_subscription(RecordProgress, topics.RECORD_PROGRESS, feed(state.record_progress),
-                                     qos.PROGRESS),
-            self.create_subscription(PublicationCount, topics.PUBLICATION_COUNTS, feed(state.publication_count),
-                                     qos.LATCHED),
+            self._checked(TestStatus, topics.STATUS, state.status, qos.STATUS),
+            self._checked(Heartbeat, topics.HEARTBEAT, state.heartbeat, qos.HEARTBEAT),
+            self._checked(DiagnosticArray, topics.DIAGNOSTICS, state.diagnostics_array, qos.DIAGNOSTICS),
+            self._checked(RecordProgress, topics.RECORD_PROGRESS, state.record_progress, qos.PROGRESS),
+            self._checked(PublicationCount, topics.PUBLICATION_COUNTS, state.publication_count, qos.LATCHED),
             self.create_subscription(String, topics.RUN_CONFIG, self._on_config, qos.LATCHED),
             self.create_subscription(TransitionEvent, 'actuator_node/transition_event', self._on_transition, 10),
             self._checked(LoadingTarget, topics.TARGET, state.target, qos.LOCKSTEP),
@@ -147,8 +142,8 @@ class DashboardNode(Node):
             self._checked(MeasurementBlock, topics.ABORT_MEASUREMENTS,
                           lambda m, t: state.abort_block(m, t, measured=True), qos.RECORD),
         ]
-        self.stop_client = self.create_client(Trigger, topics.STOP)
-        self._trigger = Trigger
+        # the stop proves itself with the run key, for the session shown (the dashboard follows the newest run)
+        self.stop_client = CommandClient(self, topics.STOP, self.key, state.session, NAME)
         self.lifecycle_client = self.create_client(GetState, 'actuator_node/get_state')
         self._get_state = GetState
         self._poll = self.create_timer(LIFECYCLE_POLL, self._ask_lifecycle)
@@ -170,16 +165,18 @@ class DashboardNode(Node):
             return self.create_subscription(msg_type, topic, self._feed(method), profile)
         from rclpy.serialization import deserialize_message
 
-        from rlt_common.graphauth import Verdict, refusals
+        from rlt_common.graphauth import Layout, Verdict, refusals, strip_auth
+        from rlt_common.ledger import layout_of
         name = self.resolve_topic_name(topic)
-        verifier = self.verifiers[name] = self.key.verifier(name)
+        verifier = self.verifiers[name] = self.key.verifier(name, layout=layout_of(msg_type) or Layout.FIELDS)
         verifiers = self.verifiers
 
         def raw(data: bytes) -> None:
             ok = verifier.check(data) is Verdict.OK
             with lock:
                 if ok:
-                    fed(state, lambda m, t: method(deserialize_message(m, msg_type), t), data, time.monotonic())
+                    fed(state, lambda m, t: method(strip_auth(deserialize_message(m, msg_type)), t), data,
+                        time.monotonic())
                 else:
                     state.refused = refusals(verifiers)
         return self.create_subscription(msg_type, name, raw, profile, raw=True)
@@ -229,13 +226,17 @@ class DashboardNode(Node):
             return False, 'no restart node offers rlt/stop (has the test ended?)'
         with self.lock:
             self.state.stop_request = {'from': remote, 'answer': 'asked', 'accepted': None}
-        fut = self.stop_client.call_async(self._trigger.Request())
+        with self.lock:
+            session = self.state.session
+        fut, req = self.stop_client.call_async(session)
         t_end = time.monotonic() + 10.0
         while not fut.done() and time.monotonic() < t_end:
             await asyncio.sleep(0.05)
         res = fut.result() if fut.done() else None
         ok, text = (bool(res.success), str(res.message)) if res is not None else (False, 'the restart node did not '
                                                                                     'answer within 10 s')
+        if res is not None and not self.stop_client.trusted(req, res):
+            ok, text = False, "the answer did not come from the run's graph (run key): the test may still be running"
         with self.lock:
             self.state.stop_request = {'from': remote, 'answer': text, 'accepted': ok}
         self.get_logger().warning(f'operator stop from {remote}: {text}')

@@ -150,11 +150,13 @@ class DashboardState:
         self.lifecycle = str(msg.goal_state.label)
 
     def diagnostics_array(self, msg: Any, t: float) -> None:
-        """A ``DiagnosticArray`` (not fenced by session: it carries none; the graph's nodes publish it)."""
+        """A ``DiagnosticArray`` (its session is in its authentication, checked live; a bag holds one run's)."""
+        from rlt_common.graphauth import AUTH_KEY
         for st in msg.status:
             level = st.level if isinstance(st.level, int) else int.from_bytes(bytes(st.level), 'little')
             self.diagnostics[str(st.name)] = {'level': level, 'message': str(st.message), 'at': t,
-                                              'values': {str(kv.key): str(kv.value) for kv in st.values}}
+                                              'values': {str(kv.key): str(kv.value) for kv in st.values
+                                                         if kv.key != AUTH_KEY}}
 
     def target(self, msg: Any, t: float) -> None:
         """A ``LoadingTarget``."""

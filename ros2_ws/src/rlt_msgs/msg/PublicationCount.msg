@@ -13,3 +13,6 @@ bool authenticated          # this node tagged and checked the graph's messages 
 string[] refused_topics     # topics on which this node refused messages of its own session: unauthenticated
 uint64[] refused_unauthenticated  # (no tag, a wrong one) and replayed (a tag seen before), per refused_topics[k]
 uint64[] refused_replayed
+uint64 auth_sequence        # graph authentication (docs/multi_host.md): the publisher's id << 40 | 1, 2, ...; 0: none
+uint8[32] auth_tag          # HMAC-SHA256, with the run key's key of this topic, of the CDR serialization of every
+                            # field before this one (so it must stay the last field); zeros: unauthenticated

@@ -20,3 +20,6 @@ uint64 samples              # setpoint samples streamed or played so far
 float64 test_time           # s
 string message              # human-readable, one line
 string config_hash          # sha256 (16 hex) of the parameters this node runs with and its run key (rlt_common.params.config_hash): a multi-host runner checks it
+uint64 auth_sequence        # graph authentication (docs/multi_host.md): the publisher's id << 40 | 1, 2, ...; 0: none
+uint8[32] auth_tag          # HMAC-SHA256, with the run key's key of this topic, of the CDR serialization of every
+                            # field before this one (so it must stay the last field); zeros: unauthenticated

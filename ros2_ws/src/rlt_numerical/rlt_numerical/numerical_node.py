@@ -15,14 +15,21 @@ from pathlib import Path
 
 from rclpy.node import Node
 from rclpy.task import Future
-from std_srvs.srv import Trigger
 
 from rlt_common import qos, topics
 from rlt_common.convert import from_time, to_time
 from rlt_common.errors import ResumeError, RltError
 from rlt_common.modes import ClockMode
 from rlt_common.resume import ResumePoint
-from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_key, run_node
+from rlt_common.ros import (
+    Heartbeats,
+    PublicationLedger,
+    StatusReporter,
+    command_service,
+    declare_parameters,
+    run_key,
+    run_node,
+)
 from rlt_msgs.msg import LoadingTarget, NumericalState, RestoringForce, TestStatus
 from rlt_numerical.ground_motion import load_ground_motion
 from rlt_numerical.params import PARAMETERS, NumericalParams
@@ -74,12 +81,12 @@ class NumericalNode(Node):
         self.pub_target = self.ledger.publisher(LoadingTarget, topics.TARGET, qos.LOCKSTEP)
         self.pub_state = self.ledger.publisher(NumericalState, topics.NUMERICAL_STATE, qos.RECORD)
         self.sub_force = self.ledger.subscription(RestoringForce, topics.RESTORING_FORCE, self._on_force, qos.LOCKSTEP)
-        self.srv_start = self.create_service(Trigger, topics.START, self._on_start)
+        self.srv_start = command_service(self.ledger.fence, topics.START, self._on_start)
         self.sub_status = self.ledger.subscription(TestStatus, topics.STATUS, self._on_status, qos.STATUS)
         self._timer = self.create_timer(0.02, self._poll_start)
         # From a thread of its own; a step whose model holds the GIL announces its silence first (_compute).
         self.heartbeats = Heartbeats(self, lambda: self.status.state, ('restart_node',), p.heartbeat_period,
-                                     p.heartbeat_timeout, self._on_peer_lost, session=self.session)
+                                     p.heartbeat_timeout, self._on_peer_lost, fence=self.ledger.fence)
         self.status.publish(TestStatus.STATE_STARTING, total_steps=self.total,
                             message=f'{self.total} steps of {p.dt} s, PGA {self.gm.pga:.4g} m/s^2, '
                                     f'record {self.gm.source}, model {p.model} ({self.substructure.get("dofs", "?")} '
@@ -88,13 +95,13 @@ class NumericalNode(Node):
                                f'substructure {self.substructure}')
 
     # -- start ------------------------------------------------------------------------------------
-    def _on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+    def _on_start(self, requester: str) -> tuple[bool, str]:
+        """The start service (``rlt/start``), for a request proved with the run key: ``(accepted, answer)``."""
         if self._started:
-            response.success, response.message = False, 'already started'
-        else:
-            self._start_requested = True
-            response.success, response.message = True, 'starting once the restart node is connected'
-        return response
+            return False, 'already started'
+        self._start_requested = True
+        self.get_logger().info(f'start requested by {requester or "?"}')
+        return True, 'starting once the restart node is connected'
 
     def _poll_start(self) -> None:
         if self._started or self.done.done():
@@ -129,8 +136,7 @@ class NumericalNode(Node):
 
     def _on_peer_lost(self, peer: str, silence: float) -> None:
         if self._started:
-            self._finish(False, f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout '
-                                f'{self.p.heartbeat_timeout} s)')
+            self._finish(False, self.heartbeats.lost_text(peer, silence))
 
     def request_stop(self, reason: str) -> None:
         """Controlled stop (a signal, the supervisor's death): ABORTED with ``reason``; the restart node then

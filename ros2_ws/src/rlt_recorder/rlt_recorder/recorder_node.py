@@ -28,7 +28,6 @@ import importlib
 import json
 import os
 import resource
-import struct
 import time
 from pathlib import Path
 from typing import Any
@@ -39,7 +38,7 @@ from std_msgs.msg import String
 
 from rlt_common import qos, topics
 from rlt_common.errors import BagError, ConfigError
-from rlt_common.graphauth import AUTHENTICATED_TYPES, Verdict
+from rlt_common.graphauth import AUTHENTICATED_TYPES, Layout, Verdict, session_of
 from rlt_common.ros import (
     Heartbeats,
     PublicationLedger,
@@ -47,6 +46,7 @@ from rlt_common.ros import (
     declare_parameters,
     log_one_line_error,
     run_key,
+    sealed_publisher,
 )
 from rlt_msgs.msg import RecordProgress, TestStatus
 from rlt_recorder.params import PARAMETERS, RecorderParams
@@ -56,15 +56,6 @@ NODE_NAME = 'recorder_node'
 PROGRESS_EVERY = 32  # paced messages written between two progress reports (the latest is repeated every 50 ms)
 #: Prefix of the types whose first field is the session id (bytes 4..12 of the CDR).
 SESSION_TYPES = 'rlt_msgs/'
-_U64_LE, _U64_BE = struct.Struct('<Q'), struct.Struct('>Q')
-
-
-def session_of(data: bytes | memoryview) -> int | None:
-    """The session id of a serialized ``rlt_msgs`` message (its first field), ``None`` if too short."""
-    if len(data) < 12:
-        return None
-    # The CDR encapsulation header's second byte is 1 for little endian, 0 for big endian.
-    return (_U64_LE if data[1] == 1 else _U64_BE).unpack_from(data, 4)[0]
 
 
 def find_msg_file(msgtype: str) -> Path | None:
@@ -133,17 +124,21 @@ class RecorderNode(Node):
         # 50 ms from start-up, its first reports may precede the recorder's own subscription to them, and a
         # stop during start-up may close the bag before that subscription exists; counting them made such a
         # stop report a loss of its own progress reports (seen once in CI: 10 'lost').
-        self._pub_progress = (self.create_publisher(RecordProgress, topics.RECORD_PROGRESS, qos.PROGRESS)
-                              if self._pace else None)
+        # Always: besides the paced streams' progress, the nodes whose statuses it has (the start gate's proof).
+        self._pub_progress = sealed_publisher(self, RecordProgress, topics.RECORD_PROGRESS, qos.PROGRESS, self.key,
+                                              self.session)
+        self._status_topic = self.resolve_topic_name(topics.STATUS)
+        self.heard: list[str] = []  # nodes whose statuses are in the bag
         self._force_topic = self.resolve_topic_name(topics.RESTORING_FORCE)
-        self._session_topics: set[str] = set()
+        self._session_topics: dict[str, Layout] = {}  # where each fenced topic's session is
         self._discover()
         self._timer = self.create_timer(self.p.discovery_period, self._discover)
         # Its heartbeat: the restart node stops the test when the recorder dies or hangs.
         self.heartbeats = Heartbeats(self, lambda: self.status.state, (), self.p.heartbeat_period, 3600.0,
-                                     lambda _peer, _silence: None, session=self.session)
-        if self._pub_progress is not None:
-            self._progress_timer = self.create_timer(0.05, lambda: self._report_progress(repeat=True))
+                                     lambda _peer, _silence: None, fence=self.ledger.fence)
+        # paced: the restart node waits on it (every 50 ms); otherwise for the gate and the tools only
+        self._progress_timer = self.create_timer(0.05 if self._pace else 0.25,
+                                                 lambda: self._report_progress(repeat=True))
         self.status.publish(TestStatus.STATE_READY, message=f'recording to {self.rec.path}')
 
     # -- discovery ---------------------------------------------------------------------------------------
@@ -169,10 +164,13 @@ class RecorderNode(Node):
             if not self.rec.add_topic(topic, types[0], offered):
                 self.get_logger().warning(f'not recording {topic}: {self.rec.skipped[topic]}')
                 continue
+            layout = AUTHENTICATED_TYPES.get(types[0])
             if types[0].startswith(SESSION_TYPES):
-                self._session_topics.add(topic)
-            if self.key is not None and types[0] in AUTHENTICATED_TYPES:
-                self.rec.verifiers[topic] = self.key.verifier(topic)  # forged or replayed: kept out of the bag
+                self._session_topics[topic] = Layout.FIELDS
+            if self.key is not None and layout is not None:
+                self._session_topics[topic] = layout  # /diagnostics has its session in its authentication
+                # forged or replayed: kept out of the bag
+                self.rec.verifiers[topic] = self.key.verifier(topic, layout=layout)
             reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
             latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
             profile = QoSProfile(
@@ -188,8 +186,7 @@ class RecorderNode(Node):
         Args:
             repeat: Send even if nothing was written since the last report (the reports are best effort).
         """
-        if (self._pub_progress is None or self.rec.closed or self.stop_reason
-                or not (self._pace_unreported or repeat)):
+        if self.rec.closed or self.stop_reason or not (self._pace_unreported or repeat):
             return
         self._pace_unreported = 0
         self._progress_topic = self.resolve_topic_name(topics.RECORD_PROGRESS)
@@ -198,6 +195,7 @@ class RecorderNode(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.topics = list(self._pace)
         msg.recorded = [self.rec.accounts[t].recorded if t in self.rec.accounts else 0 for t in self._pace]
+        msg.heard = list(self.heard)
         self._pub_progress.publish(msg)
 
     def recorded_topics(self) -> list[str]:
@@ -206,7 +204,8 @@ class RecorderNode(Node):
     def _on_message(self, topic: str, data: bytes) -> None:
         if self.rec.closed or self.rec.failed:
             return
-        if topic in self._session_topics and session_of(data) != self.session:
+        layout = self._session_topics.get(topic)
+        if layout is not None and session_of(data, layout) != self.session:
             self.rec.foreign[topic] = self.rec.foreign.get(topic, 0) + 1
             if self.rec.foreign[topic] == 1:
                 self.get_logger().warning(f'dropped a message of another session on {topic}: another run shares '
@@ -225,6 +224,12 @@ class RecorderNode(Node):
         except BagError:
             self._fail()
             return
+        if topic == self._status_topic:
+            status: Any = self.rec.typestore.deserialize_cdr(data, 'rlt_msgs/msg/TestStatus')
+            source = str(status.source)
+            if source not in self.heard:
+                self.heard.append(source)
+                self._report_progress(repeat=True)  # the gate may be waiting for it
         if topic == self._force_topic:
             force: Any = self.rec.typestore.deserialize_cdr(data, 'rlt_msgs/msg/RestoringForce')
             self.last_step = max(self.last_step, int(force.step))

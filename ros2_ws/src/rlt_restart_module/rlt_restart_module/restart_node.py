@@ -22,14 +22,21 @@ import numpy as np
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
-from std_srvs.srv import Trigger
 
 from rlt_common import qos, topics
 from rlt_common.convert import from_time, measurements_from_msg, setpoints_to_msg, to_time
 from rlt_common.errors import RltError
 from rlt_common.looptiming import LoopStats
 from rlt_common.modes import ClockMode
-from rlt_common.ros import Heartbeats, PublicationLedger, StatusReporter, declare_parameters, run_key, run_node
+from rlt_common.ros import (
+    Heartbeats,
+    PublicationLedger,
+    StatusReporter,
+    command_service,
+    declare_parameters,
+    run_key,
+    run_node,
+)
 from rlt_common.stopping import ABORTING, FOLLOWED
 from rlt_common.stream import Setpoints
 from rlt_msgs.msg import LoadingTarget, MeasurementBlock, RecordProgress, RestoringForce, SetpointBlock, TestStatus
@@ -83,11 +90,11 @@ class RestartNode(Node):
             self.sub_progress = self.ledger.subscription(RecordProgress, topics.RECORD_PROGRESS, self._on_progress,
                                                          qos.PROGRESS)
         self._timer = self.create_timer(0.05, self._watchdog)
-        self.srv_stop = self.create_service(Trigger, topics.STOP, self._on_stop)
+        self.srv_stop = command_service(self.ledger.fence, topics.STOP, self._on_stop)
         # A recorded run stops when its recorder dies or hangs: a test must never go on unrecorded.
         peers = ('numerical_node', 'actuator_node') + (('recorder_node',) if p.recorded else ())
         self.heartbeats = Heartbeats(self, lambda: self.status.state, peers, p.heartbeat_period,
-                                     p.heartbeat_timeout, self._on_peer_lost, session=self.session)
+                                     p.heartbeat_timeout, self._on_peer_lost, fence=self.ledger.fence)
         self.stream: RealtimeStream | None = None
         if self.realtime:
             self.stream = RealtimeStream(self, self.core, p, self._lock, self.done, self.ledger, self.pub_sp,
@@ -141,19 +148,17 @@ class RestartNode(Node):
                 self._end(False, f'the recorder reported no progress for {self.p.peer_timeout} s (peer_timeout); '
                                  'stopped with the specimen at rest rather than test without a record')
 
-    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        """Operator stop (``rlt/stop``): a controlled abort, the specimen returned to the initial state."""
+    def _on_stop(self, requester: str = '') -> tuple[bool, str]:
+        """Operator stop (``rlt/stop``, for a request proved with the run key): a controlled abort, the specimen
+        returned to the initial state; ``(accepted, answer)``."""
         with self._lock:
             if self.done.done() or self.core.ended is not None:
-                response.success, response.message = False, 'the test has already ended'
-                return response
-            self.get_logger().warning('operator stop requested (rlt/stop)')
+                return False, 'the test has already ended'
+            self.get_logger().warning(f'operator stop requested (rlt/stop) by {requester or "?"}')
             self._abort('operator stop (rlt/stop)')
             self._pump()
         self._wake_stream()
-        response.success = True
-        response.message = 'stopping: returning the specimen to the initial state'
-        return response
+        return True, 'stopping: returning the specimen to the initial state'
 
     def request_stop(self, reason: str) -> None:
         """Controlled stop (a signal, the supervisor's death): as an operator stop, the bounded return to the
@@ -187,10 +192,7 @@ class RestartNode(Node):
         self._stopping = self._stopping or reason
 
     def _on_peer_lost(self, peer: str, silence: float) -> None:
-        busy = self.heartbeats.watch.excused.get(peer, 0.0)
-        limit = f'heartbeat_timeout {self.p.heartbeat_timeout} s' + (
-            f' + the {busy:.3g} s it announced for a computation' if busy else '')
-        why = f'{peer} lost: no heartbeat for {silence:.2f} s ({limit})'
+        why = self.heartbeats.lost_text(peer, silence)
         with self._lock:
             if self.done.done() or self.core.finished:
                 return
