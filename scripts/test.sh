@@ -31,4 +31,12 @@ for f in /dev/shm/fastrtps_* /dev/shm/sem.fastrtps_*; do
   grep -qxF "$f" <<<"$in_use" && continue
   find "$f" -maxdepth 0 -mmin +1 -delete 2>/dev/null || true
 done
-exec "$ROOT/.venv/bin/python" -m pytest -p no:cacheprovider "$@"
+# Two workers (pytest-xdist), each test file whole on one (module fixtures, such as the kill matrix's runs, run
+# once): the end-to-end tests wait on their graphs much of the time. RLT_TEST_WORKERS=1 runs them one by one;
+# an explicit -n in the arguments wins.
+workers="${RLT_TEST_WORKERS:-2}"
+par=()
+if [ "$workers" != 1 ] && [ "$workers" != 0 ] && ! printf '%s\n' "$@" | grep -qE '^(-n|--numprocesses)'; then
+  par=(-n "$workers" --dist loadfile)
+fi
+exec "$ROOT/.venv/bin/python" -m pytest -p no:cacheprovider "${par[@]}" "$@"

@@ -140,15 +140,19 @@ subs.append(node.create_subscription(TestStatus, topics.STATUS, on_status, qos.S
 pubs = {k: node.create_publisher(t, names[k], qos.LOCKSTEP) for k, t in types.items()}
 stop = node.create_client(Command, topics.STOP)
 sent = {'forged': dict.fromkeys(types, 0), 'replayed': dict.fromkeys(types, 0), 'stop_requests': 0}
+answers = []
 import threading  # what it receives (its own forgeries too) is handled beside the 1-kHz loop, never queued behind it
 threading.Thread(target=rclpy.spin, args=(node,), daemon=True).start()
 deadline = time.monotonic() + float(sys.argv[1])
 i = 0
 next_t = time.monotonic()
+data, state = list(types)[:3], list(types)[3:]
 while time.monotonic() < deadline and not os.path.exists(sys.argv[2]):
     if session[0]:
-        k = list(types)[i % len(types)]
-        if i % 2 and captured.get(k):
+        # the data topics at 1 kHz (as before); statuses and heartbeats at 50 Hz each: what would stop the test
+        # or excuse a peer needs no flood, and a flood of them only delays the readers' start-up
+        k, replay = (data[i % 3], i % 2) if i % 20 else (state[(i // 20) % 2], (i // 40) % 2)
+        if replay and captured.get(k):
             pubs[k].publish(captured[k][-1 - (i // 10) % len(captured[k])])
             sent['replayed'][k] += 1
         else:
@@ -167,13 +171,15 @@ while time.monotonic() < deadline and not os.path.exists(sys.argv[2]):
                 m.source = 'actuator_node'; m.state = TestStatus.STATE_FINISHED
             pubs[k].publish(m)
             sent['forged'][k] += 1
-        if i % 500 == 0 and stop.service_is_ready():  # a stop without the run's proof, twice a second
-            stop.call_async(Command.Request(session=session[0], requester='intruder'))
+        if i % 50 == 0 and stop.service_is_ready():  # a stop without the run's proof, 20 a second
+            stop.call_async(Command.Request(session=session[0], requester='intruder')).add_done_callback(
+                lambda f: answers.append((f.result().success, f.result().message)))
             sent['stop_requests'] += 1
         i += 1
     next_t += 0.001
     time.sleep(max(0.0, next_t - time.monotonic()))
 import json
+sent['stop_answers'] = answers
 print(json.dumps(sent), flush=True)
 '''
 
@@ -218,8 +224,11 @@ def test_intruder_is_refused_and_counted(tmp_path, single_host):
             got = by_node[node][topic]
             assert got['unauthenticated'] > 0 and got['replayed'] > 0, (node, topic, got, sent)
             assert got['unauthenticated'] <= sent['forged'][topic]
-    assert sent['stop_requests'] > 0
-    assert 0 < by_node['/restart_node']['/rlt/stop']['unauthenticated'] <= sent['stop_requests']
+    # the stop requests the restart node answered were all refused (those before its end are in its account)
+    answered = sent['stop_answers']
+    assert answered and all(not ok and text.startswith('refused (unauthenticated)') for ok, text in answered), sent
+    stops = by_node['/restart_node'].get('/rlt/stop', {})
+    assert stops.get('unauthenticated', 0) <= sent['stop_requests'] and not stops.get('replayed'), (stops, sent)
     for topic in ('/rlt/setpoints', '/rlt/target', '/rlt/restoring_force', '/rlt/status', '/rlt/heartbeat'):
         assert rec['refused_messages'][topic]['unauthenticated'] > 0  # and the recorder kept them out of the bag
     assert rec['lossless']

@@ -122,6 +122,29 @@ def test_the_run_reports_the_cause_not_the_nodes_that_followed_it():
     assert root_cause(aborts[:2]) == aborts[0] and _cause_first([]) == []
 
 
+def test_a_signal_to_the_whole_graph_is_the_cause_not_the_first_process_it_stopped():
+    """ros2 launch passes its SIGINT to every process (and a terminal's Ctrl-C reaches a whole process group):
+    the recorder's abort came first, but the cause is the signal."""
+    from rlt_bringup.graph import _cause_first, root_cause
+    from rlt_common.stopping import GROUP, group_signal
+    aborts = [('recorder_node', 'recorder_node stopped by SIGINT: the test is stopped'),
+              ('restart_node', 'recorder_node aborted: recorder_node stopped by SIGINT: the test is stopped'),
+              ('numerical_node', 'numerical_node stopped by SIGINT'),
+              ('actuator_node', "followed the restart node's stop (...): at rest")]
+    assert group_signal(aborts) == ('SIGINT', ['recorder_node', 'numerical_node'])
+    src, msg = root_cause(aborts)
+    assert src == GROUP and msg.startswith('stopped by SIGINT, sent to the whole graph') and 'numerical_node' in msg
+    assert _cause_first(aborts)[0] == (src, msg) and _cause_first(aborts)[1:] == aborts
+    # one process stopped by a signal is that process's stop; the death of rlt is no signal of the graph's
+    assert root_cause(aborts[:2]) == aborts[0]
+    orphaned = [('numerical_node', 'numerical_node stopped by the death of rlt (its supervisor)'),
+                ('restart_node', 'restart_node stopped by the death of rlt (its supervisor)')]
+    assert group_signal(orphaned) is None and root_cause(orphaned) == orphaned[0]
+    # two different signals to two processes: each its own; the first is the cause
+    two = [('numerical_node', 'numerical_node stopped by SIGTERM'), ('restart_node', 'restart_node stopped by SIGINT')]
+    assert root_cause(two) == two[0]
+
+
 HANGS = '''
 import sys, time
 from rlt_common.stopping import StopSignals

@@ -16,7 +16,6 @@
   <exec_depend>rlt_analysis</exec_depend>
   <exec_depend>rlt_recorder</exec_depend>
   <exec_depend>rlt_dashboard</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>launch</exec_depend>

@@ -14,7 +14,6 @@
   <exec_depend>rlt_analysis</exec_depend>
   <exec_depend>rlt_recorder</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>

@@ -11,7 +11,6 @@
   <exec_depend>rlt_msgs</exec_depend>
   <exec_depend>rlt_common</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

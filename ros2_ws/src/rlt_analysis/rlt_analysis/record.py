@@ -350,7 +350,8 @@ def _ending(rec: RunRecord) -> tuple[str, str]:
     damaged = bool(rec.bag.damage)
     note = f'; THE RECORD IS DAMAGED: {rec.bag.integrity_line()}' if damaged else ''
     if rec.aborts:
-        src, msg = rec.aborts[0]
+        from rlt_common.stopping import root_abort
+        src, msg = root_abort(rec.aborts, set(GRAPH_NODES) | {'recorder_node', 'rlt_monitor'})
         return 'aborted', f'the test was aborted at {where}: {src}: {msg}{note}'
     if finished and done == rec.total_steps and not rec.bag.truncated and not damaged:
         return 'finished', f'the test finished: {where}; the specimen was left at rest'

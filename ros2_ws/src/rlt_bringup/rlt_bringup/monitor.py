@@ -67,6 +67,8 @@ def cause_first(aborts: list[tuple[str, str]]) -> list[tuple[str, str]]:
     if not aborts:
         return []
     root = root_cause(aborts)
+    if root not in aborts:  # a signal to the whole graph: named by none of them alone
+        return [root, *aborts]
     i = aborts.index(root)
     return [root] + aborts[:i] + aborts[i + 1:]
 

@@ -221,6 +221,11 @@ def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None
                 # Let the recorder receive everything, then say what was published (it checks for loss).
                 node.ledger.announce()
             if executor is not None:
+                # Detached first: in Jazzy, destroying a node still added to an executor leaves the executor (the
+                # EventsExecutor's timer thread among it) holding the node's entities while they are destroyed (a
+                # hang seen in other projects; cascade_lifecycle#14 removes the node first for this). Not
+                # reproduced here: the exit watchdog stays as the last guard.
+                executor.remove_node(cast(Node, node))
                 executor.shutdown(timeout_sec=1.0)  # no callback runs while the node is destroyed
             node.destroy_node()
         rclpy.try_shutdown()

@@ -50,10 +50,34 @@ ABORTING = 'aborting: '
 FOLLOWED = "followed the restart node's stop"
 
 
+#: The source :func:`root_abort` gives a signal that stopped several processes at once.
+GROUP = 'the graph'
+
+
+def group_signal(aborts: list[tuple[str, str]]) -> tuple[str, list[str]] | None:
+    """A signal that two or more processes say stopped them, each in its own words (``<name> stopped by SIGINT``):
+    sent to the whole graph (a terminal's Ctrl-C to a process group, ``ros2 launch`` passing its SIGINT to every
+    process). ``(signal name, the processes)``; ``None`` when no signal stopped two."""
+    by: dict[str, list[str]] = {}
+    for src, msg in aborts:
+        head = f'{src} stopped by '
+        if msg.startswith(head):
+            sig = msg[len(head):].split(maxsplit=1)[0].rstrip(':;,')
+            if sig.startswith('SIG') and src not in by.setdefault(sig, []):
+                by[sig].append(src)
+    groups = [(sig, srcs) for sig, srcs in by.items() if len(srcs) >= 2]
+    return groups[0] if groups else None
+
+
 def root_abort(aborts: list[tuple[str, str]], names: set[str]) -> tuple[str, str]:
-    """The abort that stopped the test, of ``(source, message)`` in the order they came (non-empty): the first
-    that is not another's consequence (a node that followed the restart node's stop, or says ``<name> aborted``
-    of another of ``names``, the graph's processes)."""
+    """The abort that stopped the test, of ``(source, message)`` in the order they came (non-empty): a signal that
+    stopped two or more of the processes at once (:func:`group_signal`: the signal, source :data:`GROUP`, not
+    whichever process said so first), else the first abort that is not another's consequence (a node that
+    followed the restart node's stop, or says ``<name> aborted`` of another of ``names``, the graph's processes)."""
+    group = group_signal(aborts)
+    if group is not None:
+        sig, srcs = group
+        return GROUP, f'stopped by {sig}, sent to the whole graph ({", ".join(sorted(srcs))} were stopped by it)'
     names = names | {s for s, _m in aborts}
     for src, msg in aborts:
         if msg.startswith(FOLLOWED) or any(msg.startswith(f'{n} aborted') for n in names - {src}):
