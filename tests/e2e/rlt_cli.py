@@ -11,8 +11,12 @@ CASE = REPO / 'ros2_ws/src/rlt_bringup/cases/paper-simulation.yaml'
 
 
 def run_env(**extra: str) -> dict[str, str]:
-    """This session's environment without ``ROS_DOMAIN_ID``: each run picks and locks a free domain."""
+    """This session's environment without ``ROS_DOMAIN_ID``: each run picks and locks a free domain.
+
+    Reports leave their figures out (``RLT_REPORT_FIGURES=0``, 2 s of CPU each): the tests read the numbers, and
+    the report's own tests ask for the figures (``run_env(RLT_REPORT_FIGURES='1')``)."""
     env = {k: v for k, v in os.environ.items() if k != 'ROS_DOMAIN_ID'}
+    env.setdefault('RLT_REPORT_FIGURES', '0')
     env.update(extra)
     return env
 

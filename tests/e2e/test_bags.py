@@ -40,7 +40,8 @@ def flat(obj, prefix=''):
 
 def test_run_records_every_topic_without_loss_and_reports_from_the_bags(tmp_path):
     out = tmp_path / 'run'
-    r = rlt('run', 'paper-simulation', '--duration', '0.5', '--out', str(out), '--quiet')
+    r = rlt('run', 'paper-simulation', '--duration', '0.5', '--out', str(out), '--quiet',
+            env=run_env(RLT_REPORT_FIGURES='1'))  # the report's figures too
     assert r.returncode == 0, r.stderr
     assert r.stderr.count('no loss on the topics announced by 4 nodes') == 4
     for method in ('rlt', 'rtht', 'rlt-window', 'rlt-best'):

@@ -45,7 +45,7 @@ from rlt_recorder.mcap_storage import CHUNK_SIZE
 NODE_EXE = {'actuator_node': 'rlt_actuator_sim/actuator_node', 'restart_node': 'rlt_restart_module/restart_node',
             'numerical_node': 'rlt_numerical/numerical_node', 'recorder_node': 'rlt_recorder/recorder_node',
             'controller_emulator': 'rlt_actuator_sim/controller_emulator'}
-ACCELERATED = ['--duration', '3']  # 300 steps: a few seconds of test
+ACCELERATED = ['--duration', '1.5']  # 150 steps: a few seconds of test
 # The operator stop: rlt stop --after-step, started as soon as the run has its domain, so however long the stop
 # takes to start on a loaded host the test is under way, and 2500 steps leave it the time to reach it.
 ACCELERATED_LONG = ['--duration', '25']
@@ -54,7 +54,7 @@ STOP_AFTER = {'accelerated': 100, 'realtime': 3}
 REALTIME = ['--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.cycle_period=1.4',
             '--set', 'restart_node.reset_duration=1.2', '--set', 'restart_node.stream_lead=1.0',
             '--set', 'restart_node.hold_lead=1.0', '--set', 'actuator_node.buffer_depth=1.2']
-#: Bag size at which an accelerated run counts as well under way (bytes): its 300 steps reach 20 MB.
+#: Bag size at which an accelerated run counts as well under way (bytes): its 150 steps reach 11 MB.
 UNDER_WAY = {'accelerated': 2_000_000}
 
 

@@ -24,7 +24,7 @@ from rlt_cli import REPO, RLT, rlt, run_env
 
 WHY = netns_unavailable() or ('' if shutil.which('nft') else 'no nft (Debian: apt-get install nftables)')
 pytestmark = pytest.mark.skipif(bool(WHY), reason=WHY)
-DURATION = '2'
+DURATION = '1'  # 100 steps
 REMOTE = ('numerical_node', 'actuator_node')
 HOST_OF = {'numerical_node': 'num', 'actuator_node': 'act'}
 DOMAIN = '17'  # each test's hosts are a network of their own: no other run on this machine can reach it

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from rlt_cli import rlt
+from rlt_cli import rlt, run_env
 
 
 def _histories(folder, method):
@@ -16,7 +16,8 @@ def _histories(folder, method):
 def test_refined_model_through_the_graph_equals_offline(tmp_path, case):
     """The numerical node runs the CR shear building / the OpenSees fibre frame in its own process; the graph's
     histories equal the offline runner's, and the report shows each step's compute time."""
-    g = rlt('run', case, '--method', 'rlt', '--duration', '0.6', '--out', str(tmp_path / 'g'), '--quiet')
+    g = rlt('run', case, '--method', 'rlt', '--duration', '0.6', '--out', str(tmp_path / 'g'), '--quiet',
+            env=run_env(RLT_REPORT_FIGURES='1'))  # its compute-time figure is checked
     assert g.returncode == 0, g.stderr
     o = rlt('offline', case, '--method', 'rlt', '--duration', '0.6', '--out', str(tmp_path / 'o'), '--quiet')
     assert o.returncode == 0, o.stderr

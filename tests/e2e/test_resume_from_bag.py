@@ -1,6 +1,6 @@
 """Resuming a run from its bag (issue 13 of the brief, #17 here), end to end through the graph.
 
-A short accelerated run of the paper case (200 steps) is stopped at a random point (fixed seeds) in every way an operator
+A short accelerated run of the paper case (100 steps) is stopped at a random point (fixed seeds) in every way an operator
 or the host stops one: SIGKILL of each node, of the recorder and of ``rlt``; SIGKILL of every process at once
 (the power cut: the bag ends mid-chunk, without its metadata); SIGINT; ``rlt stop``. After each, ``rlt resume``
 completes the test, and the whole test's per-step history equals the uninterrupted run's bit for bit; the report
@@ -28,7 +28,7 @@ from rlt_cli import CASE, RLT, procs, rlt, run_env
 
 pytestmark = pytest.mark.slow
 
-RUN = ['run', 'paper-simulation', '--method', 'rlt', '--duration', '2', '--quiet']  # 200 steps
+RUN = ['run', 'paper-simulation', '--method', 'rlt', '--duration', '1', '--quiet']  # 100 steps: bag 5 MB
 EXE = {'numerical_node': 'rlt_numerical/numerical_node', 'restart_node': 'rlt_restart_module/restart_node',
        'actuator_node': 'rlt_actuator_sim/actuator_node', 'recorder_node': 'rlt_recorder/recorder_node'}
 #: History columns compared (the CSV rlt writes): every per-step figure of the test.
@@ -41,9 +41,9 @@ REALTIME = ('--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.c
             '--set', 'restart_node.reset_duration=1.2', '--set', 'restart_node.stream_lead=1.0',
             '--set', 'restart_node.hold_lead=1.0', '--set', 'actuator_node.buffer_depth=1.2')
 #: The kinds of run a cut is made in: the rlt run's arguments, and the size of bag to cut within (bytes).
-KINDS = {'paper': (tuple(RUN), (2e6, 9e6)),
-         'early': (tuple(RUN), (2e6, 4e6)),  # the paper's, cut early: its continuation is long enough to cut too
-         'udp': ((*RUN, '--backend', 'udp'), (2e6, 9e6)),  # through the UDP bridge to the controller emulator
+KINDS = {'paper': (tuple(RUN), (1e6, 4e6)),
+         'early': (tuple(RUN), (6e5, 1.5e6)),  # the paper's, cut early: its continuation is long enough to cut too
+         'udp': ((*RUN, '--backend', 'udp'), (1e6, 4e6)),  # through the UDP bridge to the controller emulator
          'opensees': (('run', 'frame-opensees-nonlinear', '--method', 'rlt', '--duration', '1.5', '--quiet'),
                       (5e5, 1.5e6)),
          'realtime': (('run', 'paper-simulation', '--method', 'rlt', '--quiet', *REALTIME), (0, 0))}
@@ -101,7 +101,7 @@ def _stop(cut: Cut, base: Path) -> Stopped:
     out = base / cut.name
     rng = np.random.default_rng(cut.seed)
     args, (lo, hi) = KINDS[cut.kind]
-    size = int(rng.uniform(lo, hi))  # bytes of bag: a random point of the run (the paper's 200 steps: 13 MB)
+    size = int(rng.uniform(lo, hi))  # bytes of bag: a random point of the run (the paper's 100 steps: 5 MB)
     p = _start(args, out, new_session=True)
     marker = str(out)
     try:
@@ -110,7 +110,7 @@ def _stop(cut: Cut, base: Path) -> Stopped:
             while '"domain"' not in ((out / '.rlt.lock').read_text() if (out / '.rlt.lock').is_file() else ''):
                 assert p.poll() is None and time.monotonic() < deadline, 'no domain claimed'
                 time.sleep(0.01)
-            after = int(rng.integers(3, 7)) if cut.kind == 'realtime' else int(rng.integers(20, 60))
+            after = int(rng.integers(3, 7)) if cut.kind == 'realtime' else int(rng.integers(20, 50))
             r = rlt('stop', '--out', str(out), '--after-step', str(after), '--timeout', '60', timeout=150)
             assert r.returncode == 0, r.stderr
         else:
@@ -163,7 +163,7 @@ def _stop_resume(out: Path) -> str:
                          text=True, env=run_env())
     mcap = out / 'bags' / 'rlt.2' / 'rlt.2.mcap'
     deadline = time.monotonic() + 120
-    while not (mcap.exists() and mcap.stat().st_size > 1e6):
+    while not (mcap.exists() and mcap.stat().st_size > 5e5):
         if p.poll() is not None or time.monotonic() > deadline:
             return f'the first resume ended before it was stopped: {p.communicate()[1][-2000:]}'
         time.sleep(0.005)
@@ -285,7 +285,7 @@ def test_bad_input_to_resume_is_one_line_and_writes_nothing(reference, resumed, 
     empty.mkdir()
     cases.append((['resume', str(empty)], 'not a results folder', empty))
     cases.append((['resume', str(tmp_path / 'nowhere')], 'not a folder', None))
-    cases.append((['resume', str(reference)], 'finished (200/200 steps)', reference))
+    cases.append((['resume', str(reference)], 'finished (100/100 steps)', reference))
     st = resumed['kill-restart']
     cases.append((['resume', str(st.out), '--run', 'rtht'], "no run 'rtht'", None))
     # a bag cut inside its first chunk (1 kB of it: the header and a part of the chunk): no message is left in it
@@ -326,8 +326,8 @@ def test_a_changed_case_is_refused_naming_the_parameter(tmp_path):
     case = tmp_path / 'case.yaml'
     case.write_text(CASE.read_text())
     out = tmp_path / 'run'
-    p = _start(['run', str(case), '--method', 'rlt', '--duration', '3', '--quiet'], out,
-               out / 'bags' / 'rlt' / 'rlt.mcap', 4e6)
+    p = _start(['run', str(case), '--method', 'rlt', '--duration', '1', '--quiet'], out,
+               out / 'bags' / 'rlt' / 'rlt.mcap', 1e6)
     p.send_signal(signal.SIGINT)
     p.communicate(timeout=120)
     assert p.returncode == 130

@@ -77,3 +77,38 @@ def test_damper_law():
     assert np.allclose(dmp.force(v), [-800.0, -400.0, 0.0, 400.0, 2000.0])
     assert dmp.force_scalar(-0.04) == pytest.approx(-800.0)
     assert dmp.force_scalar(0.0) == 0.0
+
+
+def test_the_actuators_filter_is_scipys_lfilter_bit_for_bit_without_importing_scipy_signal(tmp_path):
+    """The actuator takes lfilter's C routine without scipy.signal's import (1.3 s of CPU per node): a fresh
+    interpreter that propagates blocks imports no scipy.signal, and its bits are those of scipy.signal.lfilter."""
+    import subprocess
+    import sys
+
+    from rlt_actuator_sim import actuator
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 9, 3000):
+        x, b = rng.normal(size=n), rng.normal(size=3)
+        a = np.array([1.0, -1.6, 0.7])
+        assert np.array_equal(actuator.iir_filter()(b, a, x), signal.lfilter(b, a, x))
+        assert np.array_equal(actuator.lfilter([0.5, 0.25], [2.0], x), signal.lfilter([0.5, 0.25], [2.0], x))
+    script = (
+        'import sys, numpy as np\n'
+        'from rlt_actuator_sim.actuator import SecondOrderActuator\n'
+        'act = SecondOrderActuator(100.0, 0.8, 0.001, 0.002)\n'
+        'u = np.random.default_rng(3).normal(0, 0.01, 2500)\n'
+        'd1, v1 = act.respond(u[:1000]); d2, v2 = act.respond(u[1000:])\n'
+        f'np.save({str(tmp_path / "out.npy")!r}, np.concatenate((d1, v1, d2, v2)))\n'
+        'print("scipy.signal" in sys.modules)\n')
+    r = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stdout.strip() == 'False', r.stderr
+    saved = actuator._iir
+    actuator._iir = signal.lfilter  # the reference: scipy.signal's own
+    try:
+        act = SecondOrderActuator(100.0, 0.8, 0.001, 0.002)
+        u = np.random.default_rng(3).normal(0, 0.01, 2500)
+        d1, v1 = act.respond(u[:1000])
+        d2, v2 = act.respond(u[1000:])
+    finally:
+        actuator._iir = saved
+    assert np.array_equal(np.load(tmp_path / 'out.npy'), np.concatenate((d1, v1, d2, v2)))

@@ -159,3 +159,11 @@ def test_a_bad_restart_window_is_refused_naming_the_parameter_before_anything_st
     one_line_error(capsys, ['run', 'paper-simulation', '--method', 'rlt-window', '--set', setting, '--out',
                             str(tmp_path / 'o')], fragment)
     assert not (tmp_path / 'o' / 'bags').exists()  # nothing started
+
+
+@pytest.mark.parametrize('value', ['yes', '2', 'off', ' 0x'])
+def test_a_bad_report_figures_setting_is_one_line_before_anything_runs(tmp_path, capsys, monkeypatch, value):
+    monkeypatch.setenv('RLT_REPORT_FIGURES', value)
+    out = tmp_path / 'o'
+    one_line_error(capsys, ['run', 'paper-simulation', '--out', str(out)], 'RLT_REPORT_FIGURES', repr(value))
+    assert not out.exists()  # refused before the folder, the domain or any node

@@ -9,18 +9,75 @@ discretised exactly with a zero-order hold at the sample period Ts. State ``x = 
 Measurements are read at each tick before that tick's command acts: sample k reads ``x_k``.
 
 Blocks are propagated with :func:`scipy.signal.lfilter` (zero-state part) plus the free response of the
-carried state, both exact up to rounding, so that a block of any length costs a few C-level passes.
+carried state, both exact up to rounding, so that a block of any length costs a few C-level passes. The filter is
+lfilter's own C routine, taken without importing ``scipy.signal`` (:func:`iir_filter`).
 """
 
 from __future__ import annotations
 
+import importlib.machinery
+import importlib.util
 import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.signal import lfilter
 
 from rlt_common.errors import ConfigError
+
+#: An IIR filter: ``(b, a, x) -> y``, as :func:`scipy.signal.lfilter` along the last axis without initial state.
+Filter = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
+def iir_filter() -> Filter:
+    """:func:`scipy.signal.lfilter`, bit for bit, without the cost of importing ``scipy.signal``.
+
+    Importing ``scipy.signal`` costs a process about 1.3 s of CPU (it imports ``scipy.stats``,
+    ``scipy.interpolate`` and more), which every actuator node and controller emulator paid at start-up for one
+    routine. For a denominator of two or more coefficients and no initial state, ``lfilter(b, a, x)`` is
+    ``_sigtools._linear_filter(atleast_1d(b), atleast_1d(a), asarray(x), -1)`` (scipy 1.17's source): that
+    compiled module is loaded from scipy's folder on its own. Should it be missing or different (another scipy
+    than the pinned one), ``scipy.signal.lfilter`` itself is used; ``tests/unit/test_actuator.py`` checks that
+    both give the same bits.
+    """
+    try:
+        name = 'scipy.signal._sigtools'
+        module = sys.modules.get(name)
+        if module is None:
+            import scipy
+            folder = Path(scipy.__file__).parent / 'signal'
+            path = next(p for p in (folder / f'_sigtools{s}' for s in importlib.machinery.EXTENSION_SUFFIXES)
+                        if p.is_file())
+            loader = importlib.machinery.ExtensionFileLoader(name, str(path))
+            spec = importlib.util.spec_from_loader(name, loader, origin=str(path))
+            if spec is None:
+                raise ImportError(name)
+            module = importlib.util.module_from_spec(spec)
+            loader.exec_module(module)
+        linear_filter = module._linear_filter
+    except (ImportError, AttributeError, OSError, StopIteration):
+        from scipy.signal import lfilter
+        return lfilter
+
+    def iir(b: np.ndarray, a: np.ndarray, x: np.ndarray) -> np.ndarray:
+        return linear_filter(np.atleast_1d(b), np.atleast_1d(a), np.asarray(x), -1)
+    return iir
+
+
+_iir: Filter | None = None
+
+
+def lfilter(b: np.ndarray | list[float], a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``scipy.signal.lfilter(b, a, x)`` (:func:`iir_filter`, loaded on first use, for ``len(a) >= 2``)."""
+    global _iir
+    if np.size(a) < 2:  # an FIR filter: lfilter's other path
+        from scipy.signal import lfilter as scipy_lfilter
+        return scipy_lfilter(b, a, x)
+    if _iir is None:
+        _iir = iir_filter()
+    return _iir(np.asarray(b, dtype=float), a, x)
 
 
 class SecondOrderActuator:

@@ -33,7 +33,8 @@ from collections.abc import Sequence
 from math import comb
 
 import numpy as np
-from scipy.signal import lfilter
+
+from rlt_actuator_sim.actuator import lfilter
 
 #: ARX orders (past displacements; commands besides u_k): nb must cover the order and delay of the loading
 #: system and one more, or a delayed system looks as if it answered u_k.

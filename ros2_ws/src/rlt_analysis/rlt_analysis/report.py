@@ -11,11 +11,16 @@ recorded in the bag (frame, damper, the processed excitation), so neither the ca
 ground-motion file is needed. Output in DIR (default ``report/``):
 ``metrics.json``, PNG figures, ``cycles_<run>.csv`` (one row per loading: timing, tracking, judgment), and
 ``report.html`` embedding the figures with a table of the metrics.
+
+``RLT_REPORT_FIGURES=0`` in the environment leaves the figures out (the metrics, CSV and HTML are the same): a
+study of many runs read by its numbers, or the test suite, whose report tests turn them back on. Their
+matplotlib rendering is about 2 s of CPU of a report.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Iterable
@@ -31,7 +36,23 @@ from rlt_analysis.page import write_cycles_csv, write_html
 from rlt_analysis.record import read_run
 from rlt_analysis.run_metrics import compute_metrics
 from rlt_analysis.segments import merge_segments
-from rlt_common.errors import RltError
+from rlt_common.errors import ConfigError, RltError
+
+#: The environment variable that turns the report's figures off (``0``) or on (``1``, the default).
+FIGURES_ENV = 'RLT_REPORT_FIGURES'
+
+
+def figures_wanted() -> bool:
+    """Whether reports draw their figures (:data:`FIGURES_ENV`).
+
+    Raises:
+        ConfigError: The variable is set to something other than ``0`` or ``1``.
+    """
+    raw = os.environ.get(FIGURES_ENV, '')
+    value = raw.strip() or '1'  # set empty: as unset
+    if value not in ('0', '1'):
+        raise ConfigError('environment', FIGURES_ENV, f'{raw!r}: 0 (no figures) or 1 (figures, the default)')
+    return value == '1'
 
 
 # -- entry point ------------------------------------------------------------------------------------------
@@ -67,7 +88,7 @@ def make_report(bags: list[Path], out: Path, step: int | None = None,
     metrics, refs = compute_metrics(records, references)
     metrics['report']['step_shown'] = step
     out.mkdir(parents=True, exist_ok=True)
-    figs = make_figures(records, metrics['report']['runs'], refs, out, step)
+    figs = make_figures(records, metrics['report']['runs'], refs, out, step) if figures_wanted() else []
     for label, rec in zip(metrics['report']['runs'], records):
         write_cycles_csv(out / f'cycles_{label}.csv', rec)
     metrics['report']['figures'] = [f for f, _ in figs]

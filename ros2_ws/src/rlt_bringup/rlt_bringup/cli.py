@@ -185,6 +185,13 @@ def main(argv: list[str] | None = None) -> int:
         command = getattr(importlib.import_module(module), function or 'main')
         return int(command(argv[1:], prog=f'rlt {argv[0]}'))
     args = _parser().parse_args(argv)
+    if args.command in ('run', 'resume', 'report', 'offline'):
+        from rlt_analysis.report import figures_wanted
+        try:
+            figures_wanted()  # a bad RLT_REPORT_FIGURES is refused before anything runs, not after the test
+        except RltError as exc:
+            print(f'rlt: error: {exc}', file=sys.stderr)
+            return 2
     if args.command in ('run', 'stop'):
         import os
 

@@ -29,6 +29,7 @@ import json
 import os
 import resource
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -95,6 +96,7 @@ class RecorderNode(Node):
         self._seen_nodes: set[str] = set()
         self._absent_since: float | None = None
         self._last_msg = time.monotonic()
+        self._owed: set[str] = set()  # while draining: topics that still lack announced messages
         self._expected = {n.strip().lstrip('/') for n in self.p.stop_after_nodes.split(',') if n.strip()}
         self._subs: dict[str, Any] = {}
         self._counts_topic = self.resolve_topic_name(topics.PUBLICATION_COUNTS)
@@ -207,6 +209,7 @@ class RecorderNode(Node):
         layout = self._session_topics.get(topic)
         if layout is not None and session_of(data, layout) != self.session:
             self.rec.foreign[topic] = self.rec.foreign.get(topic, 0) + 1
+            self._busy_with(topic)
             if self.rec.foreign[topic] == 1:
                 self.get_logger().warning(f'dropped a message of another session on {topic}: another run shares '
                                           'this ROS domain; its messages are kept out of this bag')
@@ -215,6 +218,7 @@ class RecorderNode(Node):
         if verifier is not None:
             verdict = verifier.check(data)
             if verdict is not Verdict.OK:
+                self._busy_with(topic)
                 if verifier.counts[verdict] == 1:
                     self.get_logger().warning(f'refused a {verdict.value} message on {topic}: it did not come from '
                                               "this run's graph; such messages are counted and kept out of the bag")
@@ -287,6 +291,37 @@ class RecorderNode(Node):
     def quiet_for(self) -> float:
         return time.monotonic() - self._last_msg
 
+    def _busy_with(self, topic: str) -> None:
+        # A refused message on a topic that still lacks some of the graph's: the authentic ones may be queued
+        # behind it (a stranger's flood, a loaded host), so it keeps the drain going like a recorded one.
+        if topic in self._owed:
+            self._last_msg = time.monotonic()
+
+    def owed_topics(self) -> set[str]:
+        """Reliable topics on which the bag holds fewer messages than the nodes announced (so far)."""
+        published: dict[str, int] = {}
+        for counts in self.rec.announcements.values():
+            for topic, n in counts.items():
+                published[topic] = published.get(topic, 0) + n
+        best_effort = self.rec.best_effort_topics()
+        return {t for t, n in published.items() if t not in best_effort and t in self.rec.accounts
+                and self.rec.accounts[t].recorded < n}
+
+    def drain(self, executor: Any, exit_now: Callable[[], bool]) -> None:
+        """Take what is still queued until the graph has been quiet for ``drain_time`` (at most 30 s).
+
+        Quiet means no message recorded, and none refused on a topic that still lacks announced messages:
+        behind a stranger's flood of forged ones, the graph's last statuses may wait in the queue longer than
+        ``drain_time`` (seen once, on a loaded host, in the intruder test: the bag missed every node's end)."""
+        import rclpy
+        deadline = time.monotonic() + 30.0
+        while rclpy.ok() and not exit_now() and time.monotonic() < deadline:
+            self._owed = self.owed_topics()
+            if self.quiet_for() >= self.p.drain_time:
+                break
+            executor.spin_once(timeout_sec=0.05)
+        self._owed = set()
+
     def close(self) -> dict[str, Any]:
         """Close the bag (idempotent); returns the loss account."""
         if self.rec.closed:
@@ -341,11 +376,7 @@ def main(args: list[str] | None = None) -> int:
                     node.stop_reason = signals.first  # what ended the recording, whoever announced meanwhile
                     break
         if not signals.exit_now:
-            # Drain: take what is still queued until the graph has been quiet for drain_time (at most 30 s).
-            deadline = time.monotonic() + 30.0
-            while (rclpy.ok() and node.quiet_for() < node.p.drain_time and time.monotonic() < deadline
-                   and not signals.exit_now):
-                executor.spin_once(timeout_sec=0.05)
+            node.drain(executor, lambda: signals.exit_now)
         node.request_stop(', '.join(signals.names) or 'shut down')
         return node.exit_code or (130 if signals.requested else 0)
     except RltError as exc:

@@ -252,6 +252,10 @@ class Recording:
                 'lossless': bool(self.announcements) and lost == 0,
                 'messages': sum(a.recorded for a in self.accounts.values())}
 
+    def best_effort_topics(self) -> set[str]:
+        """Topics whose every publisher offers best effort (their loss is by design)."""
+        return self._best_effort()
+
     def _best_effort(self) -> set[str]:
         out = set()
         for topic, conn in self._conn.items():

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from rlt_common.stream import Phase
-from rlt_restart_module.compensation import limit_violation
+from rlt_restart_module.compensation import limit_violation, preload_scipy
 from rlt_restart_module.events import CycleJudged, Event, ForceReady
 from rlt_restart_module.identification import ModelFit, PretestRun
 from rlt_restart_module.judgment import Decision
@@ -46,6 +46,8 @@ class CompensatedCore(StreamCore):
         super().__init__(config, paced)
         self.compensator = RestartCompensator(config.compensation, self.n, config.sample_period, config.dt, self.d0,
                                               config.identify_every if config.fitting else 0, config.fitting)
+        if config.identification_run > 0:
+            preload_scipy()  # the pre-test run's fit, at cycle 0: imported now, before the test
         self.tracking_log: list[LoadTracking] = []  # every measured load's, in order
         self._buf_command = self._buf_desired = self._buf_disp = self._previous_command = np.empty(0)
         self._buf_tracking: LoadTracking | None = None

@@ -30,8 +30,6 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.signal import butter, sosfiltfilt
 
 from rlt_common.errors import ConfigError
 from rlt_common.safety import first_breach
@@ -40,6 +38,19 @@ from rlt_restart_module.window import LoadSpan, runup_state
 #: Knots of the targets before a window's start that its spline is fitted through: a cubic spline's
 #: dependence on a knot decays by 2 - sqrt(3) = 0.27 per knot, so 24 knots back change the window by < 1e-13.
 SPLINE_KNOTS_BEFORE = 24
+
+
+def preload_scipy() -> None:
+    """Import the parts of scipy that compensation and identification use, before a test that needs them.
+
+    They are imported where they are used, not with this module: ``scipy.signal`` alone costs a node about
+    1.3 s of CPU at start-up (it imports ``scipy.stats``), and most runs compensate nothing. A run that does
+    compensate imports them while it is built, so its first load does not wait for them.
+    """
+    import scipy.interpolate  # noqa: F401
+    import scipy.linalg  # noqa: F401
+    import scipy.optimize  # noqa: F401
+    import scipy.signal  # noqa: F401
 
 
 class Compensation(StrEnum):
@@ -186,6 +197,7 @@ class DesiredPath:
             tk = np.array([tk[0], 0.5 * (tk[0] + tk[1]), tk[1]])
         # From rest at t = 0 the slope is known (zero); a window's spline starts well before it (not-a-knot there)
         start_bc: tuple[int, float] | str = (1, 0.0) if k_first == 0 else 'not-a-knot'
+        from scipy.interpolate import CubicSpline
         self._spline = CubicSpline(tk, knots, bc_type=(start_bc, 'not-a-knot'), extrapolate=True)
         self._d = self._spline.derivative(1)
         self._dd = self._spline.derivative(2)
@@ -218,7 +230,9 @@ class QFilter:
     gain is ``1 / (1 + (f / fc)^4)``, no phase), with odd extension at the ends so a linear trend passes intact."""
 
     def __init__(self, cutoff: float, sample_period: float) -> None:
+        from scipy.signal import butter, sosfiltfilt
         self._sos = butter(2, cutoff, fs=1.0 / sample_period, output='sos')
+        self._sosfiltfilt = sosfiltfilt
         self.cutoff = cutoff
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
@@ -227,7 +241,7 @@ class QFilter:
         pad = 3 * (2 * len(self._sos) + 1)
         if len(x) <= pad:
             return x.copy()
-        return sosfiltfilt(self._sos, x, padtype='odd', padlen=min(len(x) - 1, 200))
+        return self._sosfiltfilt(self._sos, x, padtype='odd', padlen=min(len(x) - 1, 200))
 
 
 def inverse_terms(model: ActuatorModel, dp: np.ndarray, ddp: np.ndarray) -> np.ndarray:

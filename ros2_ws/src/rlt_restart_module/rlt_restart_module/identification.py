@@ -20,9 +20,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
-from scipy.optimize import least_squares
-from scipy.signal import lfilter
 
 from rlt_restart_module.compensation import ActuatorModel
 
@@ -84,6 +81,7 @@ def simulate(model: ActuatorModel, command: np.ndarray, sample_period: float, x0
     a01, a11 = full[0, 1], full[1, 1]
     num = np.array([0.0, b_now[0], a01 * b_now[1] - a11 * b_now[0] + b_prev[0], a01 * b_prev[1] - a11 * b_prev[0]])
     w = np.concatenate((np.zeros(m), u[:len(u) - m])) if m else u
+    from scipy.signal import lfilter
     return x0 + lfilter(num, den, w)
 
 
@@ -92,6 +90,7 @@ def _zoh(wn: float, zeta: float, t: float) -> tuple[np.ndarray, np.ndarray]:
     aug = np.zeros((3, 3))
     aug[0, 1] = 1.0
     aug[1, 0], aug[1, 1], aug[1, 2] = -wn * wn, -2.0 * zeta * wn, wn * wn
+    from scipy.linalg import expm
     e = expm(aug * t)
     return e[:2, :2], e[:2, 2]
 
@@ -138,6 +137,7 @@ def identify(command: np.ndarray, measured: np.ndarray, sample_period: float, in
 
     start = np.clip(np.array([initial.natural_frequency, initial.damping_ratio, initial.delay]),
                     np.array(LOWER) + 1e-12, np.array(UPPER) - 1e-12) / scale
+    from scipy.optimize import least_squares
     sol = least_squares(residual, start, bounds=(np.array(LOWER) / scale, np.array(UPPER) / scale),
                         x_scale='jac', xtol=1e-12, ftol=1e-12, gtol=1e-12, max_nfev=200)
     theta = sol.x * scale

@@ -25,6 +25,7 @@ from rlt_restart_module.compensation import (
     QFilter,
     inverse_command,
     model_inverse,
+    preload_scipy,
 )
 from rlt_restart_module.identification import ModelFit, identify
 from rlt_restart_module.window import LoadSpan, shared
@@ -87,7 +88,10 @@ class RestartCompensator:
         self.model = config.model
         self.n, self.ts, self.dt, self.d0 = samples_per_step, sample_period, dt, initial_displacement
         self.identify_every, self.fitting = identify_every, fitting
-        self.q = QFilter(config.q_cutoff, sample_period)
+        # scipy (its filters, the identification's fit) is imported here, before the test, and only when used
+        self.q = QFilter(config.q_cutoff, sample_period) if self.active else None
+        if self.active or identify_every:
+            preload_scipy()
         self._correction = np.zeros(1024)  # the ILC's learned command change per history sample (m)
         self._learned_end = 0  # history samples below this have been learned
         self._previous: tuple[LoadSpan, np.ndarray] | None = None  # the last load's span and its error
@@ -125,6 +129,7 @@ class RestartCompensator:
         path = DesiredPath(self.d0, history, self.dt, span, self.n, self.ts)
         if path.length != len(linear):
             raise AssertionError(f'desired path of {path.length} samples for a load of {len(linear)}')
+        assert self.q is not None  # made with the compensator when it is active
         u = inverse_command(path, self.model, self.q)
         if self.mode is Compensation.ILC:
             u[span.offset:] += self._learned(span)
@@ -212,6 +217,7 @@ class RestartCompensator:
             grown[:len(self._correction)] = self._correction
             self._correction = grown
         step = self.config.learning_gain * model_inverse(self.model, e[span.offset:], self.ts)
+        assert self.q is not None  # learning is the ILC's, an active compensator
         self._correction[lo:hi] = self.q(self._learned(span) + step)
         self._learned_end = max(self._learned_end, hi)
 

@@ -27,7 +27,6 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
-from scipy.signal import butter, sosfilt, sosfilt_zi
 
 from rlt_restart_module.compensation import ActuatorModel
 
@@ -90,6 +89,8 @@ class AdaptiveTimeSeries:
         self.window = max(8, round(window / sample_period))
         self.threshold = threshold
         self._d = deque([initial_displacement] * 3, maxlen=3)
+        from scipy.signal import butter, sosfilt, sosfilt_zi
+        self._sosfilt = sosfilt
         self._sos = butter(ATS_FILTER[0], ATS_FILTER[1], fs=1.0 / sample_period, output='sos')
         zi = sosfilt_zi(self._sos)
         self._zu, self._zx = zi * initial_displacement, zi * initial_displacement
@@ -110,8 +111,8 @@ class AdaptiveTimeSeries:
 
     def observe(self, command: np.ndarray, measured: np.ndarray) -> None:
         """Take a ramp's commands and measured displacement (each shape ``(n,)``, m) and re-estimate."""
-        uf, self._zu = sosfilt(self._sos, np.asarray(command, dtype=float), zi=self._zu)
-        xf, self._zx = sosfilt(self._sos, np.asarray(measured, dtype=float), zi=self._zx)
+        uf, self._zu = self._sosfilt(self._sos, np.asarray(command, dtype=float), zi=self._zu)
+        xf, self._zx = self._sosfilt(self._sos, np.asarray(measured, dtype=float), zi=self._zx)
         self._u.extend(uf)
         self._x.extend(xf)
         elapsed = len(command) * self.ts
