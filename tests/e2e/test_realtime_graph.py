@@ -22,10 +22,11 @@ DURATION = ['--duration', '0.05']
 STALL_S = 0.4  # the restart node is stopped this long (SIGSTOP): the host stalls seen here are 0.065-0.56 s
 
 
-def _start(out: Path, *extra: str) -> subprocess.Popen:
+def _start(out: Path, *extra: str, figures: bool = False) -> subprocess.Popen:
     return subprocess.Popen([str(RLT), 'run', 'paper-simulation', '--method', 'rlt', '--clock', 'realtime',
                              *DURATION, '--quiet', '--out', str(out), *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=run_env())
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=run_env(RLT_REPORT_FIGURES='1' if figures else '0'))
 
 
 def _wait_streaming(proc: subprocess.Popen, out: Path, samples: int = 1500, timeout: float = 60.0) -> None:
@@ -78,7 +79,7 @@ def _diagnostics(bag: Path) -> dict[str, list[dict[str, str]]]:
 
 def test_realtime_run_rides_out_a_stalled_restart_node_and_equals_accelerated(tmp_path):
     out = tmp_path / 'rt'
-    p = _start(out, *PERIOD_SETTINGS)
+    p = _start(out, *PERIOD_SETTINGS, figures=True)  # its real-time timing figure is checked
     pid = node_pid('rlt_restart_module/restart_node', str(out), p)
     _wait_streaming(p, out)
     _stall(pid, STALL_S)

@@ -41,9 +41,9 @@ REALTIME = ('--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.c
             '--set', 'restart_node.reset_duration=1.2', '--set', 'restart_node.stream_lead=1.0',
             '--set', 'restart_node.hold_lead=1.0', '--set', 'actuator_node.buffer_depth=1.2')
 #: The kinds of run a cut is made in: the rlt run's arguments, and the size of bag to cut within (bytes).
-KINDS = {'paper': (tuple(RUN), (1e6, 4e6)),
-         'early': (tuple(RUN), (6e5, 1.5e6)),  # the paper's, cut early: its continuation is long enough to cut too
-         'udp': ((*RUN, '--backend', 'udp'), (1e6, 4e6)),  # through the UDP bridge to the controller emulator
+KINDS = {'paper': (tuple(RUN), (8e5, 2.5e6)),  # of 5 MB; the file lags the record by up to a 1-MiB chunk
+         'early': (tuple(RUN), (6e5, 1.2e6)),  # the paper's, cut early: its continuation is long enough to cut too
+         'udp': ((*RUN, '--backend', 'udp'), (8e5, 2.5e6)),  # through the UDP bridge to the controller emulator
          'opensees': (('run', 'frame-opensees-nonlinear', '--method', 'rlt', '--duration', '1.5', '--quiet'),
                       (5e5, 1.5e6)),
          'realtime': (('run', 'paper-simulation', '--method', 'rlt', '--quiet', *REALTIME), (0, 0))}

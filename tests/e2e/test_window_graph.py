@@ -8,11 +8,12 @@ import re
 import numpy as np
 import pytest
 
-from rlt_cli import rlt
+from rlt_cli import rlt, run_env
 
 
 def test_a_windowed_run_records_its_run_ups_and_checks_and_equals_offline(tmp_path):
-    g = rlt('run', 'viscoelastic-damper', '--method', 'rlt-window', '--out', str(tmp_path / 'g'), '--quiet')
+    g = rlt('run', 'viscoelastic-damper', '--method', 'rlt-window', '--out', str(tmp_path / 'g'), '--quiet',
+            env=run_env(RLT_REPORT_FIGURES='1'))  # its restart-window figure is checked
     assert g.returncode == 0, g.stderr
     o = rlt('offline', 'viscoelastic-damper', '--method', 'rlt-window', '--out', str(tmp_path / 'o'), '--quiet')
     assert o.returncode == 0, o.stderr

@@ -174,8 +174,12 @@ def test_bridge_and_emulator_equal_the_simulated_backend(mode, faulty):
     assert link.core.stats.samples_played == 20000 and link.bridge.samples_played == 20000
     if faulty:  # the faults happened and were recovered from
         assert st.resent > 0 and st.timeouts > 0 and st.reordered > 0 and link.core.stats.duplicates > 0
-    else:
-        assert st.resent == st.timeouts == st.duplicates == 0
+    elif st.resent or st.timeouts or st.duplicates:
+        # Nothing was lost on the clean link: a resend means an answer came later than the resend timeout, which
+        # only a loaded host does (the test's own thread and the emulator's share the cores with other work);
+        # the measured round trip says so, and nothing was malformed or refused.
+        assert st.round_trip_max_s >= link.bridge.timeout, st
+        assert st.malformed == 0 and not st.refused, st  # late copies may arrive stale or out of order
 
 
 def test_delayed_datagrams_only_slow_the_exchange():

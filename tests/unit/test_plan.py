@@ -96,3 +96,40 @@ def test_a_load_the_history_does_not_give_is_differentiated_sample_by_sample():
                          command=odd), LoadSpan(0, 0, 5000))
     v, a = scan.peaks['load']
     assert v == pytest.approx(0.2, rel=1e-9) and a == pytest.approx(200.0, rel=1e-9)
+
+
+PLANNER = r'''
+import multiprocessing, os, signal, sys, time
+from rlt_bringup.case import load_case
+from rlt_bringup.plan import plan_run, plan_runs
+from rlt_common.stopping import StopSignals
+StopSignals(prog='rlt', interrupt_after=1).install()  # as rlt run has them when it plans
+case = load_case('paper-simulation')
+configs = {m: case.run_config(m, duration=float(sys.argv[1])) for m in ('rlt', 'rlt-window', 'rlt-best')}
+if sys.argv[2] == 'plan':
+    plans = plan_runs(configs)
+    assert [p.test_time_s for p in plans.values()] == [plan_run(c).test_time_s for c in configs.values()]
+    print('children', len(multiprocessing.active_children()), flush=True)
+else:  # SIGINT once the planners are at work: rlt's handler interrupts, and no planner is left
+    import threading
+    threading.Timer(1.0, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+    try:
+        plan_runs(configs)
+        print('not interrupted', flush=True)
+    except KeyboardInterrupt:
+        time.sleep(0.2)
+        print('children', len(multiprocessing.active_children()), flush=True)
+'''
+
+
+@pytest.mark.parametrize('how', ['plan', 'interrupt'])
+def test_parallel_planning_leaves_no_planner_behind(how):
+    """rlt run plans its restart runs in forked processes, under rlt's stop handlers: it completes (the plans are
+    the serial ones) and leaves no process, and a Ctrl-C while planning leaves none either. (With
+    multiprocessing.Pool, whose terminate() sends SIGTERM, a forked copy of the handlers kept one alive, and
+    rlt run waited on it for good.)"""
+    import subprocess
+    import sys
+    r = subprocess.run([sys.executable, '-c', PLANNER, '3' if how == 'plan' else '30', how], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0 and r.stdout.strip().splitlines()[-1] == 'children 0', (r.stdout, r.stderr[-2000:])

@@ -195,3 +195,21 @@ def test_damaged_bag_is_read_up_to_the_damage(tmp_path, ts):
     from rlt_analysis.record import read_run
     run = read_run(bag)
     assert run.ended == 'truncated' and 'the recorder did not close the bag' in run.stop
+
+
+def test_owed_topics_are_the_reliable_ones_short_of_their_announced_counts(tmp_path, ts):
+    """What the recorder's drain waits for (behind a stranger's refused flood): the topics whose announced
+    counts the bag does not hold yet; best-effort ones (/clock) never, and none once the bag holds them."""
+    rec = Recording(tmp_path / 'b', 'mcap', find_msg)
+    assert rec.add_topic('/rlt/measurements', 'rlt_msgs/msg/MeasurementBlock', [RELIABLE])
+    assert rec.add_topic('/rlt/publication_counts', 'rlt_msgs/msg/PublicationCount', [RELIABLE])
+    assert rec.add_topic('/clock', 'rosgraph_msgs/msg/Clock', [BEST_EFFORT])
+    assert rec.owed_topics() == set()  # nothing announced yet
+    rec.write('/rlt/measurements', 1, measurement(ts, 0))
+    rec.write('/rlt/publication_counts', 2, counts(ts, '/actuator_node', ['/rlt/measurements'], [3]))
+    rec.write('/rlt/publication_counts', 3, counts(ts, '/restart_node', ['/clock'], [9]))
+    assert rec.owed_topics() == {'/rlt/measurements'}
+    for k in (1, 2):
+        rec.write('/rlt/measurements', 10 + k, measurement(ts, k))
+    assert rec.owed_topics() == set()
+    rec.close('test ended')

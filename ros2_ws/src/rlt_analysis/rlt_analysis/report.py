@@ -71,6 +71,7 @@ def make_report(bags: list[Path], out: Path, step: int | None = None,
         The metrics.
     """
     t0 = time.perf_counter()
+    figures = figures_wanted()  # a bad setting is refused before anything is read or written
     chosen: list[int] = []
 
     def around(steps: StepHistory) -> set[int]:
@@ -88,7 +89,7 @@ def make_report(bags: list[Path], out: Path, step: int | None = None,
     metrics, refs = compute_metrics(records, references)
     metrics['report']['step_shown'] = step
     out.mkdir(parents=True, exist_ok=True)
-    figs = make_figures(records, metrics['report']['runs'], refs, out, step) if figures_wanted() else []
+    figs = make_figures(records, metrics['report']['runs'], refs, out, step) if figures else []
     for label, rec in zip(metrics['report']['runs'], records):
         write_cycles_csv(out / f'cycles_{label}.csv', rec)
     metrics['report']['figures'] = [f for f, _ in figs]

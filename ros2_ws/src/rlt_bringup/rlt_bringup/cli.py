@@ -18,18 +18,16 @@
 
 ``run`` starts the three node processes over DDS for each method (``--backend udp``: the actuator node
 bridges to a controller over UDP, by default the controller emulator started on a free loopback port);
-``offline`` runs the same cores in this process without ROS. Both compute the pure-numerical reference once
+``offline`` runs the same cores in this process without ROS. A RUN is a method (rlt, rtht) or a run the case
+names (paper-experiment: rlt-1, rlt-2, rtht). Both compute the pure-numerical reference once
 (:mod:`rlt_bringup.results`) and write to DIR:
-
-A RUN is a method (rlt, rtht) or a run the case names (paper-experiment: rlt-1, rlt-2, rtht).
 
     histories/<run>.csv      per-step d_i, R_i, measured d and v, attempts, repeatability error
     metrics.json             comparisons (percent) for displacement and damper force, peaks, run facts; for
                              run, the comparisons and peaks are the report's (derived from report/metrics.json)
     params/, logs/           (run only) each node's parameters, the run configuration, each node's log
     bags/<run>/              (run only) the rosbag2 bag of every topic
-    report/                  (run only) the report made from the bags and the reference: metrics.json,
-                             figures, report.html (``rlt report`` makes the same from any bags alone)
+    report/                  (run only) the report from the bags and the reference: metrics.json, figures, report.html
 """
 
 from __future__ import annotations
@@ -185,13 +183,6 @@ def main(argv: list[str] | None = None) -> int:
         command = getattr(importlib.import_module(module), function or 'main')
         return int(command(argv[1:], prog=f'rlt {argv[0]}'))
     args = _parser().parse_args(argv)
-    if args.command in ('run', 'resume', 'report', 'offline'):
-        from rlt_analysis.report import figures_wanted
-        try:
-            figures_wanted()  # a bad RLT_REPORT_FIGURES is refused before anything runs, not after the test
-        except RltError as exc:
-            print(f'rlt: error: {exc}', file=sys.stderr)
-            return 2
     if args.command in ('run', 'stop'):
         import os
 
@@ -227,6 +218,8 @@ def main(argv: list[str] | None = None) -> int:
         from rlt_bringup.results import write_results, writing
         from rlt_common.errors import ConfigError
         case = load_case(args.case)
+        from rlt_analysis.report import figures_wanted
+        figures_wanted()  # a bad RLT_REPORT_FIGURES is refused before anything runs, not after the test
         settings = parse_settings(args.set)
         if args.duration is not None and 'duration' in settings.get('numerical_node', {}):
             raise ConfigError('--set', f'numerical_node.duration={settings["numerical_node"]["duration"]}',

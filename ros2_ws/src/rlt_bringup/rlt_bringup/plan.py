@@ -20,10 +20,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import multiprocessing
+import multiprocessing.connection
 import os
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -266,11 +268,18 @@ def plan_run(rc: RunConfig, targets: np.ndarray | None = None) -> RunPlan:
 _PLANNED: dict[str, RunConfig] = {}  # the runs a forked planner process reads (set before the fork)
 
 
-def _plan_labelled(label: str) -> RunPlan | None:
+def _plan_in_child(label: str, conn: Any) -> None:
+    """A forked planner: plan one run, send the plan (``None`` if planning failed) and exit."""
+    import signal
+    # rlt's stop handlers came with the fork: a planner ends with its parent's kill, or with a terminal's Ctrl-C
+    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(s, signal.SIG_DFL)
     try:
-        return plan_run(_PLANNED[label])
+        plan: RunPlan | None = plan_run(_PLANNED[label])
     except Exception:  # noqa: BLE001 - planned again in the parent, which raises it as it is
-        return None
+        plan = None
+    conn.send(plan)
+    conn.close()
 
 
 def plan_runs(configs: Mapping[str, RunConfig]) -> dict[str, RunPlan]:
@@ -278,17 +287,44 @@ def plan_runs(configs: Mapping[str, RunConfig]) -> dict[str, RunPlan]:
 
     Call it before ROS starts (it forks). The plans are those of :func:`plan_run`; a run whose plan fails in a
     process is planned again here, so its error is raised as :func:`plan_run` raises it.
+
+    One process per run, each sending its plan over its own pipe and killed (``SIGKILL``) if the parent is
+    interrupted. Not ``multiprocessing.Pool``: its ``terminate()`` stops workers with ``SIGTERM``, which the
+    forked copies of rlt's stop handlers caught, and a loaded host once left ``rlt run`` waiting on such a worker
+    for good (seen in the suite, in the planning of a case's three restart-loading runs).
     """
     labels = list(configs)
     workers = min(len(labels), os.cpu_count() or 1)
     plans: dict[str, RunPlan | None] = dict.fromkeys(labels)
     if workers > 1 and 'fork' in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context('fork')
         _PLANNED.clear()
         _PLANNED.update(configs)
+        running: list[tuple[str, Any, Any]] = []
         try:
-            with multiprocessing.get_context('fork').Pool(workers) as pool:
-                plans.update(zip(labels, pool.map(_plan_labelled, labels, chunksize=1)))
+            todo = list(labels)
+            while todo or running:
+                while todo and len(running) < workers:
+                    label = todo.pop(0)
+                    receive, send = ctx.Pipe(duplex=False)
+                    proc = ctx.Process(target=_plan_in_child, args=(label, send), daemon=True)
+                    proc.start()
+                    send.close()
+                    running.append((label, proc, receive))
+                ready = multiprocessing.connection.wait([r for _l, _p, r in running])
+                for label, proc, receive in [x for x in running if x[2] in ready]:
+                    try:
+                        plans[label] = receive.recv()
+                    except (EOFError, OSError):
+                        plans[label] = None  # it died: planned here instead
+                    receive.close()
+                    proc.join()
+                    running.remove((label, proc, receive))
         finally:
+            for _label, proc, receive in running:  # interrupted: nothing of a planner is left
+                proc.kill()
+                proc.join()
+                receive.close()
             _PLANNED.clear()
     return {label: plans[label] or plan_run(configs[label]) for label in labels}
 

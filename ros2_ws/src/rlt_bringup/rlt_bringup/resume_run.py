@@ -105,6 +105,8 @@ def resume_command(out: Path, run: str | None, allow: list[str], sets: list[str]
     t0 = time.perf_counter()
     locks: list[Any] = []
     try:
+        from rlt_analysis.report import figures_wanted
+        figures_wanted()  # a bad RLT_REPORT_FIGURES is refused before anything runs, not after the test
         prep = prepare(out, run, allow, sets)
         label = prep.rc.label
         owner = {'command': 'resume', 'case': prep.rc.case_name, 'runs': label, 'pid': os.getpid(),

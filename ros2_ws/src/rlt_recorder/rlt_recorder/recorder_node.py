@@ -297,16 +297,6 @@ class RecorderNode(Node):
         if topic in self._owed:
             self._last_msg = time.monotonic()
 
-    def owed_topics(self) -> set[str]:
-        """Reliable topics on which the bag holds fewer messages than the nodes announced (so far)."""
-        published: dict[str, int] = {}
-        for counts in self.rec.announcements.values():
-            for topic, n in counts.items():
-                published[topic] = published.get(topic, 0) + n
-        best_effort = self.rec.best_effort_topics()
-        return {t for t, n in published.items() if t not in best_effort and t in self.rec.accounts
-                and self.rec.accounts[t].recorded < n}
-
     def drain(self, executor: Any, exit_now: Callable[[], bool]) -> None:
         """Take what is still queued until the graph has been quiet for ``drain_time`` (at most 30 s).
 
@@ -316,7 +306,7 @@ class RecorderNode(Node):
         import rclpy
         deadline = time.monotonic() + 30.0
         while rclpy.ok() and not exit_now() and time.monotonic() < deadline:
-            self._owed = self.owed_topics()
+            self._owed = self.rec.owed_topics()
             if self.quiet_for() >= self.p.drain_time:
                 break
             executor.spin_once(timeout_sec=0.05)

@@ -252,9 +252,15 @@ class Recording:
                 'lossless': bool(self.announcements) and lost == 0,
                 'messages': sum(a.recorded for a in self.accounts.values())}
 
-    def best_effort_topics(self) -> set[str]:
-        """Topics whose every publisher offers best effort (their loss is by design)."""
-        return self._best_effort()
+    def owed_topics(self) -> set[str]:
+        """Reliable topics on which the bag holds fewer messages than the nodes have announced so far."""
+        published: dict[str, int] = {}
+        for counts in self.announcements.values():
+            for topic, n in counts.items():
+                published[topic] = published.get(topic, 0) + n
+        best_effort = self._best_effort()
+        return {t for t, n in published.items()
+                if t not in best_effort and t in self.accounts and self.accounts[t].recorded < n}
 
     def _best_effort(self) -> set[str]:
         out = set()
