@@ -42,7 +42,9 @@ REALTIME = ('--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.c
             '--set', 'restart_node.hold_lead=1.0', '--set', 'actuator_node.buffer_depth=1.2')
 #: The kinds of run a cut is made in: the rlt run's arguments, and the size of bag to cut within (bytes).
 KINDS = {'paper': (tuple(RUN), (8e5, 2.5e6)),  # of 5 MB; the file lags the record by up to a 1-MiB chunk
-         'early': (tuple(RUN), (6e5, 1.2e6)),  # the paper's, cut early: its continuation is long enough to cut too
+         # 200 steps cut early: its continuation lasts long enough (5 s, quiet host) to be cut in turn (a 100-step
+         # one's lasts 1.3 s: a loaded host once saw it end before the kill)
+         'early': (('run', 'paper-simulation', '--method', 'rlt', '--duration', '2', '--quiet'), (6e5, 1.5e6)),
          'udp': ((*RUN, '--backend', 'udp'), (8e5, 2.5e6)),  # through the UDP bridge to the controller emulator
          'opensees': (('run', 'frame-opensees-nonlinear', '--method', 'rlt', '--duration', '1.5', '--quiet'),
                       (5e5, 1.5e6)),
@@ -163,7 +165,7 @@ def _stop_resume(out: Path) -> str:
                          text=True, env=run_env())
     mcap = out / 'bags' / 'rlt.2' / 'rlt.2.mcap'
     deadline = time.monotonic() + 120
-    while not (mcap.exists() and mcap.stat().st_size > 5e5):
+    while not (mcap.exists() and mcap.stat().st_size > 1e6):
         if p.poll() is not None or time.monotonic() > deadline:
             return f'the first resume ended before it was stopped: {p.communicate()[1][-2000:]}'
         time.sleep(0.005)
@@ -199,7 +201,7 @@ def _references(base: Path, kinds: list[str]) -> dict[str, Path]:
 
 @pytest.fixture(scope='module')
 def references(tmp_path_factory) -> dict[str, Path]:
-    return _references(tmp_path_factory.mktemp('reference'), ['paper', 'udp', 'opensees'])
+    return _references(tmp_path_factory.mktemp('reference'), ['paper', 'udp', 'opensees', 'early'])
 
 
 @pytest.fixture(scope='module')
@@ -227,7 +229,7 @@ def resumed_realtime(resumed, tmp_path_factory) -> tuple[Path, dict[str, Stopped
 
 @pytest.mark.parametrize('cut', CUTS, ids=[c.name for c in CUTS])
 def test_a_stopped_run_resumes_to_the_uninterrupted_result(references, resumed, cut):
-    st, reference = resumed[cut.name], references['paper' if cut.kind == 'early' else cut.kind]
+    st, reference = resumed[cut.name], references[cut.kind]
     assert not st.error, st.error
     assert st.resume is not None and st.resume.returncode == 0, st.resume.stderr if st.resume else ''
     said = st.resume.stderr
@@ -348,14 +350,14 @@ def test_a_changed_case_is_refused_naming_the_parameter(tmp_path):
     assert _tree(out) == before
 
 
-def test_rlt_report_reads_the_segments_as_one_run(reference, resumed, tmp_path):
+def test_rlt_report_reads_the_segments_as_one_run(references, resumed, tmp_path):
     st = resumed['twice']
     bags = sorted((st.out / 'bags').iterdir())
     assert [b.name for b in bags] == ['rlt', 'rlt.2', 'rlt.3']
     r = rlt('report', *map(str, bags), '--out', str(tmp_path / 'rep'))
     assert r.returncode == 0, r.stderr
     rep = json.loads((tmp_path / 'rep' / 'metrics.json').read_text())
-    ref = json.loads((reference / 'report' / 'metrics.json').read_text())
+    ref = json.loads((references['early'] / 'report' / 'metrics.json').read_text())
     assert list(rep['runs']) == ['rlt'] and rep['comparisons'] == ref['comparisons']
     run = rep['runs']['rlt']
     assert run['ended'] == 'finished' and len(run['interruptions']) == 2, run['stop']

@@ -39,7 +39,7 @@ def read_metadata(bag: Path) -> dict[str, Any] | None:
     except UnicodeDecodeError as exc:
         raise BagError(str(meta), f'not rosbag2 metadata (not text: byte {exc.start} is not UTF-8)') from None
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))  # noqa: S506 - a safe loader
     except yaml.YAMLError as exc:
         raise BagError(str(meta), f'not rosbag2 metadata (invalid YAML: {exc.__class__.__name__})') from None
     except (ValueError, TypeError, OverflowError, RecursionError) as exc:

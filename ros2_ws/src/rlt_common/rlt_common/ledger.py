@@ -262,6 +262,10 @@ class PublicationLedger:
     def wait_for_recorder(self, timeout: float, recorder: str = 'recorder_node') -> bool:
         """Wait (up to ``timeout`` s) until ``recorder`` subscribes to every topic this node published on.
 
+        A node stopped during start-up may end before the recorder has started (a loaded host once started it
+        2.5 s after the restart node had stopped): its latched statuses reach the bag only if this node is still
+        there when the recorder subscribes. A recorder that was seen and has gone is not waited for.
+
         Returns:
             True when it has (or when the run is not recorded).
         """
@@ -270,14 +274,19 @@ class PublicationLedger:
         deadline = time.monotonic() + timeout
         topics = ({p.topic_name for p in self._publishers if p.count} | {t for t, c in self._also.items() if c()}
                   | {self._announce.topic_name})
+        seen = False
         while True:
             missing = [t for t in topics if recorder not in
                        {i.node_name for i in self._node.get_subscriptions_info_by_topic(t)}]
             if not missing or time.monotonic() > deadline:
                 return not missing
+            present = recorder in self._node.get_node_names()
+            if seen and not present:
+                return False  # it was there and is gone (killed): nothing will subscribe
+            seen = seen or present
             time.sleep(0.02)
 
-    def announce(self, timeout: float = 5.0) -> bool:
+    def announce(self, timeout: float = 10.0) -> bool:
         """Wait (up to ``timeout`` s in all) for every reader to acknowledge, then publish the counts once.
 
         Returns:
@@ -288,7 +297,7 @@ class PublicationLedger:
             return True
         self.announced = True
         deadline = time.monotonic() + timeout
-        self.wait_for_recorder(0.6 * timeout)
+        self.wait_for_recorder(0.8 * timeout)
         complete = True
         for p in self._publishers:
             left = max(0.0, deadline - time.monotonic())

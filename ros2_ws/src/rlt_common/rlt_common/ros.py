@@ -139,7 +139,7 @@ def log_one_line_error(name: str, exc: BaseException) -> None:
 #: Exit code of a node stopped by a signal (after its controlled stop), as a shell reports SIGINT.
 EXIT_SIGNALLED = 130
 #: How long a node may take from the end of its test to its exit (s): the announcement of its counts (at most
-#: 5 s), the node's destruction, the context's shutdown and the interpreter's. Past it, every thread's stack is
+#: 10 s), the node's destruction, the context's shutdown and the interpreter's. Past it, every thread's stack is
 #: written to stderr and the process exits with code 1 (``faulthandler``, whose thread needs no GIL): an exit
 #: that hangs in a C library no longer waits for the supervisor's SIGKILL, and says where it hung.
 EXIT_WATCHDOG = 15.0
