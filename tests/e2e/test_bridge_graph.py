@@ -104,7 +104,7 @@ def test_a_hung_numerical_node_is_lost_by_heartbeat_and_the_test_stops_at_rest(t
 def test_a_lost_controller_aborts_the_test_and_the_bag_is_closed(tmp_path, how):
     out = tmp_path / how
     p = _start(out, '--backend', 'udp', '--set', 'actuator_node.controller_heartbeat_timeout=0.5')
-    pid = node_pid('controller_emulator', '--params-file', p)
+    pid = node_pid('controller_emulator', str(out), p)  # this run's: its --params-file is under out
     _wait_bag(out, p)
     os.kill(pid, signal.SIGKILL if how == 'kill' else signal.SIGSTOP)
     try:

@@ -53,10 +53,6 @@ METHODS = ('rlt', 'rtht')
 CLOCKS = ('accelerated', 'realtime')
 _TOP_KEYS = {'name', 'description', 'clock', 'methods', 'reference_velocity', 'nodes', 'method_overrides', 'runs'}
 
-#: The safe YAML loader, on libyaml where PyYAML has it (ten times faster than the pure-Python parser, the same
-#: safe constructor: the same values, and the same errors for what the tests and the fuzzing feed it).
-_LOADER: type = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
-
 
 def shipped_cases_dir() -> Path:
     """Directory of the case files installed with rlt_bringup (share/rlt_bringup/cases)."""
@@ -305,7 +301,8 @@ def load_case(name_or_path: str) -> Case:
     if '\0' in text:
         raise ConfigError(src, '', f'not a text file (a NUL byte at {text.index(chr(0))}): a case file is YAML')
     try:
-        data = yaml.load(text, Loader=_LOADER)  # noqa: S506 - a safe loader (SafeLoader's, on libyaml)
+        # libyaml's safe loader where PyYAML has it: 10x the pure-Python parser, the same values and errors
+        data = yaml.load(text, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader))  # noqa: S506 - a safe loader
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         where = f'line {mark.line + 1}' if mark is not None else 'YAML'
