@@ -105,6 +105,34 @@ def test_nothing_moves_before_the_actuator_is_configured_and_activated():
         rig.close()
 
 
+def test_an_unarmed_actuator_ends_when_the_start_is_refused():
+    """rlt refused to start the test (a remote node of another configuration, a check that failed): the actuator
+    that was never armed ends ABORTED on rlt's or the restart node's abort, as the numerical node does, instead of
+    idling until rlt's stop bound (32 s) signals it. Another node's abort is not its cue."""
+    rc = load_case(str(CASE)).run_config('rlt')
+    rig = Rig()
+    try:
+        act = rig.add(ActuatorNode(context=rig.ctx, parameter_overrides=_params(rc, 'actuator_node')))
+        pub = rig.probe.create_publisher(TestStatus, topics.STATUS, qos.STATUS)
+        rig.spin_until(lambda: pub.get_subscription_count() >= 2, 5.0, 'the actuator did not subscribe')
+        pub.publish(TestStatus(source='numerical_node', state=TestStatus.STATE_ABORTED, message='its own'))
+        pub.publish(TestStatus(source='rlt_monitor', state=TestStatus.STATE_RUNNING, message='starting'))
+        rig.spin_until(lambda: len([s for s in rig.seen['status'] if s.source != 'actuator_node']) == 2, 5.0,
+                       'the probe did not hear its own statuses')
+        rig.spin_for(0.2)
+        assert not act.done.done() and rig.status('actuator_node', TestStatus.STATE_ABORTED) == []
+        pub.publish(TestStatus(source='rlt_monitor', state=TestStatus.STATE_ABORTED,
+                               message='rlt could not start the test: numerical_node: not the configuration'))
+        rig.spin_until(act.done.done, 5.0, 'the unarmed actuator did not end on the refused start')
+        assert act.exit_code == 1 and act.hardware is None and not act.armed
+        rig.spin_until(lambda: rig.status('actuator_node', TestStatus.STATE_ABORTED), 5.0, 'no ABORTED status')
+        assert [s.message for s in rig.status('actuator_node', TestStatus.STATE_ABORTED)] == [
+            'rlt_monitor aborted before it was armed: rlt could not start the test: numerical_node: not the '
+            'configuration (nothing moved)']
+    finally:
+        rig.close()
+
+
 @pytest.mark.parametrize('steps, limit', [
     (np.full(10, 0.0006), 'velocity limit'),                        # 0.6 m/s > 0.5
     (np.array([1e-4, 1e-4, 0.0025]), 'jump limit'),                 # 2.5 mm in one sample > 2 mm

@@ -162,6 +162,11 @@ class ActuatorNode(LifecycleNode):
                 and (self.realtime or msg.source in _FOLLOWED_WHEN_ACCELERATED)):
             d.abort(f'{msg.source} aborted: {msg.message}')  # nothing buffered is played
             self._check_outcome()
+        elif (not self.armed and self.status.state < TestStatus.STATE_FINISHED
+              and msg.state == TestStatus.STATE_ABORTED and msg.source in ('restart_node', 'rlt_monitor')):
+            # a start that was refused (rlt's checks, the restart node's): it will never be armed, so it ends too,
+            # as the numerical node does, instead of idling until rlt's stop bound signals it
+            self._finish(False, f'{msg.source} aborted before it was armed: {msg.message} (nothing moved)')
 
     def _on_peer_lost(self, peer: str, silence: float) -> None:
         if (d := self._live()) is not None:
