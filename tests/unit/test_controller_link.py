@@ -340,9 +340,11 @@ def test_the_kits_square_wave_decides_with_a_micrometre_of_noise():
 
 # -- the conformance kit ---------------------------------------------------------------------------------
 def _kit(port: int, mode: str, key: bytes | None = KEY) -> dict[str, str]:
+    """Each requirement's status; a failed or undecided one's detail after it (``FAIL: ...``)."""
     client = KitClient('127.0.0.1', port, TS, LinkKey(key) if key else None)
     try:
-        return {r.rid: r.status for r in Kit(client, mode, key=key).run()}
+        return {r.rid: r.status if r.status == 'pass' else f'{r.status}: {r.detail}'
+                for r in Kit(client, mode, key=key).run()}
     finally:
         client.close()
 
@@ -367,9 +369,9 @@ def test_the_kit_fails_a_broken_controller_on_the_requirement_it_breaks(emulator
 @pytest.mark.slow
 def test_the_kit_passes_a_version_1_emulator_on_loopback_and_a_real_time_one_in_upload_mode(emulator):
     got = _kit(emulator(key=None).port, 'stream', key=None)
-    assert all(s == 'pass' for s in got.values()) and 'R14' not in got, got
+    assert all(s == 'pass' for s in got.values()) and 'R14' not in got, {k: s for k, s in got.items() if s != 'pass'}
     got = _kit(emulator(clock='realtime').port, 'upload')
-    assert all(s == 'pass' for s in got.values()), got
+    assert all(s == 'pass' for s in got.values()), {k: s for k, s in got.items() if s != 'pass'}
 
 
 def test_forged_replayed_truncated_and_non_finite_feedback_is_refused_and_the_measurements_are_unchanged(emulator):

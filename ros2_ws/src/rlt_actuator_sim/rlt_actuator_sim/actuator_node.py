@@ -34,6 +34,7 @@ from rlt_msgs.msg import SetpointBlock, TestStatus
 NODE_NAME = 'actuator_node'
 #: ABORTED sources that stop an accelerated test too (in real time all do); the record never goes unrecorded.
 _FOLLOWED_WHEN_ACCELERATED = ('restart_node', 'rlt_monitor', 'recorder_node')
+_REFUSING = ('restart_node', 'rlt_monitor')  # their ABORTED ends a node never armed (a refused start), as numerical's
 
 
 class ActuatorNode(LifecycleNode):
@@ -97,8 +98,8 @@ class ActuatorNode(LifecycleNode):
             return TransitionCallbackReturn.FAILURE
         self.armed = True
         self.driver.begin()
-        self._armed_timers.append(self.create_timer(0.05, self._service))
-        self._armed_timers.append(self.create_timer(p.diagnostics_period, self._publish_diagnostics))
+        self._armed_timers += [self.create_timer(0.05, self._service), self.create_timer(
+            p.diagnostics_period, lambda: self.out.diagnose(self.driver, self.hardware))]
         self._armed_timers += [self.create_timer(0.02, self._check_outcome)] if self.realtime else []
         # Only this session's blocks are ever played: another run's (or a stale one's) are dropped unread.
         self.sub_sp = self.ledger.subscription(SetpointBlock, topics.SETPOINTS, self._on_setpoints, qos.stream(p.clock))
@@ -157,15 +158,12 @@ class ActuatorNode(LifecycleNode):
     def _on_status(self, msg: TestStatus) -> None:
         if msg.source == 'restart_node' and msg.message.startswith(ABORTING):
             self._stream_abort = msg.message[len(ABORTING):]
-        d = self._live()
-        if (d is not None and msg.state == TestStatus.STATE_ABORTED and msg.source != self.get_name()
-                and (self.realtime or msg.source in _FOLLOWED_WHEN_ACCELERATED)):
+        if msg.state != TestStatus.STATE_ABORTED or msg.source == self.get_name():
+            return
+        if (d := self._live()) is not None and (self.realtime or msg.source in _FOLLOWED_WHEN_ACCELERATED):
             d.abort(f'{msg.source} aborted: {msg.message}')  # nothing buffered is played
             self._check_outcome()
-        elif (not self.armed and self.status.state < TestStatus.STATE_FINISHED
-              and msg.state == TestStatus.STATE_ABORTED and msg.source in ('restart_node', 'rlt_monitor')):
-            # a start that was refused (rlt's checks, the restart node's): it will never be armed, so it ends too,
-            # as the numerical node does, instead of idling until rlt's stop bound signals it
+        elif not self.armed and self.status.state < TestStatus.STATE_FINISHED and msg.source in _REFUSING:
             self._finish(False, f'{msg.source} aborted before it was armed: {msg.message} (nothing moved)')
 
     def _on_peer_lost(self, peer: str, silence: float) -> None:
@@ -183,13 +181,10 @@ class ActuatorNode(LifecycleNode):
         d = self.driver
         if d is None or d.outcome is None or self.done.done():
             return
-        self._publish_diagnostics()
+        self.out.diagnose(d, self.hardware)
         if d.abort_block is not None and self.context.ok():
             self.out.record_abort(d.abort_block)
         self._finish(*d.outcome)
-
-    def _publish_diagnostics(self) -> None:
-        self.out.diagnose(self.driver, self.hardware)
 
     def request_stop(self, reason: str) -> None:
         """Controlled stop (a signal, the supervisor's death): a controlled abort with ``reason``, then the node

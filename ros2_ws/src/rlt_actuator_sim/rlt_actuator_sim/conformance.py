@@ -367,8 +367,11 @@ class Kit:
                     sp = Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=j, cycle_sample=j, count=100,
                                    command=u[j:j + 100])
                     got += int(np.isfinite(play_block(br, sp).displacement).sum())
-                ok = got == len(u) and br.stats.resent > 0
-                detail = f'{got} of {len(u)} samples, {br.stats.resent} resends, {br.stats.nacks} NACKs'
+                # the faults bit (which datagrams they hit depends on the host's timing: heartbeats draw too)
+                ch = br.ch
+                ok = got == len(u) and ch.dropped + ch.duplicated + ch.reordered > 0
+                detail = (f'{got} of {len(u)} samples, {br.stats.resent} resends, {br.stats.nacks} NACKs; injected: '
+                          f'{ch.dropped} lost, {ch.duplicated} duplicated, {ch.reordered} reordered')
             finally:
                 br.deactivate()
         except RltError as exc:

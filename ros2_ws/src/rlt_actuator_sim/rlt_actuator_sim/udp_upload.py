@@ -130,6 +130,7 @@ class UdpUploadHardware(UdpLink, QueuedHardware):
                 continue
             if self._go and not pend.started:
                 self._retry(pend, 'the upload')
+                self.stats.resent += 1
                 self._send_start(pend)  # also asks which blocks are missing
                 first_unstarted = False
             elif pend.started and not (self.controller_status & Flag.PLAYING) and not pend.fb.complete:
