@@ -1,8 +1,9 @@
 """The test suite on a busy host: the whole suite (or a part of it) run several times in a row beside a CPU hog
 pinned to one core, each run's wall time and outcome, side by side with the same run on the quiet host.
 
-    source scripts/env.sh && python bench/busy_host.py [--runs 3] [--quiet-runs 1] [--hog-cores 1]
-                                                      [-- PYTEST ARGS...]
+    python3 bench/busy_host.py [--runs 3] [--quiet-runs 1] [--hog-cores 1] [--logs DIR] [-- PYTEST ARGS...]
+
+(any Python 3: it needs the standard library only, and the test command sets the tree up on its first run).
 
 A hog is one process per core of ``--hog-cores`` spinning at full speed, pinned to the first cores
 (``taskset``-like, with ``os.sched_setaffinity``) at normal priority: a browser tab, a virus scanner, the
@@ -33,14 +34,18 @@ def _spin(core: int) -> None:
         pass
 
 
-def _suite(args: list[str]) -> tuple[float, int, int, list[str], int]:
+def _suite(args: list[str], log: Path) -> tuple[float, int, int, list[str], int]:
+    """One run of the test command, its whole output in ``log``: wall time (s), passed, failed, their names, rc."""
     t0 = time.monotonic()
-    p = subprocess.run(['bash', str(ROOT / 'scripts' / 'test.sh'), '-q', '-p', 'no:randomly', *args],
-                       capture_output=True, text=True, cwd=ROOT)
+    with log.open('w') as f:
+        p = subprocess.run(['bash', str(ROOT / 'scripts' / 'test.sh'), '-q', '-p', 'no:randomly', *args],
+                           stdout=f, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
     wall = time.monotonic() - t0
-    out = p.stdout + p.stderr
-    passed = sum(int(n) for n in re.findall(r'(\d+) passed', out.splitlines()[-1] if out else ''))
-    failed = sum(int(n) for n in re.findall(r'(\d+) (?:failed|error)', out.splitlines()[-1] if out else ''))
+    out = log.read_text(errors='replace')
+    # pytest's last line: "== 2 failed, 622 passed, 6 warnings in 677.71s (0:11:17) =="
+    summary = ([ln for ln in out.splitlines() if re.match(r'^=+ .* in [\d.]+s', ln)] or [''])[-1]
+    passed = sum(int(n) for n in re.findall(r'(\d+) passed', summary))
+    failed = sum(int(n) for n in re.findall(r'(\d+) (?:failed|errors?)\b', summary))
     names = re.findall(r'^(?:FAILED|ERROR) (\S+)', out, re.M)
     return wall, passed, failed, names, p.returncode
 
@@ -50,10 +55,12 @@ def main() -> int:
     ap.add_argument('--runs', type=int, default=3, help='runs beside the hog')
     ap.add_argument('--quiet-runs', type=int, default=1, help='runs on the quiet host, first')
     ap.add_argument('--hog-cores', type=int, default=1, help='cores the hog spins on')
+    ap.add_argument('--logs', type=Path, default=Path('bench-busy-host'), help="each run's whole output here")
     ap.add_argument('pytest', nargs=argparse.REMAINDER, help='after --: arguments of the test command')
     a = ap.parse_args()
     extra = a.pytest[1:] if a.pytest[:1] == ['--'] else a.pytest
-    print(f'host: {os.cpu_count()} cores; suite: bash scripts/test.sh {" ".join(extra)}')
+    a.logs.mkdir(parents=True, exist_ok=True)
+    print(f'host: {os.cpu_count()} cores; suite: bash scripts/test.sh {" ".join(extra)}; logs in {a.logs}/')
     print(f'{"run":>4} {"host":6} {"wall s":>8} {"passed":>7} {"failed":>7}  failures')
     rows: list[tuple[str, float, int]] = []
     for i in range(a.quiet_runs + a.runs):
@@ -63,7 +70,7 @@ def main() -> int:
         for h in hogs:
             h.start()
         try:
-            wall, passed, failed, names, rc = _suite(extra)
+            wall, passed, failed, names, rc = _suite(extra, a.logs / f'run{i + 1}-{"hog" if hog else "quiet"}.log')
         finally:
             for h in hogs:
                 h.kill()
