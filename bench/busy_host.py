@@ -42,8 +42,8 @@ def _suite(args: list[str], log: Path) -> tuple[float, int, int, list[str], int]
                            stdout=f, stderr=subprocess.STDOUT, text=True, cwd=ROOT)
     wall = time.monotonic() - t0
     out = log.read_text(errors='replace')
-    # pytest's last line: "== 2 failed, 622 passed, 6 warnings in 677.71s (0:11:17) =="
-    summary = ([ln for ln in out.splitlines() if re.match(r'^=+ .* in [\d.]+s', ln)] or [''])[-1]
+    # pytest's summary line: "2 failed, 622 passed, 6 warnings in 677.71s (0:11:17)" (in = ... = without -q)
+    summary = ([ln for ln in out.splitlines() if re.search(r'\d+ (?:passed|failed)\b.* in [\d.]+s', ln)] or [''])[-1]
     passed = sum(int(n) for n in re.findall(r'(\d+) passed', summary))
     failed = sum(int(n) for n in re.findall(r'(\d+) (?:failed|errors?)\b', summary))
     names = re.findall(r'^(?:FAILED|ERROR) (\S+)', out, re.M)

@@ -38,6 +38,7 @@ import pytest
 
 from rlt_analysis.bag import BagSource
 from rlt_bringup.isolation import lock_dir
+from rlt_bringup.processes import ShmJanitor
 from rlt_cli import RLT, rlt, run_env
 from rlt_common.stopping import ORPHANED
 from rlt_recorder.mcap_storage import CHUNK_SIZE
@@ -111,6 +112,7 @@ class Outcome:
     stderr: str = ''
     left: list[str] = field(default_factory=list)
     shm: list[str] = field(default_factory=list)
+    used_shm: set[str] = field(default_factory=set)  # /dev/shm names the run's processes mapped or held open
     report_code: int | None = None
     report_err: str = ''
     error: str = ''
@@ -245,6 +247,17 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
             time.sleep(0.01)
         o.t_release = time.monotonic()
     threading.Thread(target=watch_claim, daemon=True).start()
+
+    noted = threading.Event()
+
+    def note_shm() -> None:
+        # what this run's processes use, for test_nothing_is_left_in_dev_shm: with two test workers the host's
+        # /dev/shm also holds the other worker's files, which are not this run's to remove
+        while not noted.wait(0.1):
+            for pid in _procs(marker) | {p.pid: ''}:
+                o.used_shm |= {f.removeprefix('/dev/shm/') for f in ShmJanitor.files_of(pid)}
+    noting = threading.Thread(target=note_shm, daemon=True)
+    noting.start()
     try:
         deadline = time.monotonic() + 120
         mcap = out / 'bags' / 'rlt' / 'rlt.mcap'
@@ -321,19 +334,20 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
             p.kill()
             p.wait()
         reader.join(timeout=10)
+        noted.set()
+        noting.join()
         o.stderr = ''.join(err_buf)
         o.wall_s = time.monotonic() - t0
     return o
 
 
-SHM: dict[str, set[str]] = {}  # /dev/shm before and after all the scenarios
+SHM: dict[str, set[str]] = {}  # /dev/shm files the scenarios' processes used, and those left after all of them
 
 
 @pytest.fixture(scope='module')
 def outcomes(request, tmp_path_factory) -> dict[str, Outcome]:
     base = tmp_path_factory.mktemp('kill')
     done: dict[str, Outcome] = {}
-    SHM['before'] = _shm_files()
     selected = {getattr(item, 'callspec', None) and item.callspec.id for item in request.session.items}
     wanted = [s for s in SCENARIOS if s.id in selected] or SCENARIOS
     # Accelerated runs three at a time, then real-time ones four at a time (never beside accelerated ones,
@@ -343,14 +357,15 @@ def outcomes(request, tmp_path_factory) -> dict[str, Outcome]:
         with ThreadPoolExecutor(max_workers=workers) as pool:
             for sc, o in zip(batch, pool.map(lambda s: _execute(s, base), batch)):
                 done[sc.id] = o
-    SHM['after'] = _shm_files() - _shm_in_use()
+    SHM['used'] = set().union(*(o.used_shm for o in done.values()))
+    SHM['left'] = (SHM['used'] & _shm_files()) - _shm_in_use()
     return done
 
 
 def test_nothing_is_left_in_dev_shm(outcomes):
     """Once every run has ended, no shared-memory file any of them made is left (each rlt removes what its
     processes used and no live process still uses; the last run out removes the host's shared ports)."""
-    assert not SHM['after'] - SHM['before'], sorted(SHM['after'] - SHM['before'])
+    assert SHM['used'] and not SHM['left'], sorted(SHM['left'])  # the runs used shared memory; none of it is left
 
 
 def _messages(bag: BagSource, topics: set[str]) -> list:

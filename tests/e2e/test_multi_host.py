@@ -25,18 +25,25 @@ from rlt_cli import REPO, RLT, rlt, run_env
 WHY = netns_unavailable() or ('' if shutil.which('nft') else 'no nft (Debian: apt-get install nftables)')
 pytestmark = pytest.mark.skipif(bool(WHY), reason=WHY)
 DURATION = '1'  # 100 steps
+#: The intruder's record: 200 steps. Its participant has Fast DDS' defaults (3-s announcements and heartbeats): in
+#: one fresh-clone suite the recorder of a 100-step run, which starts with the run, refused no forged heartbeat,
+#: most likely because across the lossy link it had not matched that writer yet when the run ended.
+INTRUDER_DURATION = '2'
 REMOTE = ('numerical_node', 'actuator_node')
 HOST_OF = {'numerical_node': 'num', 'actuator_node': 'act'}
 DOMAIN = '17'  # each test's hosts are a network of their own: no other run on this machine can reach it
 
 
-@pytest.fixture(scope='module')
-def single_host(tmp_path_factory) -> bytes:
+def _single_host(out: Path, duration: str) -> bytes:
     """The per-step history of the same run on one host."""
-    out = tmp_path_factory.mktemp('single')
-    r = rlt('run', 'paper-simulation', '--method', 'rlt', '--duration', DURATION, '--out', str(out), '--quiet')
+    r = rlt('run', 'paper-simulation', '--method', 'rlt', '--duration', duration, '--out', str(out), '--quiet')
     assert r.returncode == 0, r.stderr[-2000:]
     return (out / 'histories' / 'rlt.csv').read_bytes()
+
+
+@pytest.fixture(scope='module')
+def single_host(tmp_path_factory) -> bytes:
+    return _single_host(tmp_path_factory.mktemp('single'), DURATION)
 
 
 def _files(tmp: Path) -> tuple[Path, Path]:
@@ -184,11 +191,12 @@ print(json.dumps(sent), flush=True)
 '''
 
 
-def test_intruder_is_refused_and_counted(tmp_path, single_host):
+def test_intruder_is_refused_and_counted(tmp_path):
+    single_host = _single_host(tmp_path / 'single', INTRUDER_DURATION)
     key, session = _files(tmp_path)
     stop, ready = tmp_path / 'stop-intruder', tmp_path / 'intruder-ready'
     with Hosts(['lab', 'num', 'act', 'x'], loss=1) as h:
-        procs = _start_remote(h, tmp_path, key, session, False)
+        procs = _start_remote(h, tmp_path, key, session, False, INTRUDER_DURATION)
         # a plain ROS 2 process: Fast DDS' defaults on the subnet (no profile of rlt's)
         env = {k: v for k, v in _env(h, 'x', tmp_path, False).items() if k != 'FASTRTPS_DEFAULT_PROFILES_FILE'}
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
@@ -199,7 +207,7 @@ def test_intruder_is_refused_and_counted(tmp_path, single_host):
         while not ready.exists():
             assert time.monotonic() < deadline and intruder.poll() is None, 'the intruder found no status'
             time.sleep(0.05)
-        lab = _run_lab(h, tmp_path, key, session, False)
+        lab = _run_lab(h, tmp_path, key, session, False, INTRUDER_DURATION)
         codes = _finish(procs, lab, 300)
         stop.write_text('')
         out, err = intruder.communicate(timeout=60)
