@@ -191,15 +191,18 @@ def test_recorder_in_process_records_the_graph_without_loss(tmp_path):
         for n in nodes + [rec]:
             n.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    # the actuator was armed in-process before the recorder existed: its four transition events (configure and
-    # activate, two each) are in no bag, and the account says so; everything else is there
+    # the actuator was armed in-process as it was made, before the recorder had discovered its topics: its four
+    # transition events (configure and activate, two each) are usually in no bag (beside a CPU hog the recorder
+    # once matched their writer first and got all four); whichever, the account says what the bag holds
+    src = BagSource(tmp_path / 'bag')
+    got = sum(1 for _ in src.messages({'/actuator_node/transition_event'}))
     arming = acc['topics']['/actuator_node/transition_event']
-    assert (arming['published'], arming['recorded'], arming['lost']) == (4, 0, 4), acc
-    assert acc['lost_messages'] == 4 and not acc['lossless']
-    assert {t: v['lost'] for t, v in acc['topics'].items() if v['lost']} == {'/actuator_node/transition_event': 4}
+    assert (arming['published'], arming['recorded'], arming['lost']) == (4, got, 4 - got), acc
+    assert acc['lost_messages'] == 4 - got and acc['lossless'] == (got == 4)
+    assert {t: v['lost'] for t, v in acc['topics'].items() if v['lost']} == (
+        {'/actuator_node/transition_event': 4 - got} if got < 4 else {})
     assert acc['topics']['/rlt/target']['recorded'] == acc['topics']['/rlt/restoring_force']['recorded'] == 10
     assert acc['topics']['/rlt/setpoints']['recorded'] == acc['topics']['/rlt/setpoints']['published'] > 10
-    src = BagSource(tmp_path / 'bag')
     forces = [m.force for _, _, m in src.messages({'/rlt/restoring_force'})]
     off = run_offline(rc)
     np.testing.assert_allclose(forces, off.force[1:11], rtol=1e-12, atol=1e-12 * np.max(np.abs(off.force)))

@@ -229,14 +229,17 @@ def test_realtime_upload_feeds_the_controller_clock_ahead(faulty):
     expect = ref.apply(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=0, cycle_sample=0, count=n,
                                  held=False, end_of_cycle=False, end_of_test=True, command=cmd))
     got, held = {}, 0
+    lead = 0.5  # s of commands submitted ahead of the controller's clock
     try:
         br = link.bridge
         br.activate()
         t0, k = time.monotonic(), 0
-        deadline = t0 + 30.0
+        deadline, last, stall = t0 + 30.0, t0, 0.0
         while len(got) < n:
-            assert time.monotonic() < deadline, f'{len(got)} of {n} samples back'
-            while k < n and k < (time.monotonic() - t0) * 1000 + 500:
+            now = time.monotonic()
+            assert now < deadline, f'{len(got)} of {n} samples back'
+            stall, last = max(stall, now - last), now  # this process's longest stall, as its loop saw it
+            while k < n and k < (time.monotonic() - t0) * 1000 + lead * 1000:
                 br.write(Setpoints(cycle=1, attempt=1, phase=Phase.LOAD, sample_index=k, cycle_sample=k, count=10,
                                     held=False, end_of_cycle=False, end_of_test=k + 10 == n, command=cmd[k:k + 10]))
                 k += 10
@@ -249,7 +252,11 @@ def test_realtime_upload_feeds_the_controller_clock_ahead(faulty):
             time.sleep(0.0005)
     finally:
         link.close()
-    assert held == 0 and link.core.stats.underruns == 0
+    if held and stall >= lead - 0.1:
+        # The emulator's clock runs in this process: a stall of the process longer than the lead (less 0.1 s for a
+        # lost block's recovery, 20-ms timeouts) holds the controller for want of commands it was not yet sent.
+        pytest.skip(f'the host stalled this process {stall:.2f} s, about the {lead} s lead: {held} holds')
+    assert held == 0 and link.core.stats.underruns == 0, f'longest stall of this process {stall:.3f} s'
     np.testing.assert_allclose([got[i] for i in range(n)], expect.force, rtol=0, atol=1e-9 * 300)
     if faulty:
         assert link.bridge.stats.resent > 0 and link.bridge.stats.trajectories == n // 10
