@@ -98,7 +98,10 @@ def test_realtime_run_rides_out_a_stalled_restart_node_and_equals_accelerated(tm
     # but never emptied it: no underrun, the specimen never knew.
     assert float(stream['lateness_max_s']) >= 0.9 * STALL_S
     assert int(play['underruns']) == 0 and play['level'] == 0
-    assert float(play['buffer_level_min_samples']) <= (1.0 - 0.8 * STALL_S) * 1000
+    # drained by about the stall from the level the buffer had reached: the 1-s lead or more (its depth is 1.2 s;
+    # beside a CPU hog one run's minimum was 750 samples, which a drain measured from 1000 alone failed)
+    lo, hi = float(play['buffer_level_min_samples']), float(play['buffer_level_max_samples'])
+    assert hi >= 0.9 * 1000 and lo <= hi - 0.8 * STALL_S * 1000, (lo, hi)
     assert int(play['samples_played']) == int(stream['samples_sent'])
     rep = json.loads((out / 'report' / 'metrics.json').read_text())['runs']['rlt']
     assert rep['realtime']['playback']['underruns'] == 0 and rep['ended'] == 'finished'
