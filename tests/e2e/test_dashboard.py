@@ -83,8 +83,13 @@ def test_live_dashboard_follows_a_run_and_stops_it(tmp_path):
         driver.find_element('id', 'confirm-yes').click()
         answer = wait_for('the stop answer', lambda: _js(driver, 'return window.rltDash.stopAnswer'), 15)
         assert answer['accepted'] is True, answer
-        banner = wait_for('the page to say the specimen is at rest', lambda: 'at rest' in (
-            driver.find_element('id', 'banner').text) and driver.find_element('id', 'banner').text, 60)
+        try:
+            banner = wait_for('the page to say the specimen is at rest', lambda: 'at rest' in (
+                driver.find_element('id', 'banner').text) and driver.find_element('id', 'banner').text, 60)
+        except AssertionError as exc:  # seen once beside a CPU hog: say what the page and rlt said
+            raise AssertionError(f'{exc}; the banner: {driver.find_element("id", "banner").text!r}; the page\'s '
+                                 f'nodes: {_js(driver, "return JSON.stringify(window.rltDash.state.nodes)")}; '
+                                 f'rlt: {(tmp_path / "rlt.log").read_text()[-2000:]}') from None
         assert 'operator stop' in banner, banner
         driver.save_screenshot(str(ARTIFACTS / 'dashboard-stopped.png'))
         assert proc.wait(timeout=120) == 1  # the test was aborted, by the operator
