@@ -249,3 +249,25 @@ def test_dashboard_address_argument():
     for bad in ('', 'x', '70000', ':80'):
         with pytest.raises(ConfigError, match='expected \\[ADDRESS:\\]PORT'):
             parse_address(bad)
+
+
+def test_the_dashboard_leaves_the_idle_class_once_the_graph_has_stopped():
+    """rlt raises every thread of the run's dashboard to the normal class before it stops it, so a dashboard the
+    busy host left behind catches up with the end (the return to rest) and pushes it to its pages."""
+    import subprocess
+    import sys
+    from rlt_bringup.dashboard_run import normal_priority
+    code = ('import os, threading, time; [os.sched_setscheduler(int(t), os.SCHED_IDLE, os.sched_param(0)) '
+            'for t in os.listdir("/proc/self/task")]; threading.Thread(target=time.sleep, args=(30,)).start(); '
+            'print(flush=True); time.sleep(30)')
+    p = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE)
+    try:
+        assert p.stdout is not None and p.stdout.readline() == b'\n'  # both threads are up, in the idle class
+        tids = [int(t) for t in os.listdir(f'/proc/{p.pid}/task')]
+        assert len(tids) == 2 and {os.sched_getscheduler(t) for t in tids} == {os.SCHED_IDLE}
+        assert normal_priority(p.pid)
+        assert {os.sched_getscheduler(t) for t in tids} == {os.SCHED_OTHER}
+    finally:
+        p.kill()
+        p.wait()
+    assert not normal_priority(p.pid)  # a process that has gone: nothing to change, no error

@@ -141,11 +141,37 @@ def _last_line(log: Path) -> str:
     return lines[-1] if lines else ''
 
 
+#: Once the graph has stopped, its dashboard runs at the normal priority this long (s) before it is stopped: on a
+#: busy host the idle class had left it behind (beside a CPU hog a page never showed the return to rest), and the
+#: page is pushed every 0.5 s. It exits sooner by itself when rlt is gone.
+END_LINGER = 1.5
+
+
+def normal_priority(pid: int) -> bool:
+    """Every thread of process ``pid`` back from the idle class to the normal one (``SCHED_OTHER``): the graph
+    has stopped, so the dashboard may catch up on what it was late for. Returns whether any thread was changed."""
+    try:
+        tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+    except OSError:
+        return False
+    done = False
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+            done = True
+        except OSError:
+            pass  # a thread that has just ended
+    return done
+
+
 def end_dashboard(proc: Any) -> None:
-    """The run has ended: its dashboard stops (SIGTERM; killed if it has not exited within 5 s)."""
+    """The run has ended: its dashboard catches up at the normal priority for :data:`END_LINGER`, then stops
+    (SIGTERM; killed if it has not exited within 5 s)."""
     import signal
     if proc is None:
         return
+    if proc.alive and normal_priority(proc.proc.pid):
+        proc.wait(END_LINGER)
     proc.signal(signal.SIGTERM)
     if not proc.wait(5.0):
         proc.kill()
