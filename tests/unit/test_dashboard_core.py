@@ -256,6 +256,7 @@ def test_the_dashboard_leaves_the_idle_class_once_the_graph_has_stopped():
     busy host left behind catches up with the end (the return to rest) and pushes it to its pages."""
     import subprocess
     import sys
+
     from rlt_bringup.dashboard_run import normal_priority
     code = ('import os, threading, time; [os.sched_setscheduler(int(t), os.SCHED_IDLE, os.sched_param(0)) '
             'for t in os.listdir("/proc/self/task")]; threading.Thread(target=time.sleep, args=(30,)).start(); '
