@@ -150,18 +150,8 @@ END_LINGER = 1.5
 def normal_priority(pid: int) -> bool:
     """Every thread of process ``pid`` back from the idle class to the normal one (``SCHED_OTHER``): the graph
     has stopped, so the dashboard may catch up on what it was late for. Returns whether any thread was changed."""
-    try:
-        tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
-    except OSError:
-        return False
-    done = False
-    for tid in tids:
-        try:
-            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
-            done = True
-        except OSError:
-            pass  # a thread that has just ended
-    return done
+    from rlt_common.scheduling import set_policy
+    return set_policy(pid, os.SCHED_OTHER)
 
 
 def end_dashboard(proc: Any) -> None:

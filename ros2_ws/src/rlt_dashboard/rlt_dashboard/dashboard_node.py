@@ -29,6 +29,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from rlt_common.errors import ConfigError
+from rlt_common.scheduling import set_policy
 from rlt_dashboard.params import PARAMETERS, DashboardParams
 from rlt_dashboard.state import DashboardState, fed
 
@@ -44,19 +45,9 @@ def idle_priority() -> bool:
     """Run this process (and every thread it starts from now on: call it first) only on CPU time nothing else
     wants (Linux ``SCHED_IDLE``): the dashboard never takes a core from the graph, however busy the host. A busy
     host delays the page, never the test. Returns whether it was applied."""
-    try:
-        policy, param = os.SCHED_IDLE, os.sched_param(0)  # type: ignore[attr-defined, unused-ignore]
-        tids = [int(t) for t in os.listdir('/proc/self/task')]  # those started on import (OpenBLAS's) too
-    except (AttributeError, OSError):
-        return False
-    done = False
-    for tid in tids:
-        try:
-            os.sched_setscheduler(tid, policy, param)
-            done = True
-        except OSError:
-            pass
-    return done
+    policy = getattr(os, 'SCHED_IDLE', None)
+    # 'self': the threads started on import (OpenBLAS's) too
+    return policy is not None and set_policy('self', policy)
 
 
 def web_dir() -> Path:
