@@ -22,13 +22,16 @@ if ! { command -v chromium && command -v chromedriver; } >/dev/null 2>&1 && [ "$
 fi
 source "$ROOT/scripts/env.sh"
 cd "$ROOT"
-# Stale Fast DDS shared-memory files left by killed processes make new participants spin: remove ours that
-# no live process maps or holds open. (Deleting the files of a live graph breaks its shared-memory transport:
-# an earlier version of this line did, and aborted a real-time run going on beside the tests.)
-in_use="$( (cat /proc/[0-9]*/maps 2>/dev/null; ls -l /proc/[0-9]*/fd/ 2>/dev/null) | grep -o '/dev/shm/[^ ]*' | sort -u || true)"
+# Stale Fast DDS shared-memory files left by killed processes make new participants spin: remove ours of which
+# no file (segment, its _el lock, its sem.*_mutex) is mapped or held open by a live process. (Deleting the files
+# of a live graph breaks its shared-memory transport: an earlier version of this line did, and aborted a
+# real-time run going on beside the tests; a port's mutex is mapped only while locked, so its segment counts.)
+in_use="$( (cat /proc/[0-9]*/maps 2>/dev/null; ls -l /proc/[0-9]*/fd/ 2>/dev/null) | grep -o '/dev/shm/[^ ]*' \
+  | sed -e 's|^/dev/shm/||' -e 's|^sem\.||' -e 's|_mutex$||' -e 's|_el$||' | sort -u || true)"
 for f in /dev/shm/fastrtps_* /dev/shm/sem.fastrtps_*; do
   [ -O "$f" ] || continue
-  grep -qxF "$f" <<<"$in_use" && continue
+  base="${f#/dev/shm/}"; base="${base#sem.}"; base="${base%_mutex}"; base="${base%_el}"
+  grep -qxF "$base" <<<"$in_use" && continue
   find "$f" -maxdepth 0 -mmin +1 -delete 2>/dev/null || true
 done
 # Two workers (pytest-xdist), each test file whole on one (module fixtures, such as the kill matrix's runs, run

@@ -162,20 +162,11 @@ def _shm_files() -> set[str]:
     return {f for f in os.listdir('/dev/shm') if 'fastrtps' in f or 'fastdds' in f}
 
 
-def _shm_in_use() -> set[str]:
-    """Fast DDS files of /dev/shm some live process maps or holds open (another run's, running now)."""
-    used = set()
-    for p in Path('/proc').iterdir():
-        if not p.name.isdigit():
-            continue
-        try:
-            used |= {line.rsplit('/dev/shm/', 1)[1].split()[0] for line in (p / 'maps').read_text().splitlines()
-                     if '/dev/shm/' in line}
-            used |= {os.readlink(fd).rsplit('/', 1)[1] for fd in (p / 'fd').iterdir()
-                     if os.readlink(fd).startswith('/dev/shm/')}
-        except OSError:
-            continue
-    return used
+def _shm_left(names: set[str]) -> set[str]:
+    """Those of the /dev/shm ``names`` that exist and belong to no Fast DDS object a live process uses (a port
+    another worker's process has open keeps its named mutex, which it maps only for a moment)."""
+    busy = ShmJanitor.groups_in_use()
+    return {f for f in names & _shm_files() if ShmJanitor.group(f) not in busy}
 
 
 def _text(path: Path) -> str:
@@ -208,7 +199,7 @@ def _own_shm(out: Path, before: set[str]) -> list[str]:
         digits = f.removeprefix('sem.').removeprefix('fastrtps_port').removesuffix('_mutex').removesuffix('_el')
         if f.removeprefix('sem.').startswith('fastrtps_port') and digits.isdigit() and int(digits) in ports:
             own.append(f)
-    return sorted(set(own) - _shm_in_use())
+    return sorted(_shm_left(set(own)))
 
 
 def _execute(sc: Scenario, base: Path) -> Outcome:
@@ -358,7 +349,7 @@ def outcomes(request, tmp_path_factory) -> dict[str, Outcome]:
             for sc, o in zip(batch, pool.map(lambda s: _execute(s, base), batch)):
                 done[sc.id] = o
     SHM['used'] = set().union(*(o.used_shm for o in done.values()))
-    SHM['left'] = (SHM['used'] & _shm_files()) - _shm_in_use()
+    SHM['left'] = _shm_left(SHM['used'])
     return done
 
 

@@ -206,21 +206,37 @@ class ShmJanitor:
             self.seen |= self.files_of(pid)
 
     @staticmethod
-    def companions(path: str) -> set[str]:
-        """A Fast DDS file and the ones that go with it: ``<name>``, ``<name>_el`` (its lock) and
-        ``sem.<name>_mutex`` (the named mutex of a port), which are not always mapped when noted."""
-        d, name = os.path.split(path)
-        base = name.removeprefix('sem.').removesuffix('_mutex').removesuffix('_el')
+    def group(path: str) -> str:
+        """The Fast DDS object a file belongs to: ``<name>``, ``<name>_el`` (its lock) and ``sem.<name>_mutex``
+        (the named mutex of a port) are one object, whatever directory they are in."""
+        return os.path.basename(path).removeprefix('sem.').removesuffix('_mutex').removesuffix('_el')
+
+    @classmethod
+    def companions(cls, path: str) -> set[str]:
+        """A Fast DDS file and the ones that go with it, which are not always mapped when noted."""
+        d, base = os.path.dirname(path), cls.group(path)
         return {os.path.join(d, base), os.path.join(d, f'{base}_el'), os.path.join(d, f'sem.{base}_mutex')}
 
+    @classmethod
+    def groups_in_use(cls) -> set[str]:
+        """The Fast DDS objects some live process on the host maps or holds open (any file of the group)."""
+        used: set[str] = set()
+        for proc in Path('/proc').iterdir():
+            if proc.name.isdigit():
+                used |= {cls.group(f) for f in cls.files_of(proc.name)}
+        return used
+
     def clean(self) -> list[str]:
-        """Remove the noted files (and their companions) no live process uses; returns them."""
+        """Remove the noted files (and their companions) of objects no live process uses; returns them.
+
+        A port's named mutex is opened only for a moment, so it is mapped by nobody while another run's
+        process still uses the port; it stays as long as any file of its object is in use.
+        """
         left = {f for seen in self.seen for f in self.companions(seen) if os.path.exists(f)}
         if not left:
             return []
-        for proc in Path('/proc').iterdir():
-            if proc.name.isdigit():
-                left -= self.files_of(proc.name)
+        busy = self.groups_in_use()
+        left = {f for f in left if self.group(f) not in busy}
         removed = []
         for f in sorted(left):
             try:
