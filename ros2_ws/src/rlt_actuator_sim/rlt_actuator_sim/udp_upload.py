@@ -44,8 +44,8 @@ class _Pending:
 
     Attributes:
         tid: Its trajectory number. chunks: ``(first sample, count, commands)`` per UPLOAD block.
-        fb: The feedback awaited. started: its START was echoed. last_action: when it was last sent or asked
-        for (monotonic s). tries: resends since the last progress. refused: its START came before the
+        fb: The feedback awaited. started: its START was echoed, or its feedback came (the echo was lost).
+        last_action: when it was last sent or asked for (monotonic s). tries: resends since the last progress. refused: its START came before the
         trajectory ahead of it was queued (NACK gap): it is retried once that one starts.
     """
 
@@ -165,13 +165,13 @@ class UdpUploadHardware(UdpLink, QueuedHardware):
                     break
                 if queued.fb.overlaps(d) and queued.fb.take(d, self.stats):
                     queued.tries = 0
+                    if not queued.started:  # its START's answer was lost: the controller plays it all the same
+                        self._mark_started(queued)
             return
         pend = next((p for p in self._pending if p.tid == d.trajectory), None)
         if d.type is MessageType.START and pend is not None:
             if not pend.started:
-                pend.started = True
-                pend.tries = 0
-                self.stats.trajectories += 1
+                self._mark_started(pend)
                 nxt = next((p for p in self._pending if not p.started), None)
                 if nxt is not None and self._go and nxt.tid > pend.tid and nxt.refused:
                     self._send_start(nxt)  # it was refused while this one was not queued yet
@@ -198,6 +198,11 @@ class UdpUploadHardware(UdpLink, QueuedHardware):
             else:
                 raise SafetyError(f'controller {self.where} refused a trajectory: {nack_reason(d.reason)} '
                                   f'(it expects sample {d.sample_index})')
+
+    def _mark_started(self, pend: _Pending) -> None:
+        pend.started = True
+        pend.tries = 0
+        self.stats.trajectories += 1
 
     def _is_next(self, pend: _Pending) -> bool:
         """Every trajectory before ``pend`` has started (the controller queues them in order)."""
