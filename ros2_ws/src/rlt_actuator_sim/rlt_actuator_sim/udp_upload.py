@@ -45,8 +45,9 @@ class _Pending:
     Attributes:
         tid: Its trajectory number. chunks: ``(first sample, count, commands)`` per UPLOAD block.
         fb: The feedback awaited. started: its START was echoed, or its feedback came (the echo was lost).
-        last_action: when it was last sent or asked for (monotonic s). tries: resends since the last progress. refused: its START came before the
-        trajectory ahead of it was queued (NACK gap): it is retried once that one starts.
+        last_action: when it was last sent or asked for (monotonic s). tries: resends since the last progress.
+        refused: its START came before the trajectory ahead of it was queued (NACK gap): it is retried once that
+        one starts.
     """
 
     tid: int
