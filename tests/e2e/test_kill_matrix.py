@@ -150,6 +150,14 @@ def _procs(marker: str) -> dict[int, str]:
     return found
 
 
+def _alive(pid: int) -> bool:
+    """``pid`` runs (a zombie, exited but not yet reaped by rlt, has an empty command line)."""
+    try:
+        return bool(Path(f'/proc/{pid}/cmdline').read_bytes())
+    except OSError:
+        return False
+
+
 def _pid_of(name: str, marker: str) -> int | None:
     exe = NODE_EXE.get(name)
     for pid, cmd in _procs(marker).items():
@@ -244,7 +252,7 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
     def note_shm() -> None:
         # what this run's processes use, for test_nothing_is_left_in_dev_shm: with two test workers the host's
         # /dev/shm also holds the other worker's files, which are not this run's to remove
-        while not noted.wait(0.1):
+        while not noted.wait(0.3):  # a scan of /proc and of each process's maps: 1-3 ms of this worker's CPU
             for pid in _procs(marker) | {p.pid: ''}:
                 o.used_shm |= {f.removeprefix('/dev/shm/') for f in ShmJanitor.files_of(pid)}
     noting = threading.Thread(target=note_shm, daemon=True)
@@ -257,14 +265,16 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
                 assert p.poll() is None and time.monotonic() < deadline, 'the nodes did not start'
                 time.sleep(0.01)
         elif sc.when == 'end':
-            seen = False
-            while True:  # the numerical node exits right after the last step: the test is at its very end
-                alive = _pid_of('numerical_node', marker) is not None
-                seen = seen or alive
-                if seen and not alive:
-                    break
+            numerical = None
+            while numerical is None:
+                numerical = _pid_of('numerical_node', marker)
+                assert p.poll() is None and time.monotonic() < deadline, 'the numerical node did not start'
+                time.sleep(0.01)
+            # the numerical node exits right after the last step: the test is at its very end (its /proc entry,
+            # not a scan of /proc, is watched: the moment is short)
+            while _alive(numerical):
                 assert p.poll() is None and time.monotonic() < deadline, 'the run ended unseen'
-                time.sleep(0.005)
+                time.sleep(0.002)
         elif sc.target == 'operator':
             while '"domain"' not in _text(out / '.rlt.lock'):
                 assert p.poll() is None and time.monotonic() < deadline, 'the run did not claim a domain'

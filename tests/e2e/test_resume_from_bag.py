@@ -119,9 +119,9 @@ def _stop(cut: Cut, base: Path) -> Stopped:
             mcap = out / 'bags' / 'rlt' / 'rlt.mcap'
             if cut.kind == 'realtime':  # a random cycle of ten: the test's own forces say where it is
                 want = int(rng.integers(3, 7))
-                while _steps_done(out) < want:
+                while _steps_done(out) < want:  # a read of the bag so far: chunks come every second anyway
                     assert p.poll() is None and time.monotonic() < deadline, 'the run did not get that far'
-                    time.sleep(0.05)
+                    time.sleep(0.25)
             while not (mcap.exists() and mcap.stat().st_size > size):
                 assert p.poll() is None and time.monotonic() < deadline, 'the run did not get that far'
                 time.sleep(0.005)

@@ -4,9 +4,11 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from rlt_common.errors import ConfigError, ModelError
-from rlt_numerical.structure import CentralDifference, SdofFrame, pure_numerical_reference
+from rlt_numerical.structure import CentralDifference, SdofFrame, brent_root, pure_numerical_reference
 
 FRAME = SdofFrame(1.62e6, 2.879e5, 3.2e7)
 
@@ -90,3 +92,30 @@ def run_forced(cd, ag):
     for _ in range(len(ag) - 1):
         d.append(cd.step(0.0))
     return np.array(d)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(1e3, 1e9), st.floats(-1e3, 1e3), st.floats(1e2, 1e7), st.floats(0.05, 1.5),
+       st.floats(1e-4, 1e-1), st.floats(-1.0, 1.0))
+def test_brent_root_finds_the_root_scipy_finds(k, rhs, cdamp, alpha, dt, d_im1):
+    """The reference's own Brent method stops where scipy's brentq does, to its tolerance, on the step
+    equation it solves: k x - rhs + C sgn(v)|v|^alpha = 0, v = (x - d_{i-1}) / (2 dt), increasing in x."""
+    from scipy.optimize import brentq
+
+    def g(x: float) -> float:
+        v = (x - d_im1) / (2 * dt)
+        return k * x - rhs + cdamp * math.copysign(abs(v) ** alpha, v)
+
+    x0 = rhs / k
+    lo, hi = x0 - 1.0 - 2 * abs(x0) - abs(d_im1), x0 + 1.0 + 2 * abs(x0) + abs(d_im1)
+    assume(g(lo) < 0 < g(hi))
+    tol = 1e-18 + 4 * np.finfo(float).eps * abs(x0)
+    ours, theirs = brent_root(g, lo, hi), brentq(g, lo, hi, xtol=1e-18, rtol=4 * np.finfo(float).eps, maxiter=200)
+    # each is within its tolerance of the true root, so of each other within twice it (and a few ulps)
+    assert abs(ours - theirs) <= 2 * tol + 8 * np.spacing(max(abs(ours), abs(theirs))), (ours, theirs)
+
+
+def test_brent_root_refuses_a_bracket_without_a_sign_change():
+    with pytest.raises(ModelError, match='no sign change'):
+        brent_root(lambda x: x * x + 1.0, -1.0, 1.0)
+    assert brent_root(lambda x: x - 0.25, 0.25, 1.0) == 0.25

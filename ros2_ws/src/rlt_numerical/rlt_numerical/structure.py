@@ -164,6 +164,67 @@ class CentralDifference:
 VelocityMethod = Literal['implicit', 'backward']
 
 
+def brent_root(f: Callable[[float], float], a: float, b: float, xtol: float = 1e-18,
+               rtol: float = 4 * 2.220446049250313e-16, maxiter: int = 200) -> float:
+    """A root of ``f`` in ``[a, b]`` by Brent's method (inverse quadratic interpolation, secant and bisection).
+
+    The same method and stopping rule as ``scipy.optimize.brentq`` (converged once the bracket's half width is
+    under ``(xtol + rtol |x|) / 2``), here because importing ``scipy.optimize`` costs 0.5 s of CPU at every
+    ``rlt`` start, which needs the reference and nothing else of it.
+
+    Args:
+        f: The function; ``f(a)`` and ``f(b)`` must differ in sign (or one be 0).
+        a, b: The bracket.
+        xtol, rtol: Absolute and relative tolerance on the root (its unit).
+        maxiter: Iterations before :class:`ModelError`.
+
+    Returns:
+        The root, to the tolerance.
+    """
+    fa, fb = f(a), f(b)
+    if fa == 0.0:
+        return a
+    if fb == 0.0:
+        return b
+    if (fa > 0) == (fb > 0):
+        raise ModelError(f'no sign change of the reference step equation in [{a!r}, {b!r}]')
+    c, fc = b, fb
+    d = e = b - a
+    for _ in range(maxiter):
+        if (fb > 0) == (fc > 0):  # the root lies between a and b: c takes a's side
+            c, fc = a, fa
+            d = e = b - a
+        if abs(fc) < abs(fb):  # b is the best estimate so far
+            a, b, c = b, c, b
+            fa, fb, fc = fb, fc, fb
+        tol = 0.5 * (xtol + rtol * abs(b))
+        m = 0.5 * (c - b)
+        if abs(m) <= tol or fb == 0.0:
+            return b
+        if abs(e) >= tol and abs(fa) > abs(fb):
+            s = fb / fa
+            if a == c:  # secant
+                p, q = 2.0 * m * s, 1.0 - s
+            else:  # inverse quadratic interpolation
+                q, r = fa / fc, fb / fc
+                p = s * (2.0 * m * q * (q - r) - (b - a) * (r - 1.0))
+                q = (q - 1.0) * (r - 1.0) * (s - 1.0)
+            if p > 0:
+                q = -q
+            else:
+                p = -p
+            if 2.0 * p < min(3.0 * m * q - abs(tol * q), abs(e * q)):
+                e, d = d, p / q  # the interpolation is accepted
+            else:
+                d = e = m  # it would leave the bracket or converge too slowly: bisect
+        else:
+            d = e = m
+        a, fa = b, fb
+        b += d if abs(d) > tol else math.copysign(tol, m)
+        fb = f(b)
+    raise ModelError(f'the reference step equation did not converge in {maxiter} iterations near {b!r}')
+
+
 def pure_numerical_reference(frame: SdofFrame, dt: float, ground_acceleration: np.ndarray,
                              damper_force: Callable[[float], float],
                              velocity: VelocityMethod = 'implicit') -> tuple[np.ndarray, np.ndarray]:
@@ -215,8 +276,6 @@ def pure_numerical_reference(frame: SdofFrame, dt: float, ground_acceleration: n
                 h *= 2.0
                 x1 = x0 - math.copysign(h, g0)
             lo, hi = (x1, x0) if x1 < x0 else (x0, x1)
-            from scipy.optimize import brentq  # here: importing scipy.optimize costs 0.5 s to every CLI start
-
-            d[i + 1] = brentq(g, lo, hi, xtol=1e-18, rtol=4 * np.finfo(float).eps, maxiter=200)
+            d[i + 1] = brent_root(g, lo, hi)
         r[i] = damper_force((d[i + 1] - d_im1) / (2 * dt))
     return d[: n + 1], r

@@ -22,21 +22,28 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from rlt_common.errors import ConfigError
 from rlt_numerical.ground_motion import resolve_path
-from rlt_numerical.integrators import INTEGRATORS, Integrator, linear_integrator
-from rlt_numerical.models import LinearModel, load_matrices, shear_building
 from rlt_numerical.params import IntegratorKind, ModelKind, NumericalParams
 from rlt_numerical.structure import CentralDifference, SdofFrame, VelocityMethod, pure_numerical_reference
+
+if TYPE_CHECKING:
+    from rlt_numerical.integrators import Integrator
+    from rlt_numerical.models import LinearModel
+
+# The integrators and models import scipy.sparse (0.25 s of CPU) where they are used, not here: the paper's
+# SDOF (its node and every rlt's reference) needs neither.
 
 
 def sdof_model(frame: SdofFrame) -> LinearModel:
     """The frame as a one-DOF :class:`LinearModel` (damper between the mass and the ground)."""
+    import scipy.sparse as sp
+
+    from rlt_numerical.models import LinearModel
     one = lambda x: sp.csc_matrix(np.array([[x]]))  # noqa: E731
     return LinearModel(one(frame.mass), one(frame.damping), one(frame.stiffness), np.ones(1), np.ones(1), 'sdof')
 
@@ -50,6 +57,7 @@ def model_path(p: NumericalParams, base_dir: Path | None, source: str = 'paramet
 
 def linear_model(p: NumericalParams, base_dir: Path | None = None, source: str = 'parameter') -> LinearModel:
     """The linear model the parameters describe (``model`` sdof, shear_building or matrices)."""
+    from rlt_numerical.models import load_matrices, shear_building
     modes = (p.rayleigh_mode_1, p.rayleigh_mode_2)
     common: dict[str, Any] = dict(damping_ratio=p.damping_ratio, rayleigh_modes=modes, damper_dof=p.damper_dof,
                                   damper_reference_dof=p.damper_reference_dof)
@@ -93,6 +101,7 @@ def make_integrator(p: NumericalParams, ground_acceleration: np.ndarray, base_di
 
 def _make(p: NumericalParams, ground_acceleration: np.ndarray, base_dir: Path | None,
           source: str, on_output: Callable[[str], None] | None = None) -> Integrator | CentralDifference:
+    from rlt_numerical.integrators import INTEGRATORS, linear_integrator
     name, dt = p.integrator.value, p.dt
     if name not in INTEGRATORS:  # the enum and the integrators' table are two lists: say which is behind
         raise ConfigError(source, 'integrator', f'unknown integrator {name!r} (known: {", ".join(INTEGRATORS)})')
