@@ -75,6 +75,15 @@ def test_at2_reader_on_header_like_text(header, body):
 _RECORD = TMP / 'tiny.txt'
 _RECORD.write_text(''.join(f'{0.01 * k:.2f} {np.sin(k):.6f}\n' for k in range(40)))
 _BASE = yaml.safe_load(CASE.read_text())
+
+
+def _dump(doc: object) -> str:
+    """``doc`` as YAML text: libyaml's emitter (the pure-Python one took a third of these tests' time), else
+    PyYAML's own for what libyaml refuses (odd Unicode), so no example the loader should see is dropped."""
+    try:
+        return yaml.dump(doc, Dumper=yaml.CSafeDumper)
+    except (yaml.YAMLError, ValueError, OverflowError):
+        return yaml.safe_dump(doc)
 _BASE['nodes']['numerical_node']['ros__parameters'].update(ground_motion_file=str(_RECORD), ground_motion_units='g',
                                                           duration=0.2)
 
@@ -98,7 +107,7 @@ def test_case_loader_on_any_bytes(data):
 @given(values)
 def test_case_loader_on_any_yaml_structure(doc):
     try:
-        text = yaml.safe_dump(doc)
+        text = _dump(doc)
     except (yaml.YAMLError, ValueError, OverflowError):
         return
     _own_error_or_result(_run_config, _file('s.yaml', text.encode()))
@@ -120,7 +129,7 @@ def test_case_loader_on_mutated_cases(changes, top):
     if top is not None:
         doc[top] = changes[0][1]
     try:
-        text = yaml.safe_dump(doc)
+        text = _dump(doc)
     except (yaml.YAMLError, ValueError, OverflowError):
         return
     _own_error_or_result(_run_config, _file('m.yaml', text.encode()))

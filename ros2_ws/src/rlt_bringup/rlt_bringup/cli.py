@@ -7,11 +7,10 @@
     rlt offline CASE [same options but --clock, --storage and the backend]
     rlt report BAG [BAG ...] [--out DIR] [--step I]
     rlt emulator [--port P] [--params-file F] [--clock C] [--drop P --duplicate P --reorder P --delay S]
-    rlt stop                 operator stop of the running test (rlt/stop): a controlled abort
+    rlt stop                 operator stop of the running test (rlt/stop, proved): a controlled abort
     rlt resume DIR [--run RUN] [--allow-change NODE.PARAM --set NODE.PARAM=V]   go on with an interrupted run
-    rlt controller-test HOST:PORT [--mode stream|upload] [--key-file F]   the controller protocol's conformance kit
-    rlt keygen FILE          a new run key: the graph's and the controller link's (mode 0600)
-    rlt session FILE         a new session id for one run across hosts
+    rlt controller-test HOST:PORT [--mode stream|upload] [--key-file F]   the controller link's conformance kit
+    rlt keygen FILE / rlt session FILE   a new run key (the graph's and the link's, mode 0600) / session id
     rlt dashboard [BAG] [--domain N] [--bind ADDR] [--port P]   the live test (or a bag) in the browser
     rlt node NODE --case CASE --session-file F --key-file K [--print]   one node of a run across hosts
     rlt run CASE --method RUN --remote NODE[,NODE] --session-file F --key-file K   the rest of it, here
@@ -130,6 +129,8 @@ def _emulator_args(text: str) -> tuple[str, ...]:
     Raises:
         ConfigError: On unbalanced quotes or an option the emulator refuses (one line naming it).
     """
+    if not text.strip():  # nothing to check (the emulator's parser imports the simulator: 0.3 s of CPU)
+        return ()
     import shlex
 
     from rlt_actuator_sim.emulator import parse_options
@@ -275,8 +276,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(str(out), '', f'cannot create the results folder ({exc.strerror or exc})') from None
         owner = {'command': args.command, 'case': case.name, 'runs': ','.join(runs), 'pid': _pid(),
                  'out': str(out.resolve()), 'started': time.time()}
-        session = 0
-        domain = 0
+        session = domain = 0
         if args.command == 'run':
             from rlt_bringup.graph import explicit_domain
             from rlt_bringup.isolation import claim_domain, lock_results, new_session
