@@ -204,8 +204,9 @@ def _own_shm(out: Path, before: set[str]) -> list[str]:
     ports = range(7400 + 250 * domain, 7400 + 250 * (domain + 1))
     own = []
     for f in _shm_files() - before:
-        digits = f.removeprefix('sem.').removeprefix('fastrtps_port').removesuffix('_mutex').removesuffix('_el')
-        if f.removeprefix('sem.').startswith('fastrtps_port') and digits.isdigit() and int(digits) in ports:
+        port = ShmJanitor.group(f)
+        digits = port.removeprefix('fastrtps_port')
+        if port.startswith('fastrtps_port') and digits.isdigit() and int(digits) in ports:
             own.append(f)
     return sorted(_shm_left(set(own)))
 
