@@ -39,7 +39,7 @@ import pytest
 from rlt_analysis.bag import BagSource
 from rlt_bringup.isolation import lock_dir
 from rlt_bringup.processes import ShmJanitor
-from rlt_cli import RLT, rlt, run_env
+from rlt_cli import RLT, LiveSteps, live_domain, rlt, run_env
 from rlt_common.stopping import ORPHANED
 from rlt_recorder.mcap_storage import CHUNK_SIZE
 
@@ -55,8 +55,10 @@ STOP_AFTER = {'accelerated': 100, 'realtime': 3}
 REALTIME = ['--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.cycle_period=1.4',
             '--set', 'restart_node.reset_duration=1.2', '--set', 'restart_node.stream_lead=1.0',
             '--set', 'restart_node.hold_lead=1.0', '--set', 'actuator_node.buffer_depth=1.2']
-#: Bag size at which an accelerated run counts as well under way (bytes): its 150 steps reach 11 MB.
-UNDER_WAY = {'accelerated': 2_000_000}
+#: The accepted step at which an accelerated run counts as well under way (of 150; its bag reaches 11 MB); for a
+#: SIGKILL of the recorder (in a 2500-step run), the size of its bag (bytes).
+UNDER_WAY_STEP = 50
+UNDER_WAY_BYTES = 2_000_000
 
 
 @dataclass(frozen=True)
@@ -115,6 +117,7 @@ class Outcome:
     used_shm: set[str] = field(default_factory=set)  # /dev/shm names the run's processes mapped or held open
     report_code: int | None = None
     report_err: str = ''
+    stimulus_step: int = 0  # the accepted step at which the probe sent an accelerated run's stimulus
     error: str = ''
     wall_s: float = 0.0
     t_claim: float = 0.0  # when rlt said its ROS domain (it holds it from then; monotonic)
@@ -164,6 +167,14 @@ def _pid_of(name: str, marker: str) -> int | None:
         if exe in cmd:
             return pid
     return None
+
+
+def _await_pid(name: str, marker: str, run: subprocess.Popen, deadline: float) -> int:
+    """The pid of the run's process ``name``, once it has started."""
+    while (pid := _pid_of(name, marker)) is None:
+        assert run.poll() is None and time.monotonic() < deadline, f'{name} did not start'
+        time.sleep(0.01)
+    return pid
 
 
 def _shm_files() -> set[str]:
@@ -217,7 +228,11 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
     t0 = o.t_start = time.monotonic()
     shm0 = _shm_files()
     extra = ['--backend', 'udp'] if sc.udp else []
-    accelerated = ACCELERATED_LONG if sc.target == 'operator' else ACCELERATED
+    # the operator stop and the recorder's SIGKILL wait on something slower than the test (rlt stop's start; the
+    # niced recorder's file, which lagged a 150-step test's end under the suite's own load): a long run, ended by
+    # the stop itself
+    long = sc.target == 'operator' or (sc.target == 'recorder_node' and sc.sig == signal.SIGKILL)
+    accelerated = ACCELERATED_LONG if long else ACCELERATED
     cmd = [str(RLT), 'run', 'paper-simulation', '--method', 'rlt', '--out', str(out), '--quiet',
            *(accelerated if sc.clock == 'accelerated' else REALTIME), *extra]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
@@ -261,6 +276,8 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
     try:
         deadline = time.monotonic() + 120
         mcap = out / 'bags' / 'rlt' / 'rlt.mcap'
+        stimulated = False
+        recorder_killed = sc.target == 'recorder_node' and sc.sig == signal.SIGKILL
         if sc.when == 'startup':
             while _pid_of('actuator_node', marker) is None:
                 assert p.poll() is None and time.monotonic() < deadline, 'the nodes did not start'
@@ -281,16 +298,28 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
                 assert p.poll() is None and time.monotonic() < deadline, 'the run did not claim a domain'
                 time.sleep(0.01)
         elif sc.clock == 'accelerated':
-            while not (mcap.exists() and mcap.stat().st_size > UNDER_WAY[sc.clock]):
-                assert p.poll() is None and time.monotonic() < deadline, 'the run did not get under way'
-                time.sleep(0.02)
+            # Under way: by the test's own progress, heard live, and the stimulus sent by the probe that hears it.
+            # The recorder is niced: beside a CPU hog its file can lag the whole of a 150-step test (0.6 s on a
+            # quiet host), and this process's threads may be busy reading the other scenarios' bags. Where the
+            # recorder is killed the bag keeps only what it had written: there the bag's size decides as well.
+            if recorder_killed:  # in a 2500-step run: the file reaches its size long before the test's end
+                while not (mcap.exists() and mcap.stat().st_size > UNDER_WAY_BYTES):
+                    assert p.poll() is None and time.monotonic() < deadline, 'the run did not get under way'
+                    time.sleep(0.005)
+            else:
+                pid = (p.pid if sc.target == 'rlt' else -p.pid if sc.target == 'group'
+                       else _await_pid(sc.target, marker, p, deadline))
+                with LiveSteps(live_domain(out, p), fire=(UNDER_WAY_STEP, sc.sig, pid, sc.times)) as live:
+                    live.wait_fired(p, 120)
+                    o.stimulus_step = live.fired_at
+                stimulated = True
         else:
             # Real time streams holds before the test is released: wait for the first loads in the bag (its
             # chunks are written every second), mid-cycle by then.
             while not _loading(mcap.parent):
                 assert p.poll() is None and time.monotonic() < deadline, 'the run did not get under way'
                 time.sleep(0.3)
-        for k in range(sc.times):
+        for k in range(0 if stimulated else sc.times):
             if sc.target == 'operator':
                 r = rlt('stop', '--out', str(out), '--after-step', str(STOP_AFTER[sc.clock]), '--timeout', '60',
                         timeout=150)

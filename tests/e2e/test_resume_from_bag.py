@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from rlt_bringup.processes import ShmJanitor
-from rlt_cli import CASE, RLT, procs, rlt, run_env
+from rlt_cli import CASE, RLT, LiveSteps, live_domain, node_pid, procs, rlt, run_env, total_steps
 
 pytestmark = pytest.mark.slow
 
@@ -40,15 +40,24 @@ COLUMNS = ('target', 'force', 'measured_displacement', 'measured_velocity', 'att
 REALTIME = ('--clock', 'realtime', '--duration', '0.1', '--set', 'restart_node.cycle_period=1.4',
             '--set', 'restart_node.reset_duration=1.2', '--set', 'restart_node.stream_lead=1.0',
             '--set', 'restart_node.hold_lead=1.0', '--set', 'actuator_node.buffer_depth=1.2')
-#: The kinds of run a cut is made in: the rlt run's arguments, and the size of bag to cut within (bytes).
-KINDS = {'paper': (tuple(RUN), (8e5, 2.5e6)),  # of 5 MB; the file lags the record by up to a 1-MiB chunk
+#: The kinds of run a cut is made in: the rlt run's arguments; the size of bag to cut within (bytes), for a cut
+#: whose bag keeps only what its recorder had written (a power cut, the recorder's SIGKILL); the accepted steps to
+#: cut within, for the others (their recorder finalises the bag with all it has heard).
+KINDS = {'paper': (tuple(RUN), (8e5, 2.5e6), (20, 60)),  # of 5 MB; the file lags the record by up to a 1-MiB chunk
          # 200 steps cut early: its continuation lasts long enough (5 s, quiet host) to be cut in turn (a 100-step
          # one's lasts 1.3 s: a loaded host once saw it end before the kill)
-         'early': (('run', 'paper-simulation', '--method', 'rlt', '--duration', '2', '--quiet'), (6e5, 1.5e6)),
-         'udp': ((*RUN, '--backend', 'udp'), (8e5, 2.5e6)),  # through the UDP bridge to the controller emulator
+         'early': (('run', 'paper-simulation', '--method', 'rlt', '--duration', '2', '--quiet'), (6e5, 1.5e6),
+                   (20, 60)),
+         'udp': ((*RUN, '--backend', 'udp'), (8e5, 2.5e6), (20, 60)),  # through the UDP bridge to the emulator
          'opensees': (('run', 'frame-opensees-nonlinear', '--method', 'rlt', '--duration', '1.5', '--quiet'),
-                      (5e5, 1.5e6)),
-         'realtime': (('run', 'paper-simulation', '--method', 'rlt', '--quiet', *REALTIME), (0, 0))}
+                      (5e5, 1.5e6), (20, 90)),
+         'realtime': (('run', 'paper-simulation', '--method', 'rlt', '--quiet', *REALTIME), (0, 0), (3, 7))}
+#: The cuts that end the recorder without its finalisation: cut by the bag's size, in 200-step runs ('early').
+#: The recorder is niced: beside a CPU hog its file lagged so far that a 100-step test had ended (its 100 steps
+#: take 0.4 s on a quiet host) before the file held the drawn 2.17 MB, and there was nothing left to resume.
+#: The stops that travel (a SIGINT to rlt, rlt stop) are made in 200-step runs too: beside the hog, with the host's
+#: load at 15, a SIGINT at step 20-60 took effect only after the 100th step.
+BY_SIZE = ('power', 'recorder_node')
 
 
 @dataclass(frozen=True)
@@ -60,9 +69,9 @@ class Cut:
 
 
 CUTS = [Cut('kill-numerical', 'numerical_node', 1), Cut('kill-restart', 'restart_node', 2),
-        Cut('kill-actuator', 'actuator_node', 3), Cut('kill-recorder', 'recorder_node', 4),
-        Cut('kill-rlt', 'rlt', 5), Cut('power-cut', 'power', 6), Cut('sigint', 'int', 7),
-        Cut('rlt-stop', 'operator', 8), Cut('udp-kill-bridge', 'actuator_node', 9, 'udp'),
+        Cut('kill-actuator', 'actuator_node', 3), Cut('kill-recorder', 'recorder_node', 4, 'early'),
+        Cut('kill-rlt', 'rlt', 5), Cut('power-cut', 'power', 6, 'early'), Cut('sigint', 'int', 7, 'early'),
+        Cut('rlt-stop', 'operator', 8, 'early'), Cut('udp-kill-bridge', 'actuator_node', 9, 'udp'),
         Cut('opensees-kill-restart', 'restart_node', 10, 'opensees'),
         Cut('twice', 'numerical_node', 13, 'early')]  # and its resume stopped in turn (SIGKILL of the restart node)
 REALTIME_CUTS = [Cut('realtime-rlt-stop', 'operator', 11, 'realtime'),
@@ -102,7 +111,7 @@ def _stop(cut: Cut, base: Path) -> Stopped:
     """Run, stop at the cut's point, wait until every process of the run has gone."""
     out = base / cut.name
     rng = np.random.default_rng(cut.seed)
-    args, (lo, hi) = KINDS[cut.kind]
+    args, (lo, hi), (first, last) = KINDS[cut.kind]
     size = int(rng.uniform(lo, hi))  # bytes of bag: a random point of the run (the paper's 100 steps: 5 MB)
     p = _start(args, out, new_session=True)
     marker = str(out)
@@ -118,22 +127,31 @@ def _stop(cut: Cut, base: Path) -> Stopped:
         else:
             mcap = out / 'bags' / 'rlt' / 'rlt.mcap'
             if cut.kind == 'realtime':  # a random cycle of ten: the test's own forces say where it is
-                want = int(rng.integers(3, 7))
+                want = int(rng.integers(first, last))
                 while _steps_done(out) < want:  # a read of the bag so far: chunks come every second anyway
                     assert p.poll() is None and time.monotonic() < deadline, 'the run did not get that far'
                     time.sleep(0.25)
-            while not (mcap.exists() and mcap.stat().st_size > size):
-                assert p.poll() is None and time.monotonic() < deadline, 'the run did not get that far'
-                time.sleep(0.005)
-            if cut.target == 'rlt':
-                os.kill(p.pid, signal.SIGKILL)
-            elif cut.target == 'power':
+            elif cut.target in BY_SIZE:
+                # the bag's size draws the point; the test's progress, heard live, bounds it: past LATE_CUT of the
+                # steps the cut comes once the file holds a chunk (a resume starts from a bag)
+                with LiveSteps(live_domain(out, p)) as live:
+                    late = int(LATE_CUT * total_steps(out))
+                    while not (mcap.exists() and mcap.stat().st_size > (size if live.step < late else FIRST_CHUNK)):
+                        assert p.poll() is None and time.monotonic() < deadline, 'the run did not get that far'
+                        time.sleep(0.005)
+            else:  # a random accepted step, heard live: the recorder hears the rest and finalises the bag
+                want = int(rng.integers(first, last))
+                pid, sig = ((p.pid, signal.SIGKILL) if cut.target == 'rlt' else (p.pid, signal.SIGINT)
+                            if cut.target == 'int' else (node_pid(EXE[cut.target], marker, p), signal.SIGKILL))
+                with LiveSteps(live_domain(out, p), fire=(want, sig, pid, 1)) as live:
+                    live.wait_fired(p, 120)
+            if cut.target == 'power':
                 janitor = ShmJanitor(every=0.0)
                 janitor.note(list(procs(marker)))
                 os.killpg(p.pid, signal.SIGKILL)
-            elif cut.target == 'int':
-                os.kill(p.pid, signal.SIGINT)
-            else:
+            elif cut.target == 'recorder_node':
+                os.kill(next(pid for pid, cmd in procs(marker).items() if EXE[cut.target] in cmd), signal.SIGKILL)
+            elif cut.kind == 'realtime':
                 pid = next(pid for pid, cmd in procs(marker).items() if EXE[cut.target] in cmd)
                 os.kill(pid, signal.SIGKILL)
         _out, err = p.communicate(timeout=150)
@@ -150,6 +168,13 @@ def _stop(cut: Cut, base: Path) -> Stopped:
         return Stopped(out, p.poll(), '', error=f'{type(exc).__name__}: {exc}')
 
 
+#: The fraction of a test's steps by which a cut is made whatever its bag's size; the bag's least size then (bytes).
+LATE_CUT = 0.75
+FIRST_CHUNK = 6e5
+#: The continuation of 'twice' is cut once this many of its steps have been heard.
+CONTINUATION_STEPS = 15
+
+
 def _stop_and_resume(cut: Cut, base: Path) -> Stopped:
     st = _stop(cut, base)
     if not st.error and cut.name == 'twice':
@@ -163,12 +188,12 @@ def _stop_resume(out: Path) -> str:
     """Resume ``out`` and SIGKILL that continuation's restart node once its bag segment is under way."""
     p = subprocess.Popen([str(RLT), 'resume', str(out), '--quiet'], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, env=run_env())
-    mcap = out / 'bags' / 'rlt.2' / 'rlt.2.mcap'
     deadline = time.monotonic() + 120
-    while not (mcap.exists() and mcap.stat().st_size > 1e6):
-        if p.poll() is not None or time.monotonic() > deadline:
-            return f'the first resume ended before it was stopped: {p.communicate()[1][-2000:]}'
-        time.sleep(0.005)
+    with LiveSteps(live_domain(out, p)) as live:  # the continuation's own domain
+        while live.heard < CONTINUATION_STEPS:
+            if p.poll() is not None or time.monotonic() > deadline:
+                return f'the first resume ended before it was stopped: {p.communicate()[1][-2000:]}'
+            time.sleep(0.002)
     pid = next(pid for pid, cmd in procs(str(out)).items() if EXE['restart_node'] in cmd)
     os.kill(pid, signal.SIGKILL)
     _out, err = p.communicate(timeout=150)

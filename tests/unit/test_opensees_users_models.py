@@ -3,8 +3,10 @@ corrected with the documented message, units are converted at the boundary, ``rl
 the model, and the shipped published example agrees with an independent OpenSees analysis."""
 
 import math
+import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -140,20 +142,24 @@ def test_a_failing_opensees_command_of_build_is_named_and_its_output_kept_apart(
     assert "ops.element('noSuchElement', 1, 1, 1) failed in build(ops)" in msg and '\n' not in msg
     assert 'WARNING' not in msg  # OpenSees' own words go to the log
     assert any('noSuchElement' in line for line in lines), lines
+    # read through the process's own descriptor: no log file is left by name, even for a killed process
+    assert not list(Path(tempfile.gettempdir()).glob(f'rlt-opensees-{os.getpid()}-*'))
 
 
 def test_opensees_messages_without_a_line_break_are_split():
     from rlt_numerical.opensees_model import OpenSeesOutput
     out = OpenSeesOutput()
-    out.path = str(HERE / '_output_tmp.log')
-    Path(out.path).write_text("WARNING - the 'fullGenLapack' eigen solver is VERY SLOW. Consider using the default"
-                              ' eigen solver.WARNING DirectIntegrationAnalysis::eigen() - no EigenSOE has been set\n')
-    try:
+    with tempfile.TemporaryFile() as f:
+        f.write(b"WARNING - the 'fullGenLapack' eigen solver is VERY SLOW. Consider using the default"
+                b' eigen solver.WARNING DirectIntegrationAnalysis::eigen() - no EigenSOE has been set\n')
+        f.flush()
+        out.fd = f.fileno()
         assert out.take() == ["WARNING - the 'fullGenLapack' eigen solver is VERY SLOW. Consider using the default "
                               'eigen solver.', 'WARNING DirectIntegrationAnalysis::eigen() - no EigenSOE has been set']
         assert out.take() == []
-    finally:
-        Path(out.path).unlink()
+        f.write(b'WARNING later\n')
+        f.flush()
+        assert out.take() == ['WARNING later']
 
 
 def _rlt(*args: str) -> subprocess.CompletedProcess:

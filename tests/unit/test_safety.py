@@ -225,6 +225,86 @@ def test_a_local_process_state_is_read_from_proc():
             child.kill()
 
 
+def test_a_starved_process_waits_for_a_cpu_and_a_hung_one_does_not():
+    """The evidence that tells a peer starved of CPU from a hung one (rlt_common.liveness.RunQueueWatch): a busy
+    process at SCHED_IDLE beside a spinner on the same core waits in the run queue for most of the time (it gets
+    the core only when the spinner leaves it), a process blocked on a pipe (a deadlock) waits for nothing, and a
+    SIGSTOPped one neither."""
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from rlt_common.liveness import RunQueueWatch, run_queue_wait
+    core = min(os.sched_getaffinity(0))
+    spin = 'import os, sys; os.sched_setaffinity(0, {int(sys.argv[1])})\nwhile True: pass'
+    starved = ('import os, sys; os.sched_setaffinity(0, {int(sys.argv[1])}); '
+               'os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))\nwhile True: pass')
+    kids = [subprocess.Popen([sys.executable, '-c', spin, str(core)]),
+            subprocess.Popen([sys.executable, '-c', starved, str(core)]),
+            subprocess.Popen([sys.executable, '-c', 'import sys; sys.stdin.read()'], stdin=subprocess.PIPE),
+            subprocess.Popen([sys.executable, '-c', 'while True: pass'])]
+    try:
+        _spinner, hungry, blocked, stopped = kids
+        time.sleep(0.5)  # each child has started and reached its loop or its read
+        os.kill(stopped.pid, signal.SIGSTOP)
+        watch = RunQueueWatch()
+        for name, child in (('hungry', hungry), ('blocked', blocked), ('stopped', stopped)):
+            assert run_queue_wait(child.pid) is not None
+            watch.start(name, child.pid)
+        t0 = time.monotonic()
+        deadline = t0 + 10.0
+        while time.monotonic() - t0 < 1.0 or watch.waited('hungry') < 0.5 * (time.monotonic() - t0):
+            assert time.monotonic() < deadline, watch.waited('hungry')
+            time.sleep(0.05)
+        elapsed = time.monotonic() - t0
+        # a blocked or stopped process is not runnable: a few ms at most (its start, its wake-ups)
+        assert watch.waited('blocked') < 0.05 * elapsed and watch.waited('stopped') < 0.05 * elapsed
+        assert watch.waited('hungry') <= elapsed + 0.01  # never more than the wall time (threads do not add up)
+        watch.clear('hungry')  # heard: no baseline until the next silence
+        assert watch.waited('hungry') == 0.0
+        assert run_queue_wait(2 ** 22 + 12345) is None  # no such process
+    finally:
+        for child in kids:
+            child.kill()
+            child.wait(timeout=5)
+
+
+def test_a_starved_peer_is_not_lost_until_its_cap_a_hung_one_on_time():
+    """The rule the watchers apply (Heartbeats passes its RunQueueWatch to PeerWatch.lost): a peer's silence, less
+    the time its process waited for a CPU (at most STARVED_CAP timeouts), is what counts against the timeout."""
+    from rlt_common.liveness import STARVED_CAP, RunQueueWatch
+    now = [0.0]
+    waits = {1: 0, 2: 0}
+    rq = RunQueueWatch(read=lambda pid: waits[pid], clock=lambda: now[0])
+    w = PeerWatch(('starved', 'hung', 'other'), timeout=1.0)
+    for t in np.arange(0.0, 1.0, 0.1):  # everyone beats for a second
+        for name in w.peers:
+            w.observe(name, t)
+    rq.start('starved', 1)
+    rq.start('hung', 2)
+    t = 1.0
+    while t < 3.0:  # then only 'other' (and so the delivery path is up): the other two fall silent
+        t += 0.1
+        now[0] = t - 0.9
+        waits[1] = int(0.95 * now[0] * 1e9)  # runnable, waiting for a CPU 95 % of the time
+        w.observe('other', t)
+        lost = dict(w.lost(t, rq.waited))
+        if t < 1.85:  # the last beats were at 0.9 s: nobody is lost before 1.9 s
+            assert not lost
+    assert 'hung' in lost and 'starved' not in lost, lost  # the hung one on time, the starved one kept
+    assert dict(w.lost(t))['starved'] > 1.0  # without the evidence it would have been lost
+    assert rq.waited('starved') == pytest.approx(0.95 * now[0])
+    waits[1] = int(9e9)  # more waits than wall time (several threads): counted once
+    assert rq.waited('starved') == pytest.approx(now[0])
+    while t < 1.0 + STARVED_CAP + 1.5:  # starved beyond the cap: lost whatever the evidence
+        t += 0.1
+        now[0] = t - 0.9
+        waits[1] = int(now[0] * 1e9)
+        w.observe('other', t)
+    assert 'starved' in dict(w.lost(t, rq.waited))
+
+
 def test_core_abort_returns_within_its_bounds_from_a_moving_load():
     cfg = StreamConfig(reset_duration=0.05, abort_velocity=0.02, abort_acceleration=3.0)
     core = RestartLoadingCore(cfg, paced=False)

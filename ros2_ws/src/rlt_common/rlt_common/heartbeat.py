@@ -39,7 +39,7 @@ class Heartbeats:
         import threading
 
         from rlt_common import qos, topics
-        from rlt_common.liveness import PeerWatch, process_start, this_host
+        from rlt_common.liveness import PeerWatch, RunQueueWatch, process_start, this_host
         from rlt_msgs.msg import Heartbeat, TestStatus
         self._node = node
         self._state = state
@@ -59,6 +59,7 @@ class Heartbeats:
         self._pub = (ledger.publisher(Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT) if ledger is not None
                      else sealed_publisher(node, Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT, key, self.session))
         self.watch = PeerWatch(tuple(peers), timeout)
+        self.run_queue = RunQueueWatch()
         self._on_lost = on_lost
         self._reported = False
         self._sub = (fence.subscription(Heartbeat, topics.HEARTBEAT, self._on_heartbeat, qos.HEARTBEAT)
@@ -97,6 +98,8 @@ class Heartbeats:
         self.watch.excuse(msg.source, float(getattr(msg, 'busy_for', 0.0)))
         if self._host and msg.host == self._host and msg.source in self.watch.peers:
             self._processes[msg.source] = (int(msg.pid), int(msg.process_start))
+        if msg.source in self.watch.peers:
+            self.run_queue.clear(msg.source)
 
     def process_of(self, peer: str) -> str | None:
         """What ``peer``'s process is doing, where it runs on this host (:func:`rlt_common.liveness.process_state`)."""
@@ -112,14 +115,27 @@ class Heartbeats:
 
     def lost_text(self, peer: str, silence: float) -> str:
         """The one line that says ``peer`` is lost: its counted silence, the timeout with any excuse, and what its
-        process is doing where it runs on this host."""
+        process is doing where it runs on this host (and how long of the silence it waited for a CPU)."""
         busy = self.watch.excused.get(peer, 0.0)
         excuse = f' + the {busy:.3g} s it announced for a computation' if busy else ''
+        waited = self.run_queue.waited(peer)
+        starved = f', {waited:.2f} s of the silence waiting for a CPU' if waited >= 0.01 else ''
         return (f'{peer} lost: no heartbeat for {silence:.2f} s (heartbeat_timeout {self.watch.timeout:g} s{excuse}'
-                f'{self.describe(peer)})')
+                f'{self.describe(peer)}{starved})')
+
+    def starved_for(self, peer: str) -> float:
+        """The seconds of ``peer``'s silence that its running process on this host spent waiting for a CPU
+        (:class:`rlt_common.liveness.RunQueueWatch`; 0 for a peer of another host, or stopped, or gone)."""
+        if peer not in self._processes or self.process_of(peer) != 'running':
+            return 0.0
+        return self.run_queue.waited(peer)
 
     def _check(self) -> None:
-        lost = self.watch.lost(time.monotonic())
+        # a local peer silent for half its timeout: from now on, how long it waits for a CPU is measured
+        for peer, (pid, _start) in self._processes.items():
+            if self.watch.silence(peer) > 0.5 * self.watch.timeout:
+                self.run_queue.start(peer, pid)
+        lost = self.watch.lost(time.monotonic(), self.starved_for)
         if lost and not self._reported:
             self._reported = True
             # of several silent peers, one whose process is seen stopped or gone is the one lost (the others may

@@ -23,12 +23,26 @@ peer's counted silence, and a node that really stopped or hung is lost after ``t
 rate the watcher runs: on a loaded host whose watcher still runs every ``max_gap`` or sooner, that is ``timeout``
 of wall time. When several peers are silent at a check, the one silent longest comes first (it stopped first; the
 others may only have fallen behind it).
+
+**A peer starved of CPU is not a lost node either.** A peer on this host whose process is running but waits for a
+CPU (a niced recorder beside a CPU hog and a loaded host: seen here, silent for 2.05 s under a load of 15) is
+late, not hung. Its threads' time in the kernel's run queue (``/proc/<pid>/task/*/schedstat``) says which: a hung
+or deadlocked process sleeps (its threads wait on a lock, not for a CPU), a starved one is runnable and waits in
+the queue. :class:`RunQueueWatch` measures that wait from the moment a local peer has been silent for half its
+timeout; the watcher does not count the part of the silence the peer spent waiting for a CPU, up to
+``STARVED_CAP`` timeouts, after which it is lost whatever the evidence. A stopped process (SIGSTOP, a debugger)
+is not runnable and gains nothing; nor does a peer on another host (its process cannot be seen).
 """
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+
+#: The most of a local peer's silence that its wait for a CPU excuses, in units of its ``timeout``.
+STARVED_CAP = 5.0
 
 
 @dataclass
@@ -86,12 +100,18 @@ class PeerWatch:
         """The counted silence of ``name`` so far (s); 0 before its first heartbeat."""
         return self.credit - self.last_seen[name] if name in self.last_seen else 0.0
 
-    def lost(self, now: float) -> list[tuple[str, float]]:
+    def lost(self, now: float, starved: Callable[[str], float] | None = None) -> list[tuple[str, float]]:
         """Peers whose counted silence exceeds ``timeout`` (plus any excuse): ``(name, silence s)``, the one
-        silent longest first."""
+        silent longest first. ``starved``: the seconds of a peer's silence it spent waiting for a CPU
+        (:class:`RunQueueWatch`), not counted, at most ``STARVED_CAP`` timeouts of them."""
         self._advance(now)
+        cap = STARVED_CAP * self.timeout
+
+        def counted(n: str, t: float) -> float:
+            silence = self.credit - t
+            return silence - min(starved(n), cap) if starved is not None and silence > self.timeout else silence
         out = [(n, self.credit - t) for n, t in self.last_seen.items()
-               if n not in self.finished and self.credit - t > self.timeout + self.excused.get(n, 0.0)]
+               if n not in self.finished and counted(n, t) > self.timeout + self.excused.get(n, 0.0)]
         return sorted(out, key=lambda nt: -nt[1])
 
 
@@ -134,3 +154,58 @@ def process_state(pid: int, start: int) -> str | None:
     if len(fields) <= 19 or int(fields[19]) != start:
         return None if len(fields) <= 19 else 'exited'  # the pid was reused: the one watched is gone
     return _STATES.get(fields[0], 'running')
+
+
+def run_queue_wait(pid: int) -> int | None:
+    """The time every thread of process ``pid`` has waited for a CPU so far (ns, summed over its threads: the
+    second field of ``/proc/<pid>/task/<tid>/schedstat``), or ``None`` where it cannot be read."""
+    total, seen = 0, False
+    try:
+        tasks = list(Path(f'/proc/{pid}/task').iterdir())
+    except OSError:
+        return None
+    for task in tasks:
+        try:
+            total += int((task / 'schedstat').read_text().split()[1])
+            seen = True
+        except (OSError, IndexError, ValueError):
+            continue  # a thread that ended meanwhile
+    return total if seen else None
+
+
+@dataclass
+class RunQueueWatch:
+    """How long silent peers of this host have waited for a CPU since a baseline (the evidence of starvation).
+
+    Attributes:
+        read: The run-queue wait of a pid so far (ns; :func:`run_queue_wait`), injectable for tests.
+        clock: Monotonic clock (s).
+    """
+
+    read: Callable[[int], int | None] = run_queue_wait
+    clock: Callable[[], float] = time.monotonic
+    _base: dict[str, tuple[int, float, int]] = field(default_factory=dict)  # peer -> (pid, t, wait ns)
+
+    def start(self, peer: str, pid: int) -> None:
+        """Take the baseline of ``peer`` (process ``pid``) now, unless one is held."""
+        if peer in self._base:
+            return
+        wait = self.read(pid)
+        if wait is not None:
+            self._base[peer] = (pid, self.clock(), wait)
+
+    def clear(self, peer: str) -> None:
+        """``peer`` was heard: its next silence starts a new baseline."""
+        self._base.pop(peer, None)
+
+    def waited(self, peer: str) -> float:
+        """Seconds ``peer``'s process has waited for a CPU since its baseline, at most the time since then (its
+        threads' waits add up, and several runnable threads would count the same wall time twice); 0 without
+        a baseline."""
+        if peer not in self._base:
+            return 0.0
+        pid, t0, w0 = self._base[peer]
+        wait = self.read(pid)
+        if wait is None:
+            return 0.0
+        return max(0.0, min((wait - w0) * 1e-9, self.clock() - t0))

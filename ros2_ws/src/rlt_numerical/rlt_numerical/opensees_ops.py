@@ -10,6 +10,7 @@ over the model ``build`` left, :mod:`rlt_numerical.opensees_model` runs it.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import os
 import re
 import runpy
@@ -63,7 +64,8 @@ def import_opensees() -> ModuleType:
 
 class OpenSeesOutput:
     """OpenSees' own output (``opserr``: warnings, errors), captured into a file of this process
-    (``logFile FILE -noEcho``) so that it never mixes with a one-line error, and handed over as lines.
+    (``logFile FILE -noEcho``, a temporary file unlinked as soon as OpenSees has opened it) so that it never
+    mixes with a one-line error, and handed over as lines.
 
     OpenSees ends some messages without a line break ("... VERY SLOW. Consider using the default eigen
     solver.WARNING ..."): a message that starts mid-line is split onto a line of its own.
@@ -72,41 +74,41 @@ class OpenSeesOutput:
     _JOINED = re.compile(r'(?<=[^\s])(?=(?:WARNING|WANRING|ERROR|FATAL)\b)')
 
     def __init__(self) -> None:
-        self.path: str | None = None
+        self.fd = -1
         self._pos = 0
 
     def capture(self, ops: ModuleType) -> None:
-        if self.path is not None:
+        if self.fd >= 0:
             return
         try:
             fd, path = tempfile.mkstemp(prefix=f'rlt-opensees-{os.getpid()}-', suffix='.log')
-            os.close(fd)
-            ops.logFile(path, '-noEcho')
-        except Exception:  # no temporary folder, or an OpenSees without logFile: its output stays on stderr
+        except OSError:  # no temporary folder: OpenSees' output stays on stderr
             return
-        self.path = path
-        atexit.register(self._remove)
+        try:
+            ops.logFile(path, '-noEcho')
+        except Exception:  # an OpenSees without logFile: its output stays on stderr
+            os.close(fd)
+            return
+        finally:
+            # OpenSees holds the file open and this process reads it through its own descriptor: the name goes
+            # at once, so that no log is left in the temporary folder by a process that is killed (no atexit runs)
+            with contextlib.suppress(OSError):
+                os.unlink(path)
+        self.fd = fd
 
     def take(self) -> list[str]:
         """The lines OpenSees wrote since the last call (empty lines dropped)."""
-        if self.path is None:
+        if self.fd < 0:
             return []
+        chunks = []
         try:
-            with open(self.path, 'rb') as f:
-                f.seek(self._pos)
-                data = f.read()
+            while chunk := os.pread(self.fd, 1 << 16, self._pos):
+                chunks.append(chunk)
+                self._pos += len(chunk)
         except OSError:
             return []
-        self._pos += len(data)
-        text = self._JOINED.sub('\n', data.decode('utf-8', errors='replace'))
+        text = self._JOINED.sub('\n', b''.join(chunks).decode('utf-8', errors='replace'))
         return [line.rstrip() for line in text.splitlines() if line.strip()]
-
-    def _remove(self) -> None:
-        if self.path is not None:
-            try:
-                os.unlink(self.path)
-            except OSError:
-                pass
 
 
 #: The capture of this process (OpenSees holds one log file per process).
