@@ -77,6 +77,11 @@ if [ "$(cat "$WS/install/.rlt-src-hash" 2>/dev/null)" != "$src_hash" ]; then
         --cmake-args -DBUILD_TESTING=OFF -DPython3_EXECUTABLE="$VENV/bin/python" >"$WS/log/last-build.txt" 2>&1 \
       || { mkdir -p "$WS/log"; tail -40 "$WS/log/last-build.txt" >&2; die "colcon build failed (full log: $WS/log/last-build.txt)"; }
   )
+  # colcon built with PYTHONDONTWRITEBYTECODE=1 (above), and the environment may say it too: compile the installed
+  # packages once here, or every node process of every run compiles the modules it imports anew (the five nodes'
+  # imports in one process: 0.58 s of CPU from source, 0.48 s with bytecode, measured).
+  "$VENV/bin/python" -m compileall -q -j 0 "$WS/install/lib" >/dev/null \
+    || die "byte-compiling $WS/install/lib failed"
   echo "$src_hash" > "$WS/install/.rlt-src-hash"
 fi
 

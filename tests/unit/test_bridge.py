@@ -210,7 +210,11 @@ def test_realtime_streaming_plays_one_setpoint_per_call():
             assert link.bridge.step(float(u)) == pytest.approx(ref.step(float(u)), rel=1e-12, abs=1e-15)
     finally:
         link.close()
-    assert link.core.stats.commands == 300
+    # one command per setpoint; a command the bridge resent because its answer was late (a loaded host) is a
+    # duplicate that the controller answers again and does not play: every sample is played once
+    st = link.core.stats
+    assert st.samples_played == 300 and st.commands == 300 + st.duplicates, st
+    assert st.duplicates <= link.bridge.stats.resent, (st, link.bridge.stats)
 
 
 @pytest.mark.parametrize('faulty', [False, True], ids=['clean', 'lossy'])
