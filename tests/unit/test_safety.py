@@ -305,6 +305,23 @@ def test_a_starved_peer_is_not_lost_until_its_cap_a_hung_one_on_time():
     assert 'starved' in dict(w.lost(t, rq.waited))
 
 
+def test_a_stopped_peer_is_charged_the_wall_time_between_checks_that_saw_it_stopped():
+    """rlt_common.liveness.StoppedWatch: a watcher that runs late (checks 1.9 s apart on a loaded host) still
+    charges a SIGSTOPped peer the time between two checks that both saw it stopped; a glimpse of it stopped at one
+    check only (the end of a whole-host stall, the peer resumed just after the watcher) charges nothing."""
+    from rlt_common.liveness import StoppedWatch
+    w = StoppedWatch()
+    for t, stopped in ((0.0, False), (0.5, True), (2.4, True), (4.3, True)):
+        w.check('restart_node', stopped, t)
+    assert w.charged['restart_node'] == pytest.approx(3.8)
+    w.clear('restart_node')  # heard again
+    assert 'restart_node' not in w.charged
+    stall = StoppedWatch()
+    for t, stopped in ((0.0, False), (3.0, True), (3.1, False), (3.2, False)):
+        stall.check('actuator_node', stopped, t)
+    assert stall.charged.get('actuator_node', 0.0) == 0.0
+
+
 def test_core_abort_returns_within_its_bounds_from_a_moving_load():
     cfg = StreamConfig(reset_duration=0.05, abort_velocity=0.02, abort_acceleration=3.0)
     core = RestartLoadingCore(cfg, paced=False)

@@ -39,7 +39,7 @@ class Heartbeats:
         import threading
 
         from rlt_common import qos, topics
-        from rlt_common.liveness import PeerWatch, RunQueueWatch, process_start, this_host
+        from rlt_common.liveness import PeerWatch, RunQueueWatch, StoppedWatch, process_start, this_host
         from rlt_msgs.msg import Heartbeat, TestStatus
         self._node = node
         self._state = state
@@ -60,6 +60,7 @@ class Heartbeats:
                      else sealed_publisher(node, Heartbeat, topics.HEARTBEAT, qos.HEARTBEAT, key, self.session))
         self.watch = PeerWatch(tuple(peers), timeout)
         self.run_queue = RunQueueWatch()
+        self.stopped = StoppedWatch()
         self._on_lost = on_lost
         self._reported = False
         self._sub = (fence.subscription(Heartbeat, topics.HEARTBEAT, self._on_heartbeat, qos.HEARTBEAT)
@@ -100,6 +101,7 @@ class Heartbeats:
             self._processes[msg.source] = (int(msg.pid), int(msg.process_start))
         if msg.source in self.watch.peers:
             self.run_queue.clear(msg.source)
+            self.stopped.clear(msg.source)
 
     def process_of(self, peer: str) -> str | None:
         """What ``peer``'s process is doing, where it runs on this host (:func:`rlt_common.liveness.process_state`)."""
@@ -131,11 +133,18 @@ class Heartbeats:
         return self.run_queue.waited(peer)
 
     def _check(self) -> None:
-        # a local peer silent for half its timeout: from now on, how long it waits for a CPU is measured
+        now = time.monotonic()
         for peer, (pid, _start) in self._processes.items():
+            # a local peer: whether its process is stopped (a read of /proc/<pid>/stat per check), and, once it has
+            # been silent for half its timeout, how long it waits for a CPU
+            self.stopped.check(peer, self.process_of(peer) == 'stopped', now)
             if self.watch.silence(peer) > 0.5 * self.watch.timeout:
                 self.run_queue.start(peer, pid)
-        lost = self.watch.lost(time.monotonic(), self.starved_for)
+        lost = self.watch.lost(now, self.starved_for)
+        named = {peer for peer, _ in lost}
+        lost += [(peer, max(self.watch.silence(peer), charged)) for peer, charged in self.stopped.charged.items()
+                 if peer not in named and peer not in self.watch.finished
+                 and charged > self.watch.timeout + self.watch.excused.get(peer, 0.0)]
         if lost and not self._reported:
             self._reported = True
             # of several silent peers, one whose process is seen stopped or gone is the one lost (the others may

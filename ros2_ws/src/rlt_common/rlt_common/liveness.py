@@ -32,6 +32,12 @@ the queue. :class:`RunQueueWatch` measures that wait from the moment a local pee
 timeout; the watcher does not count the part of the silence the peer spent waiting for a CPU, up to
 ``STARVED_CAP`` timeouts, after which it is lost whatever the evidence. A stopped process (SIGSTOP, a debugger)
 is not runnable and gains nothing; nor does a peer on another host (its process cannot be seen).
+
+**A stopped peer is lost however late the watcher runs.** A peer whose process the watcher sees stopped
+(SIGSTOP, a debugger) at two checks in a row was stopped in between: that wall time is charged to it
+(:class:`StoppedWatch`), and it is lost once the charge exceeds its timeout, even when the watcher itself ran
+late and credited little (a loaded host: a 3-s SIGSTOP seen while the watchers' own heartbeats went 1.9 s apart
+was excused as a stall before). A whole-host stall charges nothing: before it the peer was seen running.
 """
 
 from __future__ import annotations
@@ -209,3 +215,25 @@ class RunQueueWatch:
         if wait is None:
             return 0.0
         return max(0.0, min((wait - w0) * 1e-9, self.clock() - t0))
+
+
+@dataclass
+class StoppedWatch:
+    """Wall time each local peer was seen stopped at consecutive checks of the watcher (s)."""
+
+    charged: dict[str, float] = field(default_factory=dict)
+    _seen: dict[str, float] = field(default_factory=dict)  # peer -> time of the last check that saw it stopped
+
+    def check(self, peer: str, stopped: bool, now: float) -> None:
+        """A check at ``now`` (s, monotonic) saw ``peer``'s process stopped, or not."""
+        if not stopped:
+            self._seen.pop(peer, None)
+            return
+        if peer in self._seen:
+            self.charged[peer] = self.charged.get(peer, 0.0) + max(0.0, now - self._seen[peer])
+        self._seen[peer] = now
+
+    def clear(self, peer: str) -> None:
+        """``peer`` was heard: nothing is charged to it any more."""
+        self.charged.pop(peer, None)
+        self._seen.pop(peer, None)

@@ -229,3 +229,19 @@ def run_node(factory: Callable[[], GraphNode], name: str, args: list[str] | None
                 executor.shutdown(timeout_sec=1.0)  # no callback runs while the node is destroyed
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def endpoints_matched(node: Any, peer: str, publisher: Any, subscription: Any) -> bool:
+    """Node ``peer``'s reader of ``publisher``'s topic and its writer of ``subscription``'s are matched with these.
+
+    That some reader has matched is not enough: the recorder's, the monitor's or a stranger's may match first,
+    and a stream started then is lost to a peer matched later (the restart node's actuator saw "setpoint stream
+    gap: expected sample 0, got 23" beside a CPU hog). An endpoint is in the graph no later than it is matched,
+    so: the peer's endpoints are in the graph, and these are matched with at least as many as the graph shows.
+    """
+    readers = node.get_subscriptions_info_by_topic(publisher.topic_name)
+    writers = node.get_publishers_info_by_topic(subscription.topic_name)
+    if not (any(e.node_name == peer for e in readers) and any(e.node_name == peer for e in writers)):
+        return False
+    return bool(publisher.get_subscription_count() >= len(readers) and
+                subscription.get_publisher_count() >= len(writers))

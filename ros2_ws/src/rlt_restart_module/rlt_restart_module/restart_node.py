@@ -34,6 +34,7 @@ from rlt_common.ros import (
     StatusReporter,
     command_service,
     declare_parameters,
+    endpoints_matched,
     run_key,
     run_node,
 )
@@ -121,29 +122,12 @@ class RestartNode(Node):
             self.stream.wake()
 
     # -- connections and watchdog ----------------------------------------------------------------
-    def _peer_connected(self) -> bool:
-        """The actuator node's setpoint reader and measurement writer are matched with this node's.
-
-        Any matched reader is not enough: the recorder's, the monitor's or a stranger's reader of the setpoints
-        may match first, and a stream started then is lost to an actuator that matches later (its reader is
-        volatile: it sees a gap at its first block; seen beside a CPU hog on a lossy link). So the actuator's
-        endpoints must be in the graph, and this node's endpoints matched with at least as many as the graph
-        shows (discovery puts an endpoint in the graph no later than it is matched).
-        """
-        readers = self.get_subscriptions_info_by_topic(self.pub_sp.topic_name)
-        writers = self.get_publishers_info_by_topic(self.sub_meas.topic_name)
-        if not (any(r.node_name == 'actuator_node' for r in readers)
-                and any(w.node_name == 'actuator_node' for w in writers)):
-            return False
-        return self.pub_sp.get_subscription_count() >= len(readers) and \
-            self.sub_meas.get_publisher_count() >= len(writers)
-
     def _watchdog(self) -> None:
         with self._lock:
             if self.done.done():
                 return
             if not self._connected:
-                if self._peer_connected():
+                if endpoints_matched(self, 'actuator_node', self.pub_sp, self.sub_meas):
                     self._connected = True
                     self._last_answer = time.monotonic()
                     self.status.publish(TestStatus.STATE_READY, message='actuator connected')
