@@ -173,9 +173,6 @@ class UdpUploadHardware(UdpLink, QueuedHardware):
         if d.type is MessageType.START and pend is not None:
             if not pend.started:
                 self._mark_started(pend)
-                nxt = next((p for p in self._pending if not p.started), None)
-                if nxt is not None and self._go and nxt.tid > pend.tid and nxt.refused:
-                    self._send_start(nxt)  # it was refused while this one was not queued yet
         elif d.type is MessageType.UPLOAD_ACK and pend is not None:
             for b in d.values:
                 self.stats.resent += 1
@@ -201,9 +198,15 @@ class UdpUploadHardware(UdpLink, QueuedHardware):
                                   f'(it expects sample {d.sample_index})')
 
     def _mark_started(self, pend: _Pending) -> None:
+        """``pend`` started (its START echoed, or its feedback came first): the next trajectory's START, refused
+        while this one was not queued yet, goes again at once, not a ``timeout`` later (a chain of refused
+        trajectories, each retried a timeout after the one before, could outlast the lead)."""
         pend.started = True
         pend.tries = 0
         self.stats.trajectories += 1
+        nxt = next((p for p in self._pending if not p.started), None)
+        if nxt is not None and self._go and nxt.tid > pend.tid and nxt.refused:
+            self._send_start(nxt)
 
     def _is_next(self, pend: _Pending) -> bool:
         """Every trajectory before ``pend`` has started (the controller queues them in order)."""
