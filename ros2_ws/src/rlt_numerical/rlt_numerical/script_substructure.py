@@ -120,7 +120,11 @@ class ScriptSubstructure:
         """Give R_N and wait for the script to end (DIE, or its connection closed at the end of a step)."""
         self._give(force)
         self.i += 1
-        item = self._targets.get(timeout=max(self.cfg.connect_timeout, 10.0))
+        try:
+            item = self._targets.get(timeout=max(self.cfg.connect_timeout, 10.0))
+        except queue.Empty:
+            raise ModelError(f'the script neither ended nor asked for another step within '
+                             f'{max(self.cfg.connect_timeout, 10.0):g} s after the last force{self._tail()}') from None
         if isinstance(item, BaseException):
             raise item
         if item is not None:
