@@ -33,11 +33,15 @@ K = 4.0e4  # N/m: the served spring
 SPRING = SpecimenMatrices(stiffness=K)
 
 #: An SDOF (1000 kg on a 40 kN/m spring, a sine load) with the spring as OpenSees' own zeroLength element
-#: ('own') or as a genericClient between the two nodes, served ('client'). Args: MODE PORT OUT INTEGRATOR ALGO DT.
+#: ('own') or as a genericClient between the two nodes, served ('client'). Args: MODE PORT OUT INTEGRATOR ALGO DT
+#: STEPS; PORT 'env': the server's port and address from the environment (rlt_numerical.script_substructure).
 SCRIPT = '''
-import sys
+import os, sys
 import openseespy.opensees as ops
-mode, port, out, integrator, algorithm, dt = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5], float(sys.argv[6])
+mode, port, out, integrator, algorithm = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5]
+dt, steps = float(sys.argv[6]), int(sys.argv[7])
+host = os.environ.get('RLT_GENERIC_CLIENT_HOST', '127.0.0.1')
+port = int(os.environ['RLT_GENERIC_CLIENT_PORT']) if port == 'env' else int(port)
 ops.wipe()
 ops.model('basic', '-ndm', 1, '-ndf', 1)
 ops.node(1, 0.0)
@@ -45,7 +49,7 @@ ops.node(2, 0.0)
 ops.fix(1, 1)
 ops.mass(2, 1000.0)
 if mode == 'client':
-    ops.element('genericClient', 1, '-node', 1, 2, '-dof', 1, '-dof', 1, '-server', port, '127.0.0.1')
+    ops.element('genericClient', 1, '-node', 1, 2, '-dof', 1, '-dof', 1, '-server', port, host)
 else:
     ops.uniaxialMaterial('Elastic', 1, 4.0e4)
     ops.element('zeroLength', 1, 1, 2, '-mat', 1, '-dir', 1)
@@ -63,7 +67,7 @@ else:
     ops.integrator(integrator, 0.5)
 ops.analysis('Transient')
 disp = []
-for i in range(200):
+for i in range(steps):
     if ops.analyze(1, dt) != 0:
         break
     disp.append(ops.nodeDisp(2, 1))
@@ -98,7 +102,8 @@ def _serve(tmp_path: Path, measure, integrator: str = 'Newmark', algorithm: str 
     th.start()
     out = tmp_path / f'client-{integrator}-{algorithm}.txt'
     p = subprocess.Popen([sys.executable, str(_script(tmp_path)), 'client', str(srv.getsockname()[1]), str(out),
-                          integrator, algorithm, repr(dt)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                          integrator, algorithm, repr(dt), '200'], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
     th.join(120)
     srv.close()
     if 'error' in got:  # a refused script waits for an answer that never comes (OpenSees' client blocks): end it
@@ -111,7 +116,7 @@ def _serve(tmp_path: Path, measure, integrator: str = 'Newmark', algorithm: str 
 
 def _own(tmp_path: Path, integrator: str = 'Newmark') -> str:
     out = tmp_path / f'own-{integrator}.txt'
-    p = subprocess.run([sys.executable, str(_script(tmp_path)), 'own', '0', str(out), integrator, 'Linear', repr(DT)],
+    p = subprocess.run([sys.executable, str(_script(tmp_path)), 'own', '0', str(out), integrator, 'Linear', repr(DT), '200'],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     return out.read_text()

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_generic_client import SCRIPT  # the SDOF client, its port from the environment here
 
 from rlt_common.errors import ModelError, ProtocolError
 from rlt_numerical.generic_client import SpecimenMatrices
@@ -18,42 +19,12 @@ DT = 0.01
 K = 4.0e4
 STEPS = 150
 
-#: The SDOF of test_generic_client, its port from the environment; 'own': the spring as a zeroLength element.
-SCRIPT = '''
-import os, sys
-import openseespy.opensees as ops
-mode, steps, out = sys.argv[1], int(sys.argv[2]), sys.argv[3]
-ops.wipe()
-ops.model('basic', '-ndm', 1, '-ndf', 1)
-ops.node(1, 0.0)
-ops.node(2, 0.0)
-ops.fix(1, 1)
-ops.mass(2, 1000.0)
-if mode == 'client':
-    ops.element('genericClient', 1, '-node', 1, 2, '-dof', 1, '-dof', 1, '-server',
-                int(os.environ['RLT_GENERIC_CLIENT_PORT']), os.environ['RLT_GENERIC_CLIENT_HOST'])
-else:
-    ops.uniaxialMaterial('Elastic', 1, 4.0e4)
-    ops.element('zeroLength', 1, 1, 2, '-mat', 1, '-dir', 1)
-ops.timeSeries('Trig', 1, 0.0, 100.0, 0.5)
-ops.pattern('Plain', 1, 1)
-ops.load(2, 100.0)
-ops.constraints('Plain'); ops.numberer('Plain'); ops.system('BandGeneral')
-ops.algorithm('Linear'); ops.integrator('Newmark', 0.5, 0.25); ops.analysis('Transient')
-disp = []
-for i in range(steps):
-    ops.analyze(1, 0.01)
-    disp.append(ops.nodeDisp(2, 1))
-ops.wipe()
-open(out, 'w').write('\\n'.join(repr(d) for d in disp))
-'''
 
-
-def _cfg(tmp_path: Path, *args: str, steps: int = STEPS, timeout: float = 60.0) -> ScriptConfig:
+def _cfg(tmp_path: Path, mode: str, script_steps: str, out: str, steps: int = STEPS) -> ScriptConfig:
     script = tmp_path / 'sdof.py'
     script.write_text(SCRIPT)
-    return ScriptConfig((sys.executable, str(script), *args), tmp_path, tmp_path / 'logs' / 'script.log', DT, steps,
-                        matrices=SpecimenMatrices(stiffness=K), connect_timeout=timeout)
+    return ScriptConfig((sys.executable, str(script), mode, 'env', out, 'Newmark', 'Linear', repr(DT), script_steps),
+                        tmp_path, tmp_path / 'logs' / 'script.log', DT, steps, matrices=SpecimenMatrices(stiffness=K))
 
 
 def test_the_script_is_the_substructure_and_equals_its_own_element(tmp_path):
@@ -69,8 +40,8 @@ def test_the_script_is_the_substructure_and_equals_its_own_element(tmp_path):
         sub.finish(K * d)
         facts = sub.describe()
     own = tmp_path / 'own.txt'
-    subprocess.run([sys.executable, str(tmp_path / 'sdof.py'), 'own', str(STEPS), str(own)], check=True,
-                   capture_output=True, timeout=60)
+    subprocess.run([sys.executable, str(tmp_path / 'sdof.py'), 'own', '0', str(own), 'Newmark', 'Linear', repr(DT),
+                    str(STEPS)], check=True, capture_output=True, timeout=60)
     assert (tmp_path / 'client.txt').read_text() == own.read_text()
     disp = np.array([float(v) for v in own.read_text().splitlines()])
     # Newmark + Linear asks for the force at the step's predictor, the last step's displacement
