@@ -129,6 +129,15 @@ class ScriptSubstructure:
             raise item
         if item is not None:
             raise ModelError(f'the script asked for step {item[0]}, beyond the test\'s {self.total_steps} steps')
+        # its analysis is done: it may still write its own results (after its DIE), so it ends by itself
+        assert self._proc is not None
+        try:
+            code = self._proc.wait(timeout=max(self.cfg.connect_timeout, 10.0))
+        except subprocess.TimeoutExpired:
+            raise ModelError(f'the script did not exit within {max(self.cfg.connect_timeout, 10.0):g} s after its '
+                             f'last step{self._tail()}') from None
+        if code != 0:
+            raise ModelError(f'the script exited with code {code} after its last step{self._tail()}')
 
     def close(self) -> None:
         """End the script (if it still runs) and the server; safe to call twice."""
