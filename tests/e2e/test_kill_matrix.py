@@ -39,7 +39,7 @@ import pytest
 from rlt_analysis.bag import BagSource
 from rlt_bringup.isolation import lock_dir
 from rlt_bringup.processes import ShmJanitor
-from rlt_cli import RLT, LiveSteps, live_domain, rlt, run_env
+from rlt_cli import RLT, LiveSteps, live_domain, node_pid, rlt, run_env
 from rlt_common.stopping import ORPHANED
 from rlt_recorder.mcap_storage import CHUNK_SIZE
 
@@ -167,14 +167,6 @@ def _pid_of(name: str, marker: str) -> int | None:
         if exe in cmd:
             return pid
     return None
-
-
-def _await_pid(name: str, marker: str, run: subprocess.Popen, deadline: float) -> int:
-    """The pid of the run's process ``name``, once it has started."""
-    while (pid := _pid_of(name, marker)) is None:
-        assert run.poll() is None and time.monotonic() < deadline, f'{name} did not start'
-        time.sleep(0.01)
-    return pid
 
 
 def _shm_files() -> set[str]:
@@ -308,7 +300,7 @@ def _execute(sc: Scenario, base: Path) -> Outcome:
                     time.sleep(0.005)
             else:
                 pid = (p.pid if sc.target == 'rlt' else -p.pid if sc.target == 'group'
-                       else _await_pid(sc.target, marker, p, deadline))
+                       else node_pid(NODE_EXE[sc.target], marker, p))
                 with LiveSteps(live_domain(out, p), fire=(UNDER_WAY_STEP, sc.sig, pid, sc.times)) as live:
                     live.wait_fired(p, 120)
                     o.stimulus_step = live.fired_at
